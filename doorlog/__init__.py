@@ -1,0 +1,3 @@
+"""doorlog: door-opening log analysis for the Toyota HSR."""
+
+__version__ = "0.1.0"

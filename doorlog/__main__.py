@@ -1,0 +1,3 @@
+from doorlog.cli.main import main
+
+main()

@@ -1,0 +1,63 @@
+"""``doorlog info`` and ``doorlog frames``: what a log holds, and its assembled RGB-D frames."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from doorlog.util.progress import progress
+
+
+def register(app: typer.Typer) -> None:
+    app.command("info")(info)
+    app.command("frames")(frames)
+
+
+def info(
+    log: Path = typer.Argument(..., help="MCAP file, ROS 1 .bag, or ROS 2 bag folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print exactly one JSON object."),
+) -> None:
+    """Format, time span and per-topic message type and count of a log."""
+    from doorlog.io import open_log
+
+    with open_log(log) as reader:
+        s = reader.summary()
+    if as_json:
+        typer.echo(json.dumps(s.to_json()))
+        return
+    typer.echo(f"path:     {s.path}")
+    typer.echo(f"format:   {s.format}")
+    typer.echo(f"start:    {s.start_ns} ns")
+    typer.echo(f"end:      {s.end_ns} ns")
+    typer.echo(f"duration: {s.duration_s:.3f} s")
+    width = max((len(t) for t in s.topics), default=5)
+    typer.echo(f"{'topic':<{width}}  {'type':<34} count")
+    for topic, t in sorted(s.topics.items()):
+        typer.echo(f"{topic:<{width}}  {t.type:<34} {t.count}")
+
+
+def frames(
+    log: Path = typer.Argument(..., help="MCAP file, ROS 1 .bag, or ROS 2 bag folder."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output Parquet file."),
+    config: Path | None = typer.Option(None, "--config", "-c", help="YAML config (topics, frames)."),
+) -> None:
+    """One row per assembled RGB-D frame: stamps, sizes, depth validity, camera pose in odom."""
+    from doorlog.config import LogConfig, load_config
+    from doorlog.io import open_log
+    from doorlog.io.frame_table import frame_table
+
+    cfg = load_config(LogConfig, config)
+    with open_log(log) as reader:
+        n = reader.summary().topics
+        total = next((n[t].count for t in cfg.topics.rgb if t in n), None)
+        with progress(total=total, desc="frames", unit="frame") as bar:
+            df = frame_table(reader, cfg, on_frame=lambda: bar.update(1))
+        warnings = list(reader.warnings)
+    from doorlog.util.atomic import write_parquet
+
+    write_parquet(df, out)
+    if warnings:
+        typer.echo(f"{len(warnings)} warning(s), see above", err=True)
+    typer.echo(f"{len(df)} frames -> {out}")

@@ -1,0 +1,84 @@
+"""The ``doorlog`` command line.
+
+Each stage keeps its commands in its own module under ``doorlog.cli`` exposing
+``register(app: typer.Typer) -> None``; list the module in ``COMMAND_MODULES``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import os
+import sys
+
+import typer
+
+from typer._click.exceptions import ClickException
+
+from doorlog import __version__
+from doorlog.errors import DoorlogError
+
+COMMAND_MODULES: tuple[str, ...] = (
+    "doorlog.cli.logs",
+)
+
+app = typer.Typer(
+    name="doorlog",
+    help="Turn recorded HSR door-opening logs into door, handle, grasp and articulation knowledge.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"doorlog {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="Only warnings and errors."),
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Debug logging."),
+) -> None:
+    """doorlog: offline analysis of mobile-manipulator door-opening logs."""
+    level = logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
+    if quiet:
+        os.environ["DOORLOG_QUIET"] = "1"
+
+
+for _name in COMMAND_MODULES:
+    importlib.import_module(_name).register(app)
+
+
+def main() -> None:
+    """Entry point: user errors become one line on stderr and exit code 2, never a traceback."""
+    try:
+        app(standalone_mode=False)
+    except DoorlogError as exc:
+        print(f"doorlog: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        print("doorlog: aborted", file=sys.stderr)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        print("doorlog: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except ClickException as exc:  # usage errors: typer's own message, exit 2
+        exc.show()
+        sys.exit(exc.exit_code)
+    except Exception as exc:  # noqa: BLE001 - last line of defence against tracebacks
+        if os.environ.get("DOORLOG_DEBUG"):
+            raise
+        print(
+            f"doorlog: internal error: {type(exc).__name__}: {exc} (set DOORLOG_DEBUG=1 for a traceback)",
+            file=sys.stderr,
+        )
+        sys.exit(1)

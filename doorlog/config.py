@@ -1,0 +1,149 @@
+"""Configuration: typed dataclass defaults, overridable by YAML files under ``configs/``.
+
+The dataclass defaults are the source of truth; ``configs/hsr.yaml`` mirrors them for users to
+copy and edit (a test keeps the two equal). Unknown keys and wrong types are a :class:`ConfigError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from doorlog.errors import ConfigError
+
+C = TypeVar("C")
+
+
+@dataclass(frozen=True)
+class TopicConfig:
+    """HSR topic names. Lists are candidates tried in order: the first present in the log wins."""
+
+    rgb: list[str] = field(
+        default_factory=lambda: [
+            "/hsrb/head_rgbd_sensor/rgb/image_rect_color",
+            "/hsrb/head_rgbd_sensor/rgb/image_raw",
+            "/hsrb/head_rgbd_sensor/rgb/image_rect_color/compressed",
+            "/hsrb/head_rgbd_sensor/rgb/image_raw/compressed",
+        ]
+    )
+    depth: list[str] = field(
+        default_factory=lambda: [
+            "/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw",
+            "/hsrb/head_rgbd_sensor/depth_registered/image_raw",
+            "/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw/compressedDepth",
+        ]
+    )
+    camera_info: list[str] = field(
+        default_factory=lambda: [
+            "/hsrb/head_rgbd_sensor/rgb/camera_info",
+            "/hsrb/head_rgbd_sensor/depth_registered/camera_info",
+        ]
+    )
+    points: list[str] = field(
+        default_factory=lambda: ["/hsrb/head_rgbd_sensor/depth_registered/rectified_points"]
+    )
+    joint_states: list[str] = field(default_factory=lambda: ["/hsrb/joint_states"])
+    wrench: list[str] = field(
+        default_factory=lambda: ["/hsrb/wrist_wrench/raw", "/hsrb/wrist_wrench/compensated"]
+    )
+    odom: list[str] = field(default_factory=lambda: ["/hsrb/odom"])
+    tf: str = "/tf"
+    tf_static: str = "/tf_static"
+    robot_description: str = "/robot_description"
+
+
+@dataclass(frozen=True)
+class FrameConfig:
+    """RGB-D frame assembly and TF lookups."""
+
+    pair_tolerance_s: float = 0.02  # max |RGB stamp - depth stamp| for a pair
+    odom_frame: str = "odom"
+    camera_frame: str = ""  # empty: the RGB image's header frame_id
+    tf_max_gap_s: float = 1.0  # longer gaps between TF samples are lookup failures
+    depth_min_m: float = 0.05
+    depth_max_m: float = 10.0
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    topics: TopicConfig = field(default_factory=TopicConfig)
+    frames: FrameConfig = field(default_factory=FrameConfig)
+
+
+def _coerce(tp: Any, value: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {type(value).__name__}")
+        return from_dict(tp, value, where)
+    if origin is list:
+        (item,) = typing.get_args(tp)
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list, got {type(value).__name__}")
+        return [_coerce(item, v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(tp):
+            if arg is type(None) and value is None:
+                return None
+        tp = next(a for a in typing.get_args(tp) if a is not type(None))
+        return _coerce(tp, value, where)
+    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if tp is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if tp is bool and isinstance(value, bool):
+        return value
+    if tp is str and isinstance(value, str):
+        return value
+    raise ConfigError(f"{where}: expected {getattr(tp, '__name__', tp)}, got {value!r}")
+
+
+def from_dict(cls: type[C], data: dict[str, Any], where: str = "config") -> C:
+    """Build dataclass ``cls`` from ``data`` over its defaults; unknown keys are errors."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = set(data) - names
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(unknown))} (known: {', '.join(sorted(names))})")
+    kwargs = {k: _coerce(hints[k], v, f"{where}.{k}") for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    return dataclasses.asdict(obj)
+
+
+def load_yaml(path: str | Path | None) -> dict[str, Any]:
+    if path is None:
+        return {}
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: config file not found")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: invalid YAML: {str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: expected a mapping at the top level")
+    return data
+
+
+def load_config(cls: type[C], path: str | Path | None = None, section: str | None = None) -> C:
+    """Defaults of ``cls`` overridden by the YAML file ``path`` (optionally its ``section``)."""
+    data = load_yaml(path)
+    if section is not None:
+        data = data.get(section, {}) or {}
+    return from_dict(cls, data, str(path) if path else "config")
+
+
+def repo_configs_dir() -> Path:
+    """The repository's ``configs/`` folder (present in a source checkout)."""
+    return Path(__file__).resolve().parents[1] / "configs"

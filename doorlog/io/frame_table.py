@@ -1,0 +1,81 @@
+"""The ``frames`` table: one row per assembled RGB-D frame.
+
+Columns (documented in ``docs/logs.md``): ``stamp_ns`` (RGB header stamp), ``depth_stamp_ns``,
+``dt_ms`` (depth minus RGB stamp), ``frame_id``, ``width``, ``height``, ``depth_encoding``,
+``depth_valid_ratio`` (finite depth pixels / all), ``depth_median_m``, ``fx fy cx cy`` (NaN
+without camera info), ``cam_x cam_y cam_z cam_qx cam_qy cam_qz cam_qw`` (camera pose in odom, NaN
+when TF cannot say), ``tf_status`` (``ok`` or why the lookup failed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pandas as pd
+
+from doorlog.config import LogConfig
+from doorlog.errors import TFLookupError
+from doorlog.io.frames import iter_rgbd_frames
+from doorlog.io.reader import LogReader
+from doorlog.io.tf import TFBuffer
+from doorlog.util.geometry import matrix_to_quat
+
+COLUMNS = [
+    "stamp_ns", "depth_stamp_ns", "dt_ms", "frame_id", "width", "height", "depth_encoding",
+    "depth_valid_ratio", "depth_median_m", "fx", "fy", "cx", "cy",
+    "cam_x", "cam_y", "cam_z", "cam_qx", "cam_qy", "cam_qz", "cam_qw", "tf_status",
+]  # fmt: skip
+
+
+def load_tf(reader: LogReader, cfg: LogConfig) -> TFBuffer | None:
+    """A TF buffer of the whole log, or None (with a warning) when the log has no TF."""
+    have = reader.topic_types()
+    tf_topics = [t for t in (cfg.topics.tf, cfg.topics.tf_static) if t in have]
+    if not tf_topics:
+        reader.warn("no /tf or /tf_static in log: camera poses unknown")
+        return None
+    tf = TFBuffer(max_gap_ns=int(cfg.frames.tf_max_gap_s * 1e9))
+    for m in reader.messages(tf_topics):
+        tf.add_message(m)
+    for w in tf.warnings:
+        reader.warn(w)
+    return tf
+
+
+def frame_table(reader: LogReader, cfg: LogConfig, on_frame: Callable[[], None] | None = None) -> pd.DataFrame:
+    tf = load_tf(reader, cfg)
+    rows = []
+    for fr in iter_rgbd_frames(reader, cfg.topics, cfg.frames):
+        d = fr.depth
+        finite = d[np.isfinite(d)]
+        k = fr.info.k if fr.info is not None else np.full((3, 3), np.nan)
+        row = {
+            "stamp_ns": fr.stamp_ns,
+            "depth_stamp_ns": fr.depth_stamp_ns,
+            "dt_ms": (fr.depth_stamp_ns - fr.stamp_ns) / 1e6,
+            "frame_id": fr.frame_id,
+            "width": fr.rgb.shape[1],
+            "height": fr.rgb.shape[0],
+            "depth_encoding": fr.depth_encoding,
+            "depth_valid_ratio": fr.valid_ratio,
+            "depth_median_m": float(np.median(finite)) if finite.size else np.nan,
+            "fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2],
+        }  # fmt: skip
+        pose = np.full(7, np.nan)
+        status = "no tf"
+        if tf is not None:
+            cam = cfg.frames.camera_frame or fr.frame_id
+            try:
+                m = tf.lookup(cfg.frames.odom_frame, cam, fr.stamp_ns)
+                pose = np.concatenate([m[:3, 3], matrix_to_quat(m[:3, :3])])
+                status = "ok"
+            except TFLookupError as exc:
+                status = str(exc)
+        row.update(dict(zip(COLUMNS[13:20], pose.tolist(), strict=True)))
+        row["tf_status"] = status
+        rows.append(row)
+        if on_frame:
+            on_frame()
+    df = pd.DataFrame(rows, columns=COLUMNS)
+    return df.astype({"stamp_ns": "int64", "depth_stamp_ns": "int64", "width": "int64", "height": "int64"})

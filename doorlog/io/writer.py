@@ -1,0 +1,94 @@
+"""Write ROS 2 MCAP logs (CDR messages, ``ros2msg`` schemas), atomically.
+
+Messages are rosbags message objects of the ROS 2 Humble typestore (see :mod:`doorlog.io.msgs`
+for builders). The file is written under a temporary name and renamed on a clean close, so a killed
+writer never leaves a valid-looking half log.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, Writer
+from rosbags.typesys import Stores, get_typestore
+
+TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
+
+
+class McapLogWriter:
+    """``with McapLogWriter(path) as w: w.write(topic, msgtype, msg, stamp_ns)``."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        typestore: Any = TYPESTORE,
+        compression: CompressionType = CompressionType.ZSTD,
+        chunk_size: int = 4 * 1024 * 1024,
+    ) -> None:
+        self.path = Path(path)
+        self.typestore = typestore
+        self._compression = compression
+        self._chunk_size = chunk_size
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._tmp: Path | None = None
+        self._file: Any = None
+        self._writer: Writer | None = None
+        self.count = 0
+
+    def open(self) -> McapLogWriter:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        self._tmp = Path(tmp)
+        self._file = os.fdopen(fd, "wb")
+        self._writer = Writer(self._file, chunk_size=self._chunk_size, compression=self._compression)
+        self._writer.start(profile="ros2", library="doorlog")
+        return self
+
+    def _channel(self, topic: str, msgtype: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            assert self._writer is not None
+            sid = self._schemas.get(msgtype)
+            if sid is None:
+                text, _ = self.typestore.generate_msgdef(msgtype)
+                sid = self._writer.register_schema(msgtype, "ros2msg", text.encode())
+                self._schemas[msgtype] = sid
+            cid = self._writer.register_channel(topic, "cdr", sid)
+            self._channels[topic] = cid
+        return cid
+
+    def write(self, topic: str, msgtype: str, msg: Any, stamp_ns: int) -> None:
+        """Serialise ``msg`` (a typestore object of ``msgtype``) on ``topic`` at log time ``stamp_ns``."""
+        self.write_raw(topic, msgtype, bytes(self.typestore.serialize_cdr(msg, msgtype)), stamp_ns)
+
+    def write_raw(self, topic: str, msgtype: str, data: bytes, stamp_ns: int) -> None:
+        assert self._writer is not None, "writer is not open"
+        self._writer.add_message(self._channel(topic, msgtype), int(stamp_ns), data, int(stamp_ns))
+        self.count += 1
+
+    def close(self, ok: bool = True) -> None:
+        if self._writer is None:
+            return
+        try:
+            if ok:
+                self._writer.finish()
+            self._file.close()
+            if ok:
+                os.replace(self._tmp, self.path)
+        finally:
+            if self._tmp is not None and self._tmp.exists():
+                with contextlib.suppress(FileNotFoundError):
+                    self._tmp.unlink()
+            self._writer = None
+
+    def __enter__(self) -> McapLogWriter:
+        return self.open()
+
+    def __exit__(self, exc_type: object, *_: object) -> None:
+        self.close(ok=exc_type is None)
