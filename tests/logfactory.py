@@ -62,7 +62,12 @@ def _header(ts, t_ns: int, frame: str, ros1: bool):
     return Hd(stamp=_stamp(ts, t_ns), frame_id=frame)
 
 
-def session(ts, ros1: bool, n_frames: int = 10, rgb_topic: str = "/hsrb/head_rgbd_sensor/rgb/image_rect_color"):
+def session(
+    ts,
+    ros1: bool,
+    n_frames: int = 10,
+    rgb_topic: str = "/hsrb/head_rgbd_sensor/rgb/image_rect_color",
+):
     """``[(topic, msgtype, t_ns, msg)]`` in time order, built with typestore ``ts``."""
     ty = ts.types
     out = []
@@ -70,46 +75,130 @@ def session(ts, ros1: bool, n_frames: int = 10, rgb_topic: str = "/hsrb/head_rgb
     for i in range(n_frames):
         t = T0 + i * 100_000_000
         rgb = rgb_pixels(i)
-        out.append((rgb_topic, "sensor_msgs/msg/Image", t, ty["sensor_msgs/msg/Image"](
-            header=_header(ts, t, cam, ros1), height=H, width=W, encoding="rgb8", is_bigendian=0,
-            step=W * 3, data=rgb.reshape(-1))))
+        out.append(
+            (
+                rgb_topic,
+                "sensor_msgs/msg/Image",
+                t,
+                ty["sensor_msgs/msg/Image"](
+                    header=_header(ts, t, cam, ros1),
+                    height=H,
+                    width=W,
+                    encoding="rgb8",
+                    is_bigendian=0,
+                    step=W * 3,
+                    data=rgb.reshape(-1),
+                ),
+            )
+        )
         td = t + 3_000_000
         d = depth_mm(i)
-        out.append(("/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw", "sensor_msgs/msg/Image", td,
-                    ty["sensor_msgs/msg/Image"](header=_header(ts, td, cam, ros1), height=H, width=W,
-                                                encoding="16UC1", is_bigendian=0, step=W * 2,
-                                                data=d.reshape(-1).view(np.uint8))))
-        roi = ty["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-        kw = dict(header=_header(ts, t, cam, ros1), height=H, width=W, distortion_model="plumb_bob",
-                  binning_x=0, binning_y=0, roi=roi)
-        mats = dict(d=np.zeros(5), k=np.array(K), r=np.eye(3).ravel(), p=np.array(K[:3] + [0] + K[3:6] + [0] + K[6:] + [0]))
+        out.append(
+            (
+                "/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw",
+                "sensor_msgs/msg/Image",
+                td,
+                ty["sensor_msgs/msg/Image"](
+                    header=_header(ts, td, cam, ros1),
+                    height=H,
+                    width=W,
+                    encoding="16UC1",
+                    is_bigendian=0,
+                    step=W * 2,
+                    data=d.reshape(-1).view(np.uint8),
+                ),
+            )
+        )
+        roi = ty["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        kw = dict(
+            header=_header(ts, t, cam, ros1),
+            height=H,
+            width=W,
+            distortion_model="plumb_bob",
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
+        mats = dict(
+            d=np.zeros(5),
+            k=np.array(K),
+            r=np.eye(3).ravel(),
+            p=np.array(K[:3] + [0] + K[3:6] + [0] + K[6:] + [0]),
+        )
         kw.update({(k.upper() if ros1 else k): v for k, v in mats.items()})
-        out.append(("/hsrb/head_rgbd_sensor/rgb/camera_info", "sensor_msgs/msg/CameraInfo", t,
-                    ty["sensor_msgs/msg/CameraInfo"](**kw)))
+        out.append(
+            (
+                "/hsrb/head_rgbd_sensor/rgb/camera_info",
+                "sensor_msgs/msg/CameraInfo",
+                t,
+                ty["sensor_msgs/msg/CameraInfo"](**kw),
+            )
+        )
     dur = n_frames * 100_000_000
     V3, Q = ty["geometry_msgs/msg/Vector3"], ty["geometry_msgs/msg/Quaternion"]
     for j in range(0, dur // 20_000_000 + 1):
         t = T0 + j * 20_000_000
-        out.append(("/hsrb/joint_states", "sensor_msgs/msg/JointState", t, ty["sensor_msgs/msg/JointState"](
-            header=_header(ts, t, "", ros1), name=["arm_lift_joint", "wrist_roll_joint"],
-            position=np.array([0.1 * j, -0.01 * j]), velocity=np.zeros(2), effort=np.zeros(2))))
-        out.append(("/hsrb/wrist_wrench/raw", "geometry_msgs/msg/WrenchStamped", t,
-                    ty["geometry_msgs/msg/WrenchStamped"](header=_header(ts, t, "hand_palm_link", ros1),
-                                                          wrench=ty["geometry_msgs/msg/Wrench"](
-                                                              force=V3(x=1.0, y=2.0, z=float(j)),
-                                                              torque=V3(x=0.0, y=0.0, z=-0.5)))))
+        out.append(
+            (
+                "/hsrb/joint_states",
+                "sensor_msgs/msg/JointState",
+                t,
+                ty["sensor_msgs/msg/JointState"](
+                    header=_header(ts, t, "", ros1),
+                    name=["arm_lift_joint", "wrist_roll_joint"],
+                    position=np.array([0.1 * j, -0.01 * j]),
+                    velocity=np.zeros(2),
+                    effort=np.zeros(2),
+                ),
+            )
+        )
+        out.append(
+            (
+                "/hsrb/wrist_wrench/raw",
+                "geometry_msgs/msg/WrenchStamped",
+                t,
+                ty["geometry_msgs/msg/WrenchStamped"](
+                    header=_header(ts, t, "hand_palm_link", ros1),
+                    wrench=ty["geometry_msgs/msg/Wrench"](
+                        force=V3(x=1.0, y=2.0, z=float(j)), torque=V3(x=0.0, y=0.0, z=-0.5)
+                    ),
+                ),
+            )
+        )
     TS, Tr = ty["geometry_msgs/msg/TransformStamped"], ty["geometry_msgs/msg/Transform"]
     TF = ty["tf2_msgs/msg/TFMessage"]
 
     def tstamped(t, parent, child, xyz, q):
-        return TS(header=_header(ts, t, parent, ros1), child_frame_id=child,
-                  transform=Tr(translation=V3(x=xyz[0], y=xyz[1], z=xyz[2]), rotation=Q(x=q[0], y=q[1], z=q[2], w=q[3])))
+        return TS(
+            header=_header(ts, t, parent, ros1),
+            child_frame_id=child,
+            transform=Tr(
+                translation=V3(x=xyz[0], y=xyz[1], z=xyz[2]),
+                rotation=Q(x=q[0], y=q[1], z=q[2], w=q[3]),
+            ),
+        )
 
-    out.append(("/tf_static", "tf2_msgs/msg/TFMessage", T0, TF(transforms=[tstamped(T0, "base_footprint", cam, CAM_T, CAM_Q)])))
+    out.append(
+        (
+            "/tf_static",
+            "tf2_msgs/msg/TFMessage",
+            T0,
+            TF(transforms=[tstamped(T0, "base_footprint", cam, CAM_T, CAM_Q)]),
+        )
+    )
     for j in range(0, dur // 50_000_000 + 1):
         t = T0 + j * 50_000_000
         p, q = base_pose(j * 0.05)
-        out.append(("/tf", "tf2_msgs/msg/TFMessage", t, TF(transforms=[tstamped(t, "odom", "base_footprint", p, q)])))
+        out.append(
+            (
+                "/tf",
+                "tf2_msgs/msg/TFMessage",
+                t,
+                TF(transforms=[tstamped(t, "odom", "base_footprint", p, q)]),
+            )
+        )
     out.sort(key=lambda m: m[2])
     return out
 
@@ -127,7 +216,11 @@ def ros1_store():
     """Noetic types plus tf2_msgs/TFMessage, which the stock store lacks."""
     ts = get_typestore(Stores.ROS1_NOETIC)
     if "tf2_msgs/msg/TFMessage" not in ts.types:
-        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+        ts.register(
+            get_types_from_msg(
+                "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
+            )
+        )
     return ts
 
 

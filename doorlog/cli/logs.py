@@ -41,7 +41,9 @@ def info(
 def frames(
     log: Path = typer.Argument(..., help="MCAP file, ROS 1 .bag, or ROS 2 bag folder."),
     out: Path = typer.Option(..., "--out", "-o", help="Output Parquet file."),
-    config: Path | None = typer.Option(None, "--config", "-c", help="YAML config (topics, frames)."),
+    config: Path | None = typer.Option(
+        None, "--config", "-c", help="YAML config (topics, frames)."
+    ),
 ) -> None:
     """One row per assembled RGB-D frame: stamps, sizes, depth validity, camera pose in odom."""
     from doorlog.config import LogConfig, load_config

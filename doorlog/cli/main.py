@@ -12,7 +12,6 @@ import os
 import sys
 
 import typer
-
 from typer._click.exceptions import ClickException
 
 from doorlog import __version__
@@ -20,6 +19,7 @@ from doorlog.errors import DoorlogError
 
 COMMAND_MODULES: tuple[str, ...] = (
     "doorlog.cli.logs",
+    "doorlog.cli.detect",
 )
 
 app = typer.Typer(

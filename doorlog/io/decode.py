@@ -45,10 +45,14 @@ def header(msg_header: Any) -> r.Header:
     return r.Header(stamp_ns(msg_header.stamp), str(msg_header.frame_id))
 
 
-def image_array(height: int, width: int, encoding: str, step: int, bigendian: int, data: Any) -> np.ndarray:
+def image_array(
+    height: int, width: int, encoding: str, step: int, bigendian: int, data: Any
+) -> np.ndarray:
     """Pixels of a raw ``sensor_msgs/Image`` as an ``(H, W[, C])`` array (RGB order for colour)."""
     if encoding not in IMAGE_ENCODINGS:
-        raise DecodeError(f"unknown image encoding {encoding!r} (known: {', '.join(IMAGE_ENCODINGS)})")
+        raise DecodeError(
+            f"unknown image encoding {encoding!r} (known: {', '.join(IMAGE_ENCODINGS)})"
+        )
     kind, channels = IMAGE_ENCODINGS[encoding]
     dtype = np.dtype(kind).newbyteorder(">" if bigendian else "<")
     buf = np.asarray(data, dtype=np.uint8)
@@ -70,7 +74,12 @@ def image_array(height: int, width: int, encoding: str, step: int, bigendian: in
 
 def decode_image(msg: Any) -> r.Image:
     pixels = image_array(
-        int(msg.height), int(msg.width), str(msg.encoding), int(msg.step), int(msg.is_bigendian), msg.data
+        int(msg.height),
+        int(msg.width),
+        str(msg.encoding),
+        int(msg.step),
+        int(msg.is_bigendian),
+        msg.data,
     )
     enc = str(msg.encoding)
     if enc.startswith("bgr"):
@@ -137,7 +146,10 @@ def decode_wrench(msg: Any) -> r.Wrench:
 
 def decode_transform(t: Any) -> r.Transform:
     return r.Transform(
-        header(t.header), str(t.child_frame_id), _vec3(t.transform.translation), _quat(t.transform.rotation)
+        header(t.header),
+        str(t.child_frame_id),
+        _vec3(t.transform.translation),
+        _quat(t.transform.rotation),
     )
 
 
@@ -171,7 +183,9 @@ def decode_pointcloud2(msg: Any) -> r.PointCloud:
             names.append(name)
             formats.append(order + _PC2_DTYPES[int(f.datatype)])
             offsets.append(int(f.offset))
-    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)})
+    dtype = np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)}
+    )
     height, width = int(msg.height), int(msg.width)
     buf = np.asarray(msg.data, dtype=np.uint8)
     row_step = int(msg.row_step)
@@ -183,7 +197,9 @@ def decode_pointcloud2(msg: Any) -> r.PointCloud:
     rgb = None
     if "rgb" in names:
         packed = np.ascontiguousarray(pts["rgb"]).astype("<f4").view("<u4")
-        rgb = np.stack([(packed >> 16) & 255, (packed >> 8) & 255, packed & 255], axis=-1).astype(np.uint8)
+        rgb = np.stack([(packed >> 16) & 255, (packed >> 8) & 255, packed & 255], axis=-1).astype(
+            np.uint8
+        )
     return r.PointCloud(header(msg.header), xyz, rgb)
 
 

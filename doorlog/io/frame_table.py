@@ -43,7 +43,9 @@ def load_tf(reader: LogReader, cfg: LogConfig) -> TFBuffer | None:
     return tf
 
 
-def frame_table(reader: LogReader, cfg: LogConfig, on_frame: Callable[[], None] | None = None) -> pd.DataFrame:
+def frame_table(
+    reader: LogReader, cfg: LogConfig, on_frame: Callable[[], None] | None = None
+) -> pd.DataFrame:
     tf = load_tf(reader, cfg)
     rows = []
     for fr in iter_rgbd_frames(reader, cfg.topics, cfg.frames):
@@ -78,4 +80,6 @@ def frame_table(reader: LogReader, cfg: LogConfig, on_frame: Callable[[], None] 
         if on_frame:
             on_frame()
     df = pd.DataFrame(rows, columns=COLUMNS)
-    return df.astype({"stamp_ns": "int64", "depth_stamp_ns": "int64", "width": "int64", "height": "int64"})
+    return df.astype(
+        {"stamp_ns": "int64", "depth_stamp_ns": "int64", "width": "int64", "height": "int64"}
+    )

@@ -61,7 +61,9 @@ def rgb_of(img: Image) -> np.ndarray:
     raise DecodeError(f"unsupported colour encoding {img.encoding!r}")
 
 
-def pick_topic(reader: LogReader, candidates: list[str], what: str, required: bool = True) -> str | None:
+def pick_topic(
+    reader: LogReader, candidates: list[str], what: str, required: bool = True
+) -> str | None:
     """The first candidate topic present in the log."""
     have = reader.topic_types()
     for t in candidates:

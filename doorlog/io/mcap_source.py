@@ -18,7 +18,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Schema
-from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from doorlog.errors import DecodeError, LogFormatError
 from doorlog.io.reader import (
@@ -59,7 +59,9 @@ class McapReader(LogReader):
         except Exception:  # noqa: BLE001 - any failure means: no usable summary
             self._summary = None
         if self._summary is None:
-            self.warn("no summary section (recording not closed or truncated?): reading sequentially")
+            self.warn(
+                "no summary section (recording not closed or truncated?): reading sequentially"
+            )
         else:
             self._schemas.update(self._summary.schemas)
             for ch in self._summary.channels.values():
@@ -91,7 +93,9 @@ class McapReader(LogReader):
                 types = get_types_from_idl(text)
             else:
                 types = get_types_from_msg(text, info.msgtype)
-            store.register({k: v for k, v in types.items() if k not in store.types or k == info.msgtype})
+            store.register(
+                {k: v for k, v in types.items() if k not in store.types or k == info.msgtype}
+            )
         except Exception as exc:  # noqa: BLE001
             if info.msgtype not in store.types:
                 raise DecodeError(f"cannot parse schema of {info.msgtype}: {exc}") from exc
@@ -175,7 +179,9 @@ class McapReader(LogReader):
                 ready.add(topic)
             yield key, item
 
-    def raw_messages(self, topics: Sequence[str] | None = None) -> Iterator[tuple[str, int, str, bytes]]:
+    def raw_messages(
+        self, topics: Sequence[str] | None = None
+    ) -> Iterator[tuple[str, int, str, bytes]]:
         wanted = set(topics) if topics is not None else None
         for info in self._channels.values():
             if wanted is None or info.topic in wanted:
@@ -185,7 +191,9 @@ class McapReader(LogReader):
                 yield item
             return
         with self.path.open("rb") as f:
-            it = make_reader(f).iter_messages(topics=list(wanted) if wanted else None, log_time_order=True)
+            it = make_reader(f).iter_messages(
+                topics=list(wanted) if wanted else None, log_time_order=True
+            )
             while True:
                 try:
                     schema, channel, msg = next(it)
@@ -209,7 +217,9 @@ class McapReader(LogReader):
         if stats is not None:
             for cid, info in self._channels.items():
                 types[info.topic] = info.msgtype
-                counts[info.topic] = counts.get(info.topic, 0) + stats.channel_message_counts.get(cid, 0)
+                counts[info.topic] = counts.get(info.topic, 0) + stats.channel_message_counts.get(
+                    cid, 0
+                )
             start, end = stats.message_start_time, stats.message_end_time
         else:
             first = True
@@ -226,7 +236,9 @@ class McapReader(LogReader):
         topics = {t: TopicSummary(types[t], counts.get(t, 0)) for t in types}
         if not any(counts.values()):
             self.warn("log holds no messages")
-        self._cached_summary = LogSummary(str(self.path), self.format, start, end, topics, self.warnings)
+        self._cached_summary = LogSummary(
+            str(self.path), self.format, start, end, topics, self.warnings
+        )
         return self._cached_summary
 
     def topic_types(self) -> dict[str, str]:
@@ -245,10 +257,14 @@ def _parse(opcode: int, body: bytes) -> Iterator[Any]:
         yield Message.read(stream, len(body))
     elif opcode == Opcode.CHUNK:
         chunk = Chunk.read(stream)
-        yield from _chunk_records(_decompress(chunk.compression, chunk.data, chunk.uncompressed_size))
+        yield from _chunk_records(
+            _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
+        )
 
 
-def _decompress(compression: str, data: bytes, size: int | None = None, partial: bool = False) -> bytes:
+def _decompress(
+    compression: str, data: bytes, size: int | None = None, partial: bool = False
+) -> bytes:
     if compression == "":
         return data
     if compression == "zstd":

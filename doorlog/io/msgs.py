@@ -47,7 +47,10 @@ _ENC = {
 
 
 def header(stamp_ns: int, frame_id: str) -> Any:
-    return HeaderMsg(stamp=Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)), frame_id=frame_id)
+    return HeaderMsg(
+        stamp=Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)),
+        frame_id=frame_id,
+    )
 
 
 def image(pixels: np.ndarray, stamp_ns: int, frame_id: str, encoding: str | None = None) -> Any:
@@ -69,9 +72,13 @@ def image(pixels: np.ndarray, stamp_ns: int, frame_id: str, encoding: str | None
 
 def compressed_image(rgb: np.ndarray, stamp_ns: int, frame_id: str, quality: int = 90) -> Any:
     """JPEG ``sensor_msgs/msg/CompressedImage`` from an RGB array."""
-    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    ok, buf = cv2.imencode(
+        ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
     assert ok
-    return CompressedImageMsg(header=header(stamp_ns, frame_id), format="jpeg", data=buf.reshape(-1))
+    return CompressedImageMsg(
+        header=header(stamp_ns, frame_id), format="jpeg", data=buf.reshape(-1)
+    )
 
 
 def camera_info(k: np.ndarray, width: int, height: int, stamp_ns: int, frame_id: str) -> Any:
@@ -93,8 +100,13 @@ def camera_info(k: np.ndarray, width: int, height: int, stamp_ns: int, frame_id:
     )
 
 
-def joint_state(names: Sequence[str], position: Sequence[float], stamp_ns: int,
-                velocity: Sequence[float] | None = None, effort: Sequence[float] | None = None) -> Any:
+def joint_state(
+    names: Sequence[str],
+    position: Sequence[float],
+    stamp_ns: int,
+    velocity: Sequence[float] | None = None,
+    effort: Sequence[float] | None = None,
+) -> Any:
     n = len(names)
     return JointStateMsg(
         header=header(stamp_ns, ""),
@@ -114,10 +126,14 @@ def _q(q: Sequence[float]) -> Any:
 
 
 def wrench(force: Sequence[float], torque: Sequence[float], stamp_ns: int, frame_id: str) -> Any:
-    return WrenchStampedMsg(header=header(stamp_ns, frame_id), wrench=WrenchMsg(force=_v3(force), torque=_v3(torque)))
+    return WrenchStampedMsg(
+        header=header(stamp_ns, frame_id), wrench=WrenchMsg(force=_v3(force), torque=_v3(torque))
+    )
 
 
-def transform(parent: str, child: str, translation: Sequence[float], rotation: Sequence[float], stamp_ns: int) -> Any:
+def transform(
+    parent: str, child: str, translation: Sequence[float], rotation: Sequence[float], stamp_ns: int
+) -> Any:
     """``geometry_msgs/msg/TransformStamped``: pose of ``child`` in ``parent``."""
     return TransformStampedMsg(
         header=header(stamp_ns, parent),
@@ -130,10 +146,19 @@ def tf_message(transforms: Sequence[Any]) -> Any:
     return TFMessageMsg(transforms=list(transforms))
 
 
-def odometry(position: Sequence[float], orientation: Sequence[float], stamp_ns: int,
-             frame_id: str = "odom", child: str = "base_footprint",
-             linear: Sequence[float] = (0, 0, 0), angular: Sequence[float] = (0, 0, 0)) -> Any:
-    pose = Pose(position=Point(x=float(position[0]), y=float(position[1]), z=float(position[2])), orientation=_q(orientation))
+def odometry(
+    position: Sequence[float],
+    orientation: Sequence[float],
+    stamp_ns: int,
+    frame_id: str = "odom",
+    child: str = "base_footprint",
+    linear: Sequence[float] = (0, 0, 0),
+    angular: Sequence[float] = (0, 0, 0),
+) -> Any:
+    pose = Pose(
+        position=Point(x=float(position[0]), y=float(position[1]), z=float(position[2])),
+        orientation=_q(orientation),
+    )
     twist = Twist(linear=_v3(linear), angular=_v3(angular))
     return OdometryMsg(
         header=header(stamp_ns, frame_id),

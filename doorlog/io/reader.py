@@ -53,7 +53,9 @@ class LogSummary:
             "start_ns": int(self.start_ns),
             "end_ns": int(self.end_ns),
             "duration_s": float(self.duration_s),
-            "topics": {t: {"type": s.type, "count": int(s.count)} for t, s in sorted(self.topics.items())},
+            "topics": {
+                t: {"type": s.type, "count": int(s.count)} for t, s in sorted(self.topics.items())
+            },
             "warnings": list(self.warnings),
         }
 
@@ -107,7 +109,9 @@ class LogReader:
                     f"{self.path}: topic {t} not in log (has: {', '.join(sorted(have)) or 'none'})"
                 )
 
-    def raw_messages(self, topics: Sequence[str] | None = None) -> Iterator[tuple[str, int, str, bytes]]:
+    def raw_messages(
+        self, topics: Sequence[str] | None = None
+    ) -> Iterator[tuple[str, int, str, bytes]]:
         """``(topic, log_time_ns, msgtype, raw bytes)`` in log-time order."""
         raise NotImplementedError
 
@@ -171,7 +175,9 @@ def open_log(path: str | Path) -> LogReader:
     return RosbagReader(p, fmt)
 
 
-def reorder(items: Iterator[tuple[int, Any]], window: int = REORDER_WINDOW) -> Iterator[tuple[int, Any]]:
+def reorder(
+    items: Iterator[tuple[int, Any]], window: int = REORDER_WINDOW
+) -> Iterator[tuple[int, Any]]:
     """Restore key order of a nearly sorted stream with a bounded heap (``window`` items)."""
     heap: list[tuple[int, int, Any]] = []
     counter = itertools.count()

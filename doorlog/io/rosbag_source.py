@@ -21,7 +21,11 @@ class RosbagReader(LogReader):
         try:
             self._reader.open()
         except Exception as exc:  # noqa: BLE001 - rosbags raises several error types
-            hint = " (an unindexed ROS 1 bag needs 'rosbag reindex')" if "index" in str(exc).lower() else ""
+            hint = (
+                " (an unindexed ROS 1 bag needs 'rosbag reindex')"
+                if "index" in str(exc).lower()
+                else ""
+            )
             raise LogFormatError(f"{path}: cannot open {fmt}: {exc}{hint}") from None
         self._by_topic: dict[str, list[Any]] = {}
         for conn in self._reader.connections:
@@ -44,7 +48,9 @@ class RosbagReader(LogReader):
             self.warn("log holds no messages")
         return LogSummary(str(self.path), self.format, start, end, topics, self.warnings)
 
-    def raw_messages(self, topics: Sequence[str] | None = None) -> Iterator[tuple[str, int, str, bytes]]:
+    def raw_messages(
+        self, topics: Sequence[str] | None = None
+    ) -> Iterator[tuple[str, int, str, bytes]]:
         if topics is None:
             conns = list(self._reader.connections)
         else:

@@ -146,7 +146,9 @@ class TFBuffer:
 
     def lookup_many(self, target: str, source: str, stamps: Iterable[int]) -> np.ndarray:
         """``(N, 4, 4)`` poses of frame ``source`` in frame ``target`` (``T_target_source``)."""
-        st = np.asarray(list(stamps) if not isinstance(stamps, np.ndarray) else stamps, dtype=np.int64)
+        st = np.asarray(
+            list(stamps) if not isinstance(stamps, np.ndarray) else stamps, dtype=np.int64
+        )
         target, source = target.lstrip("/"), source.lstrip("/")
         for f in (target, source):
             if f not in self.frames:
@@ -155,7 +157,9 @@ class TFBuffer:
         up_s, up_t = self._chain(source), self._chain(target)
         common = next((f for f in up_s if f in up_t), None)
         if common is None:
-            raise TFLookupError(f"frames {source} and {target} are not connected (roots {up_s[-1]}, {up_t[-1]})")
+            raise TFLookupError(
+                f"frames {source} and {target} are not connected (roots {up_s[-1]}, {up_t[-1]})"
+            )
         n = len(st)
 
         def to_common(chain: list[str]) -> np.ndarray:

@@ -43,10 +43,14 @@ class McapLogWriter:
 
     def open(self) -> McapLogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
+        )
         self._tmp = Path(tmp)
         self._file = os.fdopen(fd, "wb")
-        self._writer = Writer(self._file, chunk_size=self._chunk_size, compression=self._compression)
+        self._writer = Writer(
+            self._file, chunk_size=self._chunk_size, compression=self._compression
+        )
         self._writer.start(profile="ros2", library="doorlog")
         return self
 

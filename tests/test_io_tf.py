@@ -1,0 +1,102 @@
+"""TF buffer against hand-computed transforms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from doorlog.errors import TFLookupError
+from doorlog.io.records import Header, Transform
+from doorlog.io.tf import TFBuffer
+
+S = 1_000_000_000
+
+
+def tr(parent, child, t_ns, xyz, yaw):
+    q = (0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2))
+    return Transform(Header(t_ns, parent), child, np.array(xyz, float), np.array(q))
+
+
+def rz(yaw):
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+@pytest.fixture
+def buf():
+    b = TFBuffer(max_gap_ns=2 * S)
+    b.add(tr("odom", "base", 0, [0, 0, 0], 0.0))
+    b.add(tr("odom", "base", 1 * S, [2, 0, 0], np.pi / 2))
+    b.add(tr("base", "cam", 0, [0.5, 0, 1.0], 0.0), static=True)
+    b.add(tr("odom", "door", 0, [3, 1, 0], np.pi), static=True)
+    return b
+
+
+def test_interpolates_translation_and_rotation(buf):
+    m = buf.lookup("odom", "base", S // 2)
+    np.testing.assert_allclose(m[:3, 3], [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(m[:3, :3], rz(np.pi / 4), atol=1e-12)
+    m = buf.lookup("odom", "base", S // 4)
+    np.testing.assert_allclose(m[:3, 3], [0.5, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(m[:3, :3], rz(np.pi / 8), atol=1e-12)
+
+
+def test_chain_with_static_and_inverse(buf):
+    # cam in odom at t=1 s: base at (2,0,0) turned 90 deg, cam 0.5 ahead of base, 1 m up
+    m = buf.lookup("odom", "cam", S)
+    np.testing.assert_allclose(m[:3, 3], [2, 0.5, 1.0], atol=1e-12)
+    np.testing.assert_allclose(m[:3, :3], rz(np.pi / 2), atol=1e-12)
+    inv = buf.lookup("cam", "odom", S)
+    np.testing.assert_allclose(inv @ m, np.eye(4), atol=1e-12)
+    # sibling lookup through the common parent: door in cam
+    d = buf.lookup("cam", "door", S)
+    expected = np.linalg.inv(m) @ buf.lookup("odom", "door", S)
+    np.testing.assert_allclose(d, expected, atol=1e-12)
+    # the door in cam frame by hand: door at (3,1,0) yaw pi; cam at (2,0.5,1) yaw pi/2
+    p = rz(np.pi / 2).T @ (np.array([3, 1, 0]) - [2, 0.5, 1.0])
+    np.testing.assert_allclose(d[:3, 3], p, atol=1e-12)
+
+
+def test_exact_sample_and_many(buf):
+    ms = buf.lookup_many("odom", "base", np.array([0, S // 2, S]))
+    np.testing.assert_allclose(ms[2][:3, 3], [2, 0, 0])
+    np.testing.assert_allclose(ms[1][:3, 3], [1, 0, 0])
+
+
+def test_shortest_rotation_path_across_pi():
+    b = TFBuffer()
+    b.add(tr("a", "b", 0, [0, 0, 0], np.pi - 0.1))
+    b.add(tr("a", "b", S, [0, 0, 0], -np.pi + 0.1))  # 0.2 rad apart across +-pi
+    m = b.lookup("a", "b", S // 2)
+    np.testing.assert_allclose(m[:3, :3], rz(np.pi), atol=1e-12)
+
+
+@pytest.mark.parametrize("t", [-1, S + 1])
+def test_no_extrapolation(buf, t):
+    with pytest.raises(TFLookupError, match="extrapolate"):
+        buf.lookup("odom", "base", t)
+
+
+def test_unknown_and_disconnected(buf):
+    buf.add(tr("map", "other", 0, [0, 0, 0], 0), static=True)
+    with pytest.raises(TFLookupError, match="unknown frame"):
+        buf.lookup("odom", "nope", 0)
+    with pytest.raises(TFLookupError, match="not connected"):
+        buf.lookup("odom", "other", 0)
+
+
+def test_gap_is_a_failure():
+    b = TFBuffer(max_gap_ns=S)
+    b.add(tr("odom", "base", 0, [0, 0, 0], 0))
+    b.add(tr("odom", "base", 5 * S, [1, 0, 0], 0))
+    with pytest.raises(TFLookupError, match="gap"):
+        b.lookup("odom", "base", 2 * S)
+    assert b.can_transform("odom", "base", 5 * S)
+
+
+def test_out_of_order_and_duplicate_samples():
+    b = TFBuffer()
+    b.add(tr("odom", "base", S, [2, 0, 0], 0))
+    b.add(tr("odom", "base", 0, [0, 0, 0], 0))
+    b.add(tr("odom", "base", 0, [9, 9, 9], 0))  # duplicate stamp: first kept
+    np.testing.assert_allclose(b.lookup("odom", "base", S // 2)[:3, 3], [1, 0, 0])
