@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_typestore
+
+from doorlog.util.atomic import temp_beside
 
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
 
@@ -43,11 +44,8 @@ class McapLogWriter:
 
     def open(self) -> McapLogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
-        )
-        self._tmp = Path(tmp)
-        self._file = os.fdopen(fd, "wb")
+        self._tmp = temp_beside(self.path)
+        self._file = self._tmp.open("wb")
         self._writer = Writer(
             self._file, chunk_size=self._chunk_size, compression=self._compression
         )

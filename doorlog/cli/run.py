@@ -1,0 +1,55 @@
+"""``doorlog run``: the main job, a staged pipeline from one log to reports."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+DEFAULT_SCENARIO = "cabinet-left"
+
+
+def register(app: typer.Typer) -> None:
+    app.command("run")(run)
+
+
+def _simulate_default(out: Path) -> Path:
+    """The embedded default: a simulated HSR session written into ``out``."""
+    from doorlog.errors import DoorlogError
+
+    try:
+        from doorlog.sim import simulate_default
+    except ImportError:
+        raise DoorlogError("no LOG given and the simulator is not available: pass a log") from None
+    path = out / "session.mcap"
+    if not path.exists():
+        typer.echo(f"simulating the default session ({DEFAULT_SCENARIO}) -> {path}", err=True)
+        simulate_default(path, scenario=DEFAULT_SCENARIO)
+    return path
+
+
+def run(
+    log: Path | None = typer.Argument(None, help="Log to process; without one a default HSR session is simulated."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (stage outputs, cache, report)."),
+    pipeline: str = typer.Option("default", "--pipeline", "-p", help="Pipeline name in pipelines/ or a YAML path."),
+    config: Path | None = typer.Option(None, "--config", "-c", help="YAML of per-stage parameters, keyed by stage."),
+    force: bool = typer.Option(False, "--force", help="Re-run every stage, ignoring the cache."),
+    from_stage: str | None = typer.Option(None, "--from", help="Re-run from this stage on."),
+) -> None:
+    """Run a pipeline over LOG: every stage cached and resumable, results as Parquet in OUT."""
+    from doorlog.config import load_yaml
+    from doorlog.pipeline import load_pipeline, run_pipeline
+
+    pipe = load_pipeline(pipeline, load_yaml(config))
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = log if log is not None else _simulate_default(out)
+
+    def show(rec) -> None:
+        extra = f" ({rec.reason})" if rec.reason else ""
+        typer.echo(f"  {rec.stage:<14} {rec.status:<7} {rec.seconds:6.2f} s{extra}", err=True)
+
+    typer.echo(f"pipeline {pipe.name}: {' -> '.join(pipe.names)}", err=True)
+    result = run_pipeline(pipe, log_path, out, force=force, from_stage=from_stage, on_stage=show)
+    typer.echo(f"outputs in {out}")
+    if not result.ok:
+        raise typer.Exit(1)
