@@ -19,7 +19,7 @@ from doorlog.errors import DoorlogError
 
 COMMAND_MODULES: tuple[str, ...] = (
     "doorlog.cli.logs",
-    "doorlog.cli.detect",
+    "doorlog.cli.run",
 )
 
 app = typer.Typer(
