@@ -11,6 +11,7 @@ DEFAULT_SCENARIO = "cabinet-left"
 
 def register(app: typer.Typer) -> None:
     app.command("run")(run)
+    app.command("batch")(batch)
 
 
 def _simulate_default(out: Path) -> Path:
@@ -29,10 +30,18 @@ def _simulate_default(out: Path) -> Path:
 
 
 def run(
-    log: Path | None = typer.Argument(None, help="Log to process; without one a default HSR session is simulated."),
-    out: Path = typer.Option(..., "--out", "-o", help="Output folder (stage outputs, cache, report)."),
-    pipeline: str = typer.Option("default", "--pipeline", "-p", help="Pipeline name in pipelines/ or a YAML path."),
-    config: Path | None = typer.Option(None, "--config", "-c", help="YAML of per-stage parameters, keyed by stage."),
+    log: Path | None = typer.Argument(
+        None, help="Log to process; without one a default HSR session is simulated."
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Output folder (stage outputs, cache, report)."
+    ),
+    pipeline: str = typer.Option(
+        "default", "--pipeline", "-p", help="Pipeline name in pipelines/ or a YAML path."
+    ),
+    config: Path | None = typer.Option(
+        None, "--config", "-c", help="YAML of per-stage parameters, keyed by stage."
+    ),
     force: bool = typer.Option(False, "--force", help="Re-run every stage, ignoring the cache."),
     from_stage: str | None = typer.Option(None, "--from", help="Re-run from this stage on."),
 ) -> None:
@@ -53,3 +62,50 @@ def run(
     typer.echo(f"outputs in {out}")
     if not result.ok:
         raise typer.Exit(1)
+
+
+def batch(
+    inputs: list[Path] = typer.Argument(
+        ..., help="Logs, ROS 2 bag folders, or directories searched recursively."
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Output folder: logs/<id>/, summary.parquet, datasets/."
+    ),
+    pipeline: str = typer.Option(
+        "default", "--pipeline", "-p", help="Pipeline name in pipelines/ or a YAML path."
+    ),
+    config: Path | None = typer.Option(
+        None, "--config", "-c", help="YAML of per-stage parameters, keyed by stage."
+    ),
+    executor: str = typer.Option("local", "--executor", "-e", help="local (processes) or ray."),
+    workers: int = typer.Option(
+        1, "--workers", "-w", min=1, help="Parallel per-log jobs (one thread each)."
+    ),
+    address: str | None = typer.Option(
+        None, "--address", help="Ray cluster address (default: a local Ray)."
+    ),
+    force: bool = typer.Option(False, "--force", help="Re-run every stage, ignoring caches."),
+) -> None:
+    """Run a pipeline over many logs; a failed log never stops the others."""
+    from doorlog.config import load_yaml
+    from doorlog.pipeline.batch import discover, run_batch
+    from doorlog.util.progress import progress
+
+    n = len(discover(inputs))
+    with progress(total=n, desc="logs", unit="log") as bar:
+        summary = run_batch(
+            inputs,
+            out,
+            pipeline,
+            load_yaml(config),
+            executor,
+            workers,
+            address,
+            force,
+            on_done=lambda: bar.update(1),
+        )
+    per_log = summary[summary.stage == "(log)"]
+    ok = int((per_log.status == "ok").sum())
+    typer.echo(f"{ok} of {len(per_log)} logs ok; summary: {out / 'summary.parquet'}")
+    for _, r in per_log[per_log.status != "ok"].iterrows():
+        typer.echo(f"  failed: {r.log}: {r.reason}", err=True)

@@ -73,7 +73,9 @@ def _import_stages() -> None:
     importlib.import_module("doorlog.pipeline.stages")
 
 
-def load_pipeline(path_or_name: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Pipeline:
+def load_pipeline(
+    path_or_name: str | Path | None = None, overrides: dict[str, Any] | None = None
+) -> Pipeline:
     """A pipeline from a YAML file, or by name from ``pipelines/`` (default: ``default``)."""
     _import_stages()
     p = Path(path_or_name) if path_or_name else pipelines_dir() / "default.yaml"
@@ -91,17 +93,23 @@ def load_pipeline(path_or_name: str | Path | None = None, overrides: dict[str, A
     overrides = overrides or {}
     unknown = set(overrides) - {e if isinstance(e, str) else e.get("name") for e in entries}
     if unknown:
-        raise ConfigError(f"config names stage(s) not in pipeline {p.stem}: {', '.join(sorted(unknown))}")
+        raise ConfigError(
+            f"config names stage(s) not in pipeline {p.stem}: {', '.join(sorted(unknown))}"
+        )
     stages = []
     produced = {LOG}
     for e in entries:
-        name, params = (e, {}) if isinstance(e, str) else (e.get("name"), dict(e.get("params") or {}))
+        name, params = (
+            (e, {}) if isinstance(e, str) else (e.get("name"), dict(e.get("params") or {}))
+        )
         if name not in STAGES:
             raise ConfigError(f"{p}: unknown stage {name!r} (known: {', '.join(sorted(STAGES))})")
         spec = STAGES[name]
         missing = [i for i in spec.inputs if i not in produced]
         if missing:
-            raise ConfigError(f"{p}: stage {name} needs {', '.join(missing)}, produced by no earlier stage")
+            raise ConfigError(
+                f"{p}: stage {name} needs {', '.join(missing)}, produced by no earlier stage"
+            )
         produced.update(spec.outputs)
         params.update(overrides.get(name) or {})
         stages.append(PipelineStage(spec, params))
@@ -147,7 +155,9 @@ def stage_key(spec: StageSpec, params: dict[str, Any], log_path: Path | None, ou
     for name in spec.inputs:
         p = log_path if name == LOG else out / name
         h.update(name.encode())
-        h.update(_file_digest(p, whole=name != LOG).encode() if p is not None and p.exists() else b"-")
+        h.update(
+            _file_digest(p, whole=name != LOG).encode() if p is not None and p.exists() else b"-"
+        )
     return h.hexdigest()
 
 
@@ -161,7 +171,9 @@ def run_pipeline(
 ) -> RunResult:
     """Run ``pipeline`` on ``log_path`` into ``out``; failures stop dependent stages only."""
     if from_stage is not None and from_stage not in pipeline.names:
-        raise DoorlogError(f"--from {from_stage}: not a stage of {pipeline.name} ({', '.join(pipeline.names)})")
+        raise DoorlogError(
+            f"--from {from_stage}: not a stage of {pipeline.name} ({', '.join(pipeline.names)})"
+        )
     out.mkdir(parents=True, exist_ok=True)
     state = out / STATE_DIR
     state.mkdir(exist_ok=True)
@@ -175,7 +187,11 @@ def run_pipeline(
         rec_path = state / f"{spec.name}.json"
         blocked = [i for i in spec.inputs if i in failed_outputs]
         if blocked:
-            records.append(StageRecord(spec.name, "skipped", reason=f"needs {', '.join(blocked)} (failed upstream)"))
+            records.append(
+                StageRecord(
+                    spec.name, "skipped", reason=f"needs {', '.join(blocked)} (failed upstream)"
+                )
+            )
             failed_outputs.update(spec.outputs)
             continue
         key = stage_key(spec, ps.params, log_path, out)
@@ -185,7 +201,14 @@ def run_pipeline(
             except (OSError, ValueError):
                 rec = {}
             if rec.get("key") == key and all((out / o).exists() for o in spec.outputs):
-                records.append(StageRecord(spec.name, "cached", rec.get("seconds", 0.0), warnings=rec.get("warnings", [])))
+                records.append(
+                    StageRecord(
+                        spec.name,
+                        "cached",
+                        rec.get("seconds", 0.0),
+                        warnings=rec.get("warnings", []),
+                    )
+                )
                 if on_stage:
                     on_stage(records[-1])
                 continue

@@ -13,7 +13,12 @@ def _log_config(ctx: StageContext) -> LogConfig:
     return from_dict(LogConfig, ctx.params.get("log", {}), "ingest.log")
 
 
-@stage("ingest", inputs=(LOG,), outputs=("info.json", "frames.parquet"), modules=("doorlog.io.frame_table",))
+@stage(
+    "ingest",
+    inputs=(LOG,),
+    outputs=("info.json", "frames.parquet"),
+    modules=("doorlog.io.frame_table",),
+)
 def ingest(ctx: StageContext) -> None:
     """Log summary (``info.json``) and the RGB-D frames table (``frames.parquet``)."""
     from doorlog.io import open_log
@@ -23,8 +28,7 @@ def ingest(ctx: StageContext) -> None:
     with open_log(ctx.log) as reader:
         summary = reader.summary()
         df = frame_table(reader, cfg)
-        for w in reader.warnings:
-            ctx.warn(w)
+        ctx.warnings.extend(reader.warnings)  # already logged by the reader
     with atomic_path(ctx.path("info.json")) as tmp:
         tmp.write_text(json.dumps(summary.to_json(), indent=1))
     write_parquet(df, ctx.path("frames.parquet"))

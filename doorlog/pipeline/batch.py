@@ -1,0 +1,258 @@
+"""Batches: one pipeline run per log, on local processes or Ray tasks, then gathered tables.
+
+Layout of ``DIR``: ``logs/<log_id>/`` (each log's stage outputs and cache), ``summary.parquet``
+(status, reason and seconds per log and stage), and ``datasets/<table>/log_id=<id>/part-0.parquet``
+(every Parquet output of the per-log runs, Hive-partitioned by log id: one call reads a table with
+pandas ``read_parquet``, pyarrow ``dataset`` or DuckDB ``read_parquet(..., hive_partitioning=1)``).
+A failed log never stops the others.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from doorlog.errors import DoorlogError
+from doorlog.util.atomic import write_parquet
+
+log = logging.getLogger(__name__)
+
+LOG_SUFFIXES = (".mcap", ".bag")
+
+
+def discover(inputs: Iterable[Path]) -> list[Path]:
+    """Log files and ROS 2 bag folders among ``inputs`` (directories searched recursively)."""
+    found: list[Path] = []
+    for inp in inputs:
+        p = Path(inp)
+        if not p.exists():
+            raise DoorlogError(f"{p}: no such file or directory")
+        if p.is_dir() and (p / "metadata.yaml").is_file():
+            found.append(p)
+        elif p.is_dir():
+            bags = sorted(d.parent for d in p.rglob("metadata.yaml"))
+            found.extend(bags)
+            for f in sorted(p.rglob("*")):
+                if (
+                    f.is_file()
+                    and f.suffix in LOG_SUFFIXES
+                    and not any(b in f.parents for b in bags)
+                ):
+                    if not f.name.startswith("."):
+                        found.append(f)
+        else:
+            found.append(p)
+    unique: dict[str, Path] = {}
+    for f in found:
+        unique.setdefault(str(f.resolve()), f)
+    return list(unique.values())
+
+
+def log_id(path: Path) -> str:
+    """A readable, stable id: the log's name and a short hash of its absolute path."""
+    stem = path.name.split(".")[0] if path.is_file() else path.name
+    digest = hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:8]
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in stem)
+    return f"{safe}-{digest}"
+
+
+@dataclass(frozen=True)
+class LogJob:
+    log: str
+    log_id: str
+    out: str
+    pipeline: str
+    overrides: dict[str, Any]
+    force: bool = False
+
+
+def run_job(job: LogJob) -> list[dict[str, Any]]:
+    """Run one log's pipeline; never raises: failures become summary rows."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ["DOORLOG_QUIET"] = "1"
+    from doorlog.pipeline.engine import load_pipeline, run_pipeline
+
+    t0 = time.perf_counter()
+    base = {"log_id": job.log_id, "log": job.log}
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        pipe = load_pipeline(job.pipeline, job.overrides)
+        res = run_pipeline(pipe, Path(job.log), Path(job.out), force=job.force)
+    except DoorlogError as exc:
+        return [
+            {
+                **base,
+                "stage": "(log)",
+                "status": "failed",
+                "reason": str(exc),
+                "seconds": time.perf_counter() - t0,
+                "n_warnings": 0,
+            }
+        ]
+    except Exception as exc:  # noqa: BLE001 - a crash in one log must not stop the batch
+        tb = traceback.format_exc(limit=3).strip().splitlines()[-1]
+        return [
+            {
+                **base,
+                "stage": "(log)",
+                "status": "failed",
+                "reason": f"internal error: {exc!r} ({tb})",
+                "seconds": time.perf_counter() - t0,
+                "n_warnings": 0,
+            }
+        ]
+    rows = [
+        {
+            **base,
+            "stage": r.stage,
+            "status": r.status,
+            "reason": r.reason or "; ".join(r.warnings[:3]),
+            "seconds": r.seconds,
+            "n_warnings": len(r.warnings),
+        }
+        for r in res.records
+    ]
+    status = "ok" if res.ok else "failed"
+    failed = [r.stage for r in res.records if r.status not in ("done", "cached")]
+    rows.append(
+        {
+            **base,
+            "stage": "(log)",
+            "status": status,
+            "reason": f"failed stages: {', '.join(failed)}" if failed else "",
+            "seconds": time.perf_counter() - t0,
+            "n_warnings": sum(r["n_warnings"] for r in rows),
+        }
+    )
+    return rows
+
+
+def _local(
+    jobs: Sequence[LogJob], workers: int, on_done: Callable[[], None]
+) -> list[list[dict[str, Any]]]:
+    if workers <= 1:
+        out = []
+        for j in jobs:
+            out.append(run_job(j))
+            on_done()
+        return out
+    results: dict[int, list[dict[str, Any]]] = {}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as ex:
+        futs = {ex.submit(run_job, j): i for i, j in enumerate(jobs)}
+        for f in as_completed(futs):
+            results[futs[f]] = f.result()
+            on_done()
+    return [results[i] for i in range(len(jobs))]
+
+
+def _ray(
+    jobs: Sequence[LogJob], workers: int, address: str | None, on_done: Callable[[], None]
+) -> list[list[dict[str, Any]]]:
+    try:
+        import ray
+    except ImportError:
+        raise DoorlogError("the ray executor needs the 'ray' package (pip install ray)") from None
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "logging_level": logging.ERROR,
+        }
+        if address:
+            kwargs["address"] = address
+        else:
+            kwargs["num_cpus"] = max(1, workers)
+        kwargs["runtime_env"] = {"env_vars": {"OMP_NUM_THREADS": "1", "DOORLOG_QUIET": "1"}}
+        ray.init(**kwargs)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(run_job)
+        refs = [task.remote(j) for j in jobs]
+        index = {r: i for i, r in enumerate(refs)}
+        results: dict[int, list[dict[str, Any]]] = {}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for r in done:
+                results[index[r]] = ray.get(r)
+                on_done()
+        return [results[i] for i in range(len(jobs))]
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def gather(out: Path, ids: Sequence[str]) -> list[str]:
+    """Copy every per-log Parquet output into ``datasets/<table>/log_id=<id>/part-0.parquet``."""
+    tables: set[str] = set()
+    ds = out / "datasets"
+    for lid in ids:
+        for f in sorted((out / "logs" / lid).glob("*.parquet")):
+            table = f.stem
+            dest = ds / table / f"log_id={lid}" / "part-0.parquet"
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            tmp = dest.with_name(".part-0.parquet.tmp")
+            shutil.copyfile(f, tmp)
+            os.replace(tmp, dest)
+            tables.add(table)
+    return sorted(tables)
+
+
+def run_batch(
+    inputs: Sequence[Path],
+    out: Path,
+    pipeline: str = "default",
+    overrides: dict[str, Any] | None = None,
+    executor: str = "local",
+    workers: int = 1,
+    address: str | None = None,
+    force: bool = False,
+    on_done: Callable[[], None] | None = None,
+) -> pd.DataFrame:
+    """Run the pipeline on every log of ``inputs``; write and return the summary table."""
+    from doorlog.pipeline.engine import load_pipeline
+
+    load_pipeline(pipeline, overrides)  # a bad pipeline or config fails once, up front
+    logs = discover(inputs)
+    if not logs:
+        raise DoorlogError("no logs found in the inputs (*.mcap, *.bag, ROS 2 bag folders)")
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        LogJob(str(p), log_id(p), str(out / "logs" / log_id(p)), pipeline, overrides or {}, force)
+        for p in logs
+    ]
+    done = on_done or (lambda: None)
+    if executor == "local":
+        results = _local(jobs, workers, done)
+    elif executor == "ray":
+        results = _ray(jobs, workers, address, done)
+    else:
+        raise DoorlogError(f"unknown executor {executor!r} (local or ray)")
+    rows = [r for rs in results for r in rs]
+    summary = pd.DataFrame(
+        rows, columns=["log_id", "log", "stage", "status", "reason", "seconds", "n_warnings"]
+    )
+    write_parquet(summary, out / "summary.parquet")
+    gather(out, [j.log_id for j in jobs])
+    return summary
+
+
+__all__ = ["LogJob", "discover", "gather", "log_id", "run_batch", "run_job"]
