@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
@@ -23,6 +24,9 @@ def cli(capsys, monkeypatch):
             main()
         except SystemExit as exc:
             code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        finally:
+            # the CLI configures logging on the captured stderr; do not leak it into later tests
+            logging.getLogger().handlers.clear()
         out, err = capsys.readouterr()
         return code, out, err
 

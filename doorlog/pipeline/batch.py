@@ -129,14 +129,13 @@ def run_job(job: LogJob) -> list[dict[str, Any]]:
         }
         for r in res.records
     ]
-    status = "ok" if res.ok else "failed"
-    failed = [r.stage for r in res.records if r.status not in ("done", "cached")]
+    failed = [f"{r.stage}: {r.reason}" for r in res.records if r.status not in ("done", "cached")]
     rows.append(
         {
             **base,
             "stage": "(log)",
-            "status": status,
-            "reason": f"failed stages: {', '.join(failed)}" if failed else "",
+            "status": "ok" if res.ok else "failed",
+            "reason": "; ".join(failed),
             "seconds": time.perf_counter() - t0,
             "n_warnings": sum(r["n_warnings"] for r in rows),
         }
