@@ -14,6 +14,7 @@ Usage: ``.venv/bin/python bench/read_log.py [--frames 300] [--repeat 3]``
 from __future__ import annotations
 
 import argparse
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -40,16 +41,30 @@ def write_log(path: Path, n: int) -> None:
             t = 1_700_000_000_000_000_000 + i * 66_666_667
             noise = rng.integers(0, 12, (480, 640, 3), dtype=np.uint8)
             rgb = base_rgb + noise
-            depth = (1500 + 300 * np.sin(xx / 80 + i / 10) + rng.normal(0, 4, (480, 640))).astype(np.uint16)
+            depth = (1500 + 300 * np.sin(xx / 80 + i / 10) + rng.normal(0, 4, (480, 640))).astype(
+                np.uint16
+            )
             w.write(RGB, "sensor_msgs/msg/Image", m.image(rgb, t, "head_rgbd_sensor_rgb_frame"), t)
-            w.write(DEPTH, "sensor_msgs/msg/Image", m.image(depth, t + 2_000_000, "head_rgbd_sensor_rgb_frame"), t + 2_000_000)
-            w.write(INFO, "sensor_msgs/msg/CameraInfo", m.camera_info(K, 640, 480, t, "head_rgbd_sensor_rgb_frame"), t)
+            w.write(
+                DEPTH,
+                "sensor_msgs/msg/Image",
+                m.image(depth, t + 2_000_000, "head_rgbd_sensor_rgb_frame"),
+                t + 2_000_000,
+            )
+            w.write(
+                INFO,
+                "sensor_msgs/msg/CameraInfo",
+                m.camera_info(K, 640, 480, t, "head_rgbd_sensor_rgb_frame"),
+                t,
+            )
 
 
 def raw_read(path: Path) -> tuple[int, int]:
     n = nbytes = 0
     with path.open("rb") as f:
-        for _, _, msg in make_reader(f).iter_messages(topics=[RGB, DEPTH, INFO], log_time_order=True):
+        for _, _, msg in make_reader(f).iter_messages(
+            topics=[RGB, DEPTH, INFO], log_time_order=True
+        ):
             n += 1
             nbytes += len(msg.data)
     return n, nbytes
@@ -85,12 +100,16 @@ def main() -> None:
             dl_t.append(time.perf_counter() - t0)
         raw, dl = min(raw_t), min(dl_t)
         n_msgs = n_raw  # the same messages: RGB + depth + camera info
-        print(f"raw mcap reader:      {n_msgs / raw:8.1f} msg/s  {nbytes / raw / 1e6:8.1f} MB/s  ({raw:.2f} s)")
+        print(
+            f"raw mcap reader:      {n_msgs / raw:8.1f} msg/s  {nbytes / raw / 1e6:8.1f} MB/s  ({raw:.2f} s)"
+        )
         print(
             f"doorlog frames:       {n_msgs / dl:8.1f} msg/s  {nbytes / dl / 1e6:8.1f} MB/s  ({dl:.2f} s, "
             f"{n_frames / dl:.1f} RGB-D frames/s)"
         )
         print(f"ratio doorlog / raw:  {raw / dl:.2f}  (target >= 0.5)")
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(f"peak RSS of this process: {peak:.0f} MB for a {size / 1e6:.0f} MB log (streaming)")
 
 
 if __name__ == "__main__":

@@ -163,3 +163,16 @@ def test_truncated_mcap_frames_still_assemble(tmp_path, cli):
 
     df = pd.read_parquet(tmp_path / "f.parquet")
     assert 0 < len(df) < 10
+
+
+def test_reorder_restores_order_within_bounds():
+    from doorlog.io.reader import reorder
+
+    rng = np.random.default_rng(0)
+    keys = np.arange(500) + rng.integers(-5, 6, 500)  # each at most 10 out of place
+    items = [(int(k), ("t", int(k), "x", b"z" * 10)) for k in keys]
+    out = [k for k, _ in reorder(iter(items), window=20)]
+    assert out == sorted(keys.tolist())
+    # a byte budget smaller than the disorder still yields everything, in bounded memory
+    out = [k for k, _ in reorder(iter(items), window=1000, max_bytes=50)]
+    assert sorted(out) == sorted(keys.tolist())

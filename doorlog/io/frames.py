@@ -16,6 +16,7 @@ from doorlog.io.records import CameraInfo, Image
 
 log = logging.getLogger(__name__)
 _SLACK_NS = 500_000_000
+MAX_PENDING = 64  # RGB images held while waiting for a nearer depth image
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,7 +138,7 @@ def iter_rgbd_frames(
             horizon = (pending[0].header.stamp_ns if pending else latest) - tol - _SLACK_NS
             while len(depths) > 1 and depths[1].header.stamp_ns <= horizon:
                 depths.popleft()
-        if len(pending) > 1000:  # depth stream stalled: do not hold RGB images without bound
+        if len(pending) > MAX_PENDING:  # depth stream stalled: do not hold RGB images without bound
             frame = resolve(pending.popleft())
             if frame is not None:
                 yield frame

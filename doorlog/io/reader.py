@@ -25,6 +25,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROSBAG1_MAGIC = b"#ROSBAG V2.0"
 KNOWN_ENCODINGS = ("cdr", "ros1")
 REORDER_WINDOW = 2000  # messages held back to restore log-time order when reading without index
+REORDER_BYTES = 64 << 20  # ... and at most this much message payload
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,18 +177,28 @@ def open_log(path: str | Path) -> LogReader:
 
 
 def reorder(
-    items: Iterator[tuple[int, Any]], window: int = REORDER_WINDOW
+    items: Iterator[tuple[int, Any]],
+    window: int = REORDER_WINDOW,
+    max_bytes: int = REORDER_BYTES,
 ) -> Iterator[tuple[int, Any]]:
-    """Restore key order of a nearly sorted stream with a bounded heap (``window`` items)."""
-    heap: list[tuple[int, int, Any]] = []
+    """Restore key order of a nearly sorted stream with a bounded heap.
+
+    At most ``window`` items and about ``max_bytes`` of payload (``len`` of the item's last field)
+    are held back, so memory stays bounded even for image streams.
+    """
+    heap: list[tuple[int, int, Any, int]] = []
     counter = itertools.count()
+    held = 0
     for key, item in items:
-        heapq.heappush(heap, (key, next(counter), item))
-        if len(heap) > window:
-            k, _, it = heapq.heappop(heap)
+        size = len(item[-1]) if isinstance(item, tuple) and hasattr(item[-1], "__len__") else 0
+        heapq.heappush(heap, (key, next(counter), item, size))
+        held += size
+        while len(heap) > window or (held > max_bytes and len(heap) > 1):
+            k, _, it, sz = heapq.heappop(heap)
+            held -= sz
             yield k, it
     while heap:
-        k, _, it = heapq.heappop(heap)
+        k, _, it, _ = heapq.heappop(heap)
         yield k, it
 
 

@@ -1,0 +1,161 @@
+"""Articulation benchmark: ms per fit (all three models) and the 1000-trajectory merge.
+
+Run: ``.venv/bin/python bench/articulation.py [--repeats 20] [--json]``. Single-threaded numpy
+is recommended for stable figures (``OMP_NUM_THREADS=1``, set below when unset). Targets
+(issue 6): under 20 ms per fit at 500 observations; under 2 s to merge a new trajectory against
+1000 stored ones.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from doorlog.articulation import simulate as sim  # noqa: E402
+from doorlog.articulation.config import ArticulationConfig  # noqa: E402
+from doorlog.articulation.prior import PriorEntry, PriorStore  # noqa: E402
+from doorlog.articulation.select import default_steps, fit_all, incremental  # noqa: E402
+
+
+def bench_fit(n: int, repeats: int, cfg: ArticulationConfig) -> dict[str, float]:
+    """Median and 90th-percentile wall ms (and median CPU ms) of ``fit_all`` on an arc and a
+    line with 10 % outliers (CPU time is less disturbed by other processes on a shared machine)."""
+    rng = np.random.default_rng(n)
+    out: dict[str, float] = {}
+    for kind in ("revolute", "prismatic"):
+        times, cpu = [], []
+        for i in range(repeats):
+            if kind == "revolute":
+                pts = sim.revolute(n, 0.6, 1.4, 0.005, 0.1, rng=rng).positions
+            else:
+                pts = sim.prismatic(n, 0.4, 0.005, 0.1, rng=rng).positions
+            t0, c0 = time.perf_counter(), time.process_time()
+            fit_all(pts, cfg, rng=np.random.default_rng(i))
+            times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
+        out[f"{kind}_median_ms"] = float(np.median(times))
+        out[f"{kind}_p90_ms"] = float(np.percentile(times, 90))
+        out[f"{kind}_cpu_median_ms"] = float(np.median(cpu))
+    return out
+
+
+def bench_incremental(n: int, cfg: ArticulationConfig) -> dict[str, float]:
+    """Incremental selection over ~20 prefixes of an n-observation door vs fresh fits."""
+    pts = sim.door_in_handle_frame(n, 0.6, 1.5, 0.005, rng=np.random.default_rng(1)).positions
+    steps = default_steps(n, cfg.incremental_min_n)
+    t0 = time.perf_counter()
+    incremental(pts, steps, cfg)
+    inc = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for k in steps:
+        fit_all(pts[:k], cfg)
+    fresh = time.perf_counter() - t0
+    return {"steps": float(len(steps)), "incremental_ms": inc * 1e3, "fresh_ms": fresh * 1e3}
+
+
+def make_store(size: int, cfg: ArticulationConfig, n_obs: int = 60) -> PriorStore:
+    """``size`` distinct stored trajectories of class ``door`` (doors and drawers)."""
+    rng = np.random.default_rng(42)
+    store = PriorStore(cfg)
+    for i in range(size):
+        if i % 3 == 2:
+            pts = sim.drawer_in_handle_frame(
+                n_obs, rng.uniform(0.2, 0.6), 0.004, rng, tilt_deg=rng.uniform(-60, 60)
+            ).positions
+        else:
+            pts = sim.door_in_handle_frame(
+                n_obs, rng.uniform(0.3, 1.2), rng.uniform(0.8, 1.6), 0.004, bool(i % 2), rng
+            ).positions
+        sel = fit_all(pts, cfg, rng=rng, iterations=40)
+        store.entries["door"].append(PriorEntry.from_selection(i, "door", pts, sel, [f"t{i}"]))
+    store._next_id = size
+    return store
+
+
+def bench_merge(store: PriorStore, cfg: ArticulationConfig, repeats: int = 5) -> dict[str, float]:
+    """Seconds for Algorithm 6.2 (evaluate + add) of a new 100-observation door."""
+    rng = np.random.default_rng(7)
+    times, cpu, refits, merged = [], [], [], []
+    for _ in range(repeats):
+        new = sim.door_in_handle_frame(100, rng.uniform(0.3, 1.2), 1.2, 0.004, True, rng).positions
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = store.evaluate(new, "door", rng=np.random.default_rng(0))
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+        refits.append(res.refits)
+        merged.append(res.merged)
+    return {
+        "stored": float(len(store.entries["door"])),
+        "merge_median_s": float(np.median(times)),
+        "merge_max_s": float(np.max(times)),
+        "merge_cpu_median_s": float(np.median(cpu)),
+        "joint_refits": float(np.mean(refits)),
+        "merged_fraction": float(np.mean(merged)),
+    }
+
+
+def main() -> None:
+    """Print the figures (a table, or JSON with --json)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--store-size", type=int, default=1000)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    cfg = ArticulationConfig()
+    load0 = " ".join(f"{v:.2f}" for v in os.getloadavg())
+    fit_all(sim.revolute(50, rng=np.random.default_rng(0)).positions, cfg)  # warm up imports
+    fits = {n: bench_fit(n, args.repeats, cfg) for n in (100, 500, 2000)}
+    inc = bench_incremental(500, cfg)
+    t0 = time.perf_counter()
+    store = make_store(args.store_size, cfg)
+    build_s = time.perf_counter() - t0
+    merge = bench_merge(store, cfg)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "fit": fits,
+                    "store_build_s": build_s,
+                    "merge": merge,
+                    "incremental": inc,
+                    "load": load0,
+                }
+            )
+        )
+        return
+    print("fit_all (rigid + prismatic + revolute), 10 % outliers, ms per trajectory")
+    print(f"load average before: {load0}")
+    print(
+        f"{'n':>6s} {'arc median':>11s} {'arc p90':>8s} {'arc cpu':>8s} "
+        f"{'line median':>12s} {'line p90':>9s} {'line cpu':>9s}"
+    )
+    for n, f in fits.items():
+        print(
+            f"{n:6d} {f['revolute_median_ms']:11.1f} {f['revolute_p90_ms']:8.1f} "
+            f"{f['revolute_cpu_median_ms']:8.1f} {f['prismatic_median_ms']:12.1f} "
+            f"{f['prismatic_p90_ms']:9.1f} {f['prismatic_cpu_median_ms']:9.1f}"
+        )
+    print(
+        f"incremental, {int(inc['steps'])} prefixes of 500 observations: "
+        f"{inc['incremental_ms']:.0f} ms warm-started vs {inc['fresh_ms']:.0f} ms fresh fits"
+    )
+    print(
+        f"merge against {int(merge['stored'])} stored trajectories: median "
+        f"{merge['merge_median_s']:.3f} s (cpu {merge['merge_cpu_median_s']:.3f} s), "
+        f"max {merge['merge_max_s']:.3f} s, "
+        f"{merge['joint_refits']:.1f} joint refits, merged {merge['merged_fraction']:.0%} "
+        f"(store built in {build_s:.1f} s)"
+    )
+
+
+if __name__ == "__main__":
+    main()
