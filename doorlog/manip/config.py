@@ -1,0 +1,49 @@
+"""Parameters of the manipulation analyses (mirrored in ``configs/manip.yaml``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class PhaseConfig:
+    hand_joint: str = "hand_motor_joint"
+    hand_change_rad: float = 0.3  # a close/open moves the hand joint at least this much
+    hand_settle_rad_s: float = 0.05  # |velocity| below this: the hand is still
+    open_start_m: float = 0.01  # the opening starts when the palm has moved this far from the grasp
+
+
+@dataclass(frozen=True)
+class UnlatchConfig:
+    wrist_joint: str = "wrist_roll_joint"
+    torque_threshold_nm: float = 1.2  # |torque z| above this: the turn is blocked
+    force_threshold_n: float = 12.0  # pull force above this before the door moves: a push door
+    min_open_force_n: float = 0.5  # mean |force z| while opening below this: fall back on the probe
+    min_turn_rad: float = 0.01  # smaller wrist turns are not attempts (a blocked lever stops early)
+    success_turn_rad: float = 0.2  # a turn this large worked, whatever the torque ("if it moves")
+    bias_window_s: float = 0.5  # the wrench bias is the mean over this window before the grasp
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    grasp_offset_m: float = 0.07  # the handle is this far ahead of the palm along its z
+    # grasp compliance: the palm yields by F / k under the door's force F (0 = no correction).
+    # 900 N/m is the simulator's value; calibrate it for a real hand.
+    hand_stiffness_n_per_m: float = 900.0
+    palm_frame: str = "hand_palm_link"
+    odom_frame: str = "odom"
+
+
+@dataclass(frozen=True)
+class HumanDemoConfig:
+    voxel_m: float = 0.02  # voxel grid over all handle centroids (constant density)
+    cluster_m: float = 0.06  # Euclidean clustering distance
+    min_points: int = 5
+
+
+@dataclass(frozen=True)
+class ManipConfig:
+    phases: PhaseConfig = field(default_factory=PhaseConfig)
+    unlatch: UnlatchConfig = field(default_factory=UnlatchConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    human: HumanDemoConfig = field(default_factory=HumanDemoConfig)

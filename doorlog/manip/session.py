@@ -1,0 +1,136 @@
+"""One robot session analysed: phases, unlatching, and the handle trajectory while grasped.
+
+Tables (columns in ``docs/manip.md``): ``phases.parquet``, ``unlatch.parquet`` (one row),
+``unlatch_attempts.parquet``, ``trajectory.parquet`` (the handle in odom while held: palm by FK
+of the logged joints and odometry, plus the grasp offset along the palm z; compared with the TF the
+log carries).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from doorlog.config import LogConfig
+from doorlog.errors import TFLookupError
+from doorlog.io.frame_table import load_tf
+from doorlog.io.reader import LogReader
+from doorlog.manip.config import ManipConfig
+from doorlog.manip.kinematics import palm_poses
+from doorlog.manip.phases import find_phases, opening_start
+from doorlog.manip.signals import read_signals
+from doorlog.manip.unlatch import ATTEMPT_COLUMNS, find_attempts, mechanism_of, push_or_pull
+from doorlog.robot.hsr import HSRModel
+from doorlog.util.geometry import matrix_to_quat
+
+TRAJ_COLUMNS = ["stamp_ns", "x", "y", "z", "palm_x", "palm_y", "palm_z", "palm_qx", "palm_qy",
+                "palm_qz", "palm_qw", "tf_palm_x", "tf_palm_y", "tf_palm_z", "fk_tf_error_m",
+                "source"]  # fmt: skip
+UNLATCH_COLUMNS = ["mechanism", "direction", "n_attempts", "n_blocked", "peak_abs_torque_nm",
+                   "pull_probe_peak_n", "open_force_mean_n", "grasp_ns", "open_ns", "release_ns",
+                   "status"]  # fmt: skip
+
+
+@dataclass
+class SessionAnalysis:
+    phases: pd.DataFrame
+    unlatch: pd.DataFrame
+    attempts: pd.DataFrame
+    trajectory: pd.DataFrame
+    warnings: list[str] = field(default_factory=list)
+
+
+def _nearest(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
+    i = np.clip(np.searchsorted(src_t, t), 1, len(src_t) - 1)
+    return np.where(np.abs(src_t[i - 1] - t) <= np.abs(src_t[i] - t), i - 1, i)
+
+
+def _empty_unlatch(status: str) -> pd.DataFrame:
+    row = dict.fromkeys(UNLATCH_COLUMNS, np.nan)
+    row.update(mechanism="unknown", direction="unknown", n_attempts=0, n_blocked=0, status=status)
+    return pd.DataFrame([row], columns=UNLATCH_COLUMNS)
+
+
+def analyse_session(reader: LogReader, log_cfg: LogConfig | None = None, cfg: ManipConfig | None = None,
+                    model: HSRModel | None = None) -> SessionAnalysis:  # fmt: skip
+    log_cfg = log_cfg or LogConfig()
+    cfg = cfg or ManipConfig()
+    sig = read_signals(reader, log_cfg.topics)
+    warnings = list(reader.warnings)
+    empty_traj = pd.DataFrame(columns=TRAJ_COLUMNS)
+    empty_att = pd.DataFrame(columns=ATTEMPT_COLUMNS)
+    if sig.joints is None or len(sig.joints) < 3:
+        ph = pd.DataFrame(columns=["phase", "start_ns", "end_ns", "duration_s", "status"])
+        return SessionAnalysis(ph, _empty_unlatch("no joint states"), empty_att, empty_traj, warnings)
+    model = model or HSRModel()
+    poses = palm_poses(sig, model)
+    js = sig.joints
+    hand = js.col(cfg.phases.hand_joint) if cfg.phases.hand_joint in js.names else np.full(len(js), np.nan)
+    phases = find_phases(js.t_ns, hand, cfg.phases)
+    if phases.grasp is None:
+        return SessionAnalysis(phases.table(), _empty_unlatch(phases.status), empty_att, empty_traj, warnings)
+    g0, g1 = phases.grasp
+    release = phases.release_ns if phases.release_ns is not None else phases.end_ns
+    unlatch_df, attempts, unlatch_win = _empty_unlatch("no wrench topic"), empty_att, None
+    if sig.wrench is None:
+        open_ns = opening_start(poses.t_ns, poses.palm[:, :3, 3], g1, release, cfg.phases)
+    else:
+        # the wrench in the palm frame (+z into the door), bias from just before the grasp
+        w = sig.wrench
+        k = _nearest(poses.t_ns, w.t_ns)
+        rot = poses.sensor_in_palm[k]
+        f = np.einsum("nij,nj->ni", rot, w.force)
+        tau = np.einsum("nij,nj->ni", rot, w.torque)
+        pre = (w.t_ns >= g0 - int(cfg.unlatch.bias_window_s * 1e9)) & (w.t_ns < g0)
+        if not pre.any():
+            warnings.append("no wrench before the grasp: bias not compensated")
+        bias = np.concatenate([f[pre].mean(0), tau[pre].mean(0)]) if pre.any() else np.zeros(6)
+        f, tau = f - bias[:3], tau - bias[3:]
+        attempts = find_attempts(w.t_ns, poses.palm[k, :3, :3], tau[:, 2], g1, release, cfg.unlatch)
+        unlatch_end = int(attempts.end_ns.max()) if len(attempts) else g1
+        if len(attempts):
+            unlatch_win = (int(attempts.start_ns.min()), unlatch_end)
+        open_ns = opening_start(poses.t_ns, poses.palm[:, :3, 3], unlatch_end, release, cfg.phases)
+        direction, probe, mean_open = push_or_pull(w.t_ns, f[:, 2], unlatch_end, open_ns, release, cfg.unlatch)
+        mechanism = mechanism_of(attempts)
+        unlatch_df = pd.DataFrame([{
+            "mechanism": mechanism, "direction": direction, "n_attempts": len(attempts),
+            "n_blocked": int(attempts.blocked.sum()) if len(attempts) else 0,
+            "peak_abs_torque_nm": float(np.abs(tau[(w.t_ns >= g1) & (w.t_ns < release), 2]).max(initial=0.0)),
+            "pull_probe_peak_n": probe, "open_force_mean_n": mean_open, "grasp_ns": g1,
+            "open_ns": open_ns, "release_ns": phases.release_ns,
+            "status": "ok" if mechanism != "unknown" else "every turn was blocked",
+        }], columns=UNLATCH_COLUMNS)  # fmt: skip
+    if open_ns is None:
+        warnings.append("the door never moved while grasped")
+    phases = replace(phases, open_ns=open_ns)
+    # the handle while held: grasp end to release
+    held = (poses.t_ns >= g1) & (poses.t_ns <= release)
+    palm = poses.palm[held]
+    handle = palm[:, :3, 3] + cfg.trajectory.grasp_offset_m * palm[:, :3, 2]
+    k_hand = cfg.trajectory.hand_stiffness_n_per_m
+    if sig.wrench is not None and k_hand > 0 and len(palm):
+        # the palm yields by F / k under the force F the door applies: the handle is at palm - F/k
+        iw = _nearest(w.t_ns, poses.t_ns[held])
+        f_odom = np.einsum("nij,nj->ni", palm[:, :3, :3], f[iw])
+        handle = handle - f_odom / k_hand
+    q = matrix_to_quat(palm[:, :3, :3]) if len(palm) else np.zeros((0, 4))
+    traj = pd.DataFrame({
+        "stamp_ns": poses.t_ns[held], "x": handle[:, 0], "y": handle[:, 1], "z": handle[:, 2],
+        "palm_x": palm[:, 0, 3], "palm_y": palm[:, 1, 3], "palm_z": palm[:, 2, 3],
+        "palm_qx": q[:, 0], "palm_qy": q[:, 1], "palm_qz": q[:, 2], "palm_qw": q[:, 3],
+    })  # fmt: skip
+    tf = load_tf(reader, log_cfg) if len(traj) else None
+    tf_xyz = np.full((len(traj), 3), np.nan)
+    if tf is not None:
+        try:
+            m = tf.lookup_many(cfg.trajectory.odom_frame, cfg.trajectory.palm_frame, traj.stamp_ns.to_numpy())
+            tf_xyz = m[:, :3, 3]
+        except TFLookupError as exc:
+            warnings.append(f"palm TF not comparable: {exc}")
+    traj["tf_palm_x"], traj["tf_palm_y"], traj["tf_palm_z"] = tf_xyz.T
+    traj["fk_tf_error_m"] = np.linalg.norm(traj[["palm_x", "palm_y", "palm_z"]].to_numpy() - tf_xyz, axis=1)
+    traj["source"] = "robot_fk"
+    return SessionAnalysis(phases.table(unlatch_win), unlatch_df, attempts, traj[TRAJ_COLUMNS], warnings)
