@@ -38,3 +38,34 @@ def shared() -> Path:
     if not SHARED.is_dir():
         pytest.skip(f"{SHARED} not present (shared data lives beside the repository)")
     return SHARED
+
+
+@pytest.fixture(scope="session")
+def sim_log(tmp_path_factory):
+    """``sim_log(scenario, seed=1, **opts)``: a small simulated session, made once per test run."""
+    cache: dict = {}
+    root = tmp_path_factory.mktemp("simlogs")
+
+    def make(scenario: str, seed: int = 1, duration: float = 12.0, fps: float = 2.0, width: int = 160,
+             height: int = 120, **kw) -> Path:  # fmt: skip
+        from doorlog.sim.simulate import SimOptions, simulate
+
+        key = (scenario, seed, duration, fps, width, height, tuple(sorted(kw.items())))
+        if key not in cache:
+            path = root / f"{scenario}-{seed}-{len(cache)}.mcap"
+            simulate(
+                SimOptions(
+                    scenario,
+                    seed=seed,
+                    duration=duration,
+                    fps=fps,
+                    width=width,
+                    height=height,
+                    **kw,
+                ),
+                out=path,
+            )
+            cache[key] = path
+        return cache[key]
+
+    return make

@@ -15,7 +15,6 @@ class PhaseConfig:
 
 @dataclass(frozen=True)
 class UnlatchConfig:
-    wrist_joint: str = "wrist_roll_joint"
     torque_threshold_nm: float = 1.2  # |torque z| above this: the turn is blocked
     force_threshold_n: float = 12.0  # pull force above this before the door moves: a push door
     min_open_force_n: float = 0.5  # mean |force z| while opening below this: fall back on the probe
@@ -42,8 +41,21 @@ class HumanDemoConfig:
 
 
 @dataclass(frozen=True)
+class EgoMotionConfig:
+    """KISS-ICP on the depth clouds, for recordings without TF."""
+
+    stride: int = 2  # use every n-th pixel in x and y
+    min_range_m: float = 0.3
+    max_range_m: float = 6.0
+    voxel_m: float = 0.05
+    initial_threshold_m: float = 0.3
+    min_motion_m: float = 0.01
+
+
+@dataclass(frozen=True)
 class ManipConfig:
     phases: PhaseConfig = field(default_factory=PhaseConfig)
     unlatch: UnlatchConfig = field(default_factory=UnlatchConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     human: HumanDemoConfig = field(default_factory=HumanDemoConfig)
+    egomotion: EgoMotionConfig = field(default_factory=EgoMotionConfig)

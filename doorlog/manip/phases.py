@@ -34,7 +34,14 @@ class Phases:
 
         def add(name: str, a: int | None, b: int | None) -> None:
             if a is not None and b is not None and b >= a:
-                rows.append({"phase": name, "start_ns": int(a), "end_ns": int(b), "duration_s": (b - a) / 1e9})
+                rows.append(
+                    {
+                        "phase": name,
+                        "start_ns": int(a),
+                        "end_ns": int(b),
+                        "duration_s": (b - a) / 1e9,
+                    }
+                )
 
         g = self.grasp
         add("approach", self.start_ns, g[0] if g else self.end_ns)
@@ -90,7 +97,9 @@ def find_phases(t_ns: np.ndarray, hand: np.ndarray, cfg: PhaseConfig) -> Phases:
     return Phases(start, end, grasp, release, None, status)
 
 
-def opening_start(t_ns: np.ndarray, palm_xyz: np.ndarray, after_ns: int, until_ns: int, cfg: PhaseConfig) -> int | None:
+def opening_start(
+    t_ns: np.ndarray, palm_xyz: np.ndarray, after_ns: int, until_ns: int, cfg: PhaseConfig
+) -> int | None:
     """First time after ``after_ns`` (the end of the unlatch turns) that the palm is
     ``open_start_m`` away from where it was then; None if it never moves before ``until_ns``."""
     win = (t_ns >= after_ns) & (t_ns <= until_ns)
@@ -99,4 +108,3 @@ def opening_start(t_ns: np.ndarray, palm_xyz: np.ndarray, after_ns: int, until_n
     p, t = palm_xyz[win], t_ns[win]
     far = np.nonzero(np.linalg.norm(p - p[0], axis=1) > cfg.open_start_m)[0]
     return int(t[far[0]]) if far.size else None
-

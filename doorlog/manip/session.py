@@ -26,8 +26,8 @@ from doorlog.robot.hsr import HSRModel
 from doorlog.util.geometry import matrix_to_quat
 
 TRAJ_COLUMNS = ["stamp_ns", "x", "y", "z", "palm_x", "palm_y", "palm_z", "palm_qx", "palm_qy",
-                "palm_qz", "palm_qw", "tf_palm_x", "tf_palm_y", "tf_palm_z", "fk_tf_error_m",
-                "source"]  # fmt: skip
+                "palm_qz", "palm_qw", "force_x", "force_y", "force_z", "tf_palm_x", "tf_palm_y",
+                "tf_palm_z", "fk_tf_error_m", "source"]  # fmt: skip
 UNLATCH_COLUMNS = ["mechanism", "direction", "n_attempts", "n_blocked", "peak_abs_torque_nm",
                    "pull_probe_peak_n", "open_force_mean_n", "grasp_ns", "open_ns", "release_ns",
                    "status"]  # fmt: skip
@@ -63,14 +63,22 @@ def analyse_session(reader: LogReader, log_cfg: LogConfig | None = None, cfg: Ma
     empty_att = pd.DataFrame(columns=ATTEMPT_COLUMNS)
     if sig.joints is None or len(sig.joints) < 3:
         ph = pd.DataFrame(columns=["phase", "start_ns", "end_ns", "duration_s", "status"])
-        return SessionAnalysis(ph, _empty_unlatch("no joint states"), empty_att, empty_traj, warnings)
+        return SessionAnalysis(
+            ph, _empty_unlatch("no joint states"), empty_att, empty_traj, warnings
+        )
     model = model or HSRModel()
     poses = palm_poses(sig, model)
     js = sig.joints
-    hand = js.col(cfg.phases.hand_joint) if cfg.phases.hand_joint in js.names else np.full(len(js), np.nan)
+    hand = (
+        js.col(cfg.phases.hand_joint)
+        if cfg.phases.hand_joint in js.names
+        else np.full(len(js), np.nan)
+    )
     phases = find_phases(js.t_ns, hand, cfg.phases)
     if phases.grasp is None:
-        return SessionAnalysis(phases.table(), _empty_unlatch(phases.status), empty_att, empty_traj, warnings)
+        return SessionAnalysis(
+            phases.table(), _empty_unlatch(phases.status), empty_att, empty_traj, warnings
+        )
     g0, g1 = phases.grasp
     release = phases.release_ns if phases.release_ns is not None else phases.end_ns
     unlatch_df, attempts, unlatch_win = _empty_unlatch("no wrench topic"), empty_att, None
@@ -93,7 +101,9 @@ def analyse_session(reader: LogReader, log_cfg: LogConfig | None = None, cfg: Ma
         if len(attempts):
             unlatch_win = (int(attempts.start_ns.min()), unlatch_end)
         open_ns = opening_start(poses.t_ns, poses.palm[:, :3, 3], unlatch_end, release, cfg.phases)
-        direction, probe, mean_open = push_or_pull(w.t_ns, f[:, 2], unlatch_end, open_ns, release, cfg.unlatch)
+        direction, probe, mean_open = push_or_pull(
+            w.t_ns, f[:, 2], unlatch_end, open_ns, release, cfg.unlatch
+        )
         mechanism = mechanism_of(attempts)
         unlatch_df = pd.DataFrame([{
             "mechanism": mechanism, "direction": direction, "n_attempts": len(attempts),
@@ -111,26 +121,35 @@ def analyse_session(reader: LogReader, log_cfg: LogConfig | None = None, cfg: Ma
     palm = poses.palm[held]
     handle = palm[:, :3, 3] + cfg.trajectory.grasp_offset_m * palm[:, :3, 2]
     k_hand = cfg.trajectory.hand_stiffness_n_per_m
-    if sig.wrench is not None and k_hand > 0 and len(palm):
-        # the palm yields by F / k under the force F the door applies: the handle is at palm - F/k
+    f_odom = np.full((len(palm), 3), np.nan)
+    if sig.wrench is not None and len(palm):
         iw = _nearest(w.t_ns, poses.t_ns[held])
         f_odom = np.einsum("nij,nj->ni", palm[:, :3, :3], f[iw])
-        handle = handle - f_odom / k_hand
+        if k_hand > 0:
+            # the palm yields by F / k under the force F the door applies: the handle is at palm - F/k
+            handle = handle - f_odom / k_hand
     q = matrix_to_quat(palm[:, :3, :3]) if len(palm) else np.zeros((0, 4))
     traj = pd.DataFrame({
         "stamp_ns": poses.t_ns[held], "x": handle[:, 0], "y": handle[:, 1], "z": handle[:, 2],
         "palm_x": palm[:, 0, 3], "palm_y": palm[:, 1, 3], "palm_z": palm[:, 2, 3],
         "palm_qx": q[:, 0], "palm_qy": q[:, 1], "palm_qz": q[:, 2], "palm_qw": q[:, 3],
+        "force_x": f_odom[:, 0], "force_y": f_odom[:, 1], "force_z": f_odom[:, 2],
     })  # fmt: skip
     tf = load_tf(reader, log_cfg) if len(traj) else None
     tf_xyz = np.full((len(traj), 3), np.nan)
     if tf is not None:
         try:
-            m = tf.lookup_many(cfg.trajectory.odom_frame, cfg.trajectory.palm_frame, traj.stamp_ns.to_numpy())
+            m = tf.lookup_many(
+                cfg.trajectory.odom_frame, cfg.trajectory.palm_frame, traj.stamp_ns.to_numpy()
+            )
             tf_xyz = m[:, :3, 3]
         except TFLookupError as exc:
             warnings.append(f"palm TF not comparable: {exc}")
     traj["tf_palm_x"], traj["tf_palm_y"], traj["tf_palm_z"] = tf_xyz.T
-    traj["fk_tf_error_m"] = np.linalg.norm(traj[["palm_x", "palm_y", "palm_z"]].to_numpy() - tf_xyz, axis=1)
+    traj["fk_tf_error_m"] = np.linalg.norm(
+        traj[["palm_x", "palm_y", "palm_z"]].to_numpy() - tf_xyz, axis=1
+    )
     traj["source"] = "robot_fk"
-    return SessionAnalysis(phases.table(unlatch_win), unlatch_df, attempts, traj[TRAJ_COLUMNS], warnings)
+    return SessionAnalysis(
+        phases.table(unlatch_win), unlatch_df, attempts, traj[TRAJ_COLUMNS], warnings
+    )

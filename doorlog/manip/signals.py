@@ -81,13 +81,22 @@ def read_signals(reader: LogReader, topics: TopicConfig | None = None) -> Signal
     for m in reader.messages(wanted) if wanted else []:
         d = m.data
         if m.topic == js_t:
-            js_rows.append((d.header.stamp_ns, dict(zip(d.name, d.position.tolist(), strict=False))))
+            js_rows.append(
+                (d.header.stamp_ns, dict(zip(d.name, d.position.tolist(), strict=False)))
+            )
         elif m.topic == wr_t:
             wr_rows.append((d.header.stamp_ns, d.force, d.torque))
             wr_frame = wr_frame or d.header.frame_id
         else:
             x, y, z, w = d.orientation
-            od_rows.append((d.header.stamp_ns, d.position[0], d.position[1], float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))))
+            od_rows.append(
+                (
+                    d.header.stamp_ns,
+                    d.position[0],
+                    d.position[1],
+                    float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))),
+                )
+            )
     joints = wrench = base = None
     if js_rows:
         js_rows.sort(key=lambda r: r[0])

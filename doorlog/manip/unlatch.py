@@ -53,11 +53,19 @@ def _runs(a: np.ndarray, h: float) -> list[tuple[int, int]]:
 
 
 def attempts_of(angle: np.ndarray, h: float) -> list[tuple[int, int, int]]:
-    """Turns away from the grasp angle (returns towards it are not attempts): (start, end, sign)."""
+    """Turns away from the grasp angle (returns towards it are not attempts): (start, end, sign).
+
+    A run that comes back through the grasp angle and goes on the other way is an attempt from
+    where it left the grasp angle.
+    """
     out = []
     for a, b in _runs(angle, h):
         if abs(angle[b]) > abs(angle[a]) + 0.5 * h:
-            out.append((a, b, int(np.sign(angle[b] - angle[a]))))
+            sign = int(np.sign(angle[b] - angle[a]))
+            seg = angle[a : b + 1]
+            behind = np.nonzero((np.sign(seg) != np.sign(angle[b])) | (np.abs(seg) < 0.1 * h))[0]
+            start = a + int(behind[-1]) if behind.size else a
+            out.append((start, b, sign))
     return out
 
 
@@ -99,7 +107,11 @@ def push_or_pull(t_ns: np.ndarray, force_z: np.ndarray, unlatch_end_ns: int, ope
     probe_end = open_ns if open_ns is not None else release_ns
     probe = (t_ns >= unlatch_end_ns) & (t_ns < probe_end)
     peak_probe = float(np.max(force_z[probe])) if probe.any() else np.nan
-    opening = (t_ns >= probe_end) & (t_ns < release_ns) if open_ns is not None else np.zeros(len(t_ns), bool)
+    opening = (
+        (t_ns >= probe_end) & (t_ns < release_ns)
+        if open_ns is not None
+        else np.zeros(len(t_ns), bool)
+    )
     mean_open = float(np.mean(force_z[opening])) if opening.any() else np.nan
     # the door resists the motion: +z (into the door) while pulled, -z while pushed; a weak
     # resistance falls back on the thesis's probe rule (a blocked pull means a push door)

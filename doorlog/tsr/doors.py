@@ -33,10 +33,26 @@ class DoorTSR:
 
 
 def drawer_tsr(
-    t0_handle: np.ndarray, distance: float, t_handle_e: np.ndarray | None = None
+    t0_handle: np.ndarray,
+    distance: float,
+    t_handle_e: np.ndarray | None = None,
+    direction: np.ndarray | None = None,
 ) -> DoorTSR:
-    """Drawer opening by ``distance`` metres along -z of the handle frame ``t0_handle`` (4x4)."""
+    """Drawer opening by ``distance`` metres along -z of the handle frame ``t0_handle`` (4x4).
+
+    With a fitted pull ``direction`` the TSR frame's z is turned onto ``-direction`` (x kept as
+    vertical as possible) and ``t_handle_e`` re-expressed in it.
+    """
     tw_e = np.eye(4) if t_handle_e is None else t_handle_e
+    if direction is not None:
+        z = -np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+        x = t0_handle[:3, 0] - (t0_handle[:3, 0] @ z) * z
+        x /= np.linalg.norm(x)
+        frame = np.eye(4)
+        frame[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+        frame[:3, 3] = t0_handle[:3, 3]
+        tw_e = inv(frame) @ t0_handle @ tw_e
+        t0_handle = frame
     bw = np.zeros((6, 2))
     bw[2] = (-distance, 0.0)
     goal = np.zeros((6, 2))
@@ -49,23 +65,35 @@ def hinge_tsr(
     hinge_point: np.ndarray,
     angle: float,
     t_handle_e: np.ndarray | None = None,
+    axis: np.ndarray | None = None,
+    push: bool = False,
 ) -> DoorTSR:
-    """Hinged door opening by ``angle`` rad about the vertical axis through ``hinge_point``.
+    """Hinged door opening by ``angle`` rad about the hinge line through ``hinge_point``.
 
-    ``t0_handle`` is the initial handle frame (x vertical, z into the door); the hinge frame has its
-    orientation with origin at ``hinge_point`` projected to the handle's height.
+    The sign of the roll follows METHOD.md for a door pulled open; ``push`` reverses it.
+
+    ``t0_handle`` is the initial handle frame (x vertical, z into the door). The hinge frame has the
+    handle frame's orientation (for a hinge ``axis`` that is not vertical, x is turned onto the
+    axis) and its origin on the hinge line level with the handle.
     """
     t0_w = np.eye(4)
     t0_w[:3, :3] = t0_handle[:3, :3]
+    if axis is not None:
+        x = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        if x @ t0_handle[:3, 0] < 0:
+            x = -x
+        z = t0_handle[:3, 2] - (t0_handle[:3, 2] @ x) * x
+        z /= np.linalg.norm(z)
+        t0_w[:3, :3] = np.column_stack([x, np.cross(z, x), z])
     p = np.asarray(hinge_point, dtype=float)
-    x_axis = t0_handle[:3, 0]
+    x_axis = t0_w[:3, 0]
     # origin on the hinge line, level with the handle (along the frame's x)
     p = p + x_axis * float(x_axis @ (t0_handle[:3, 3] - p))
     t0_w[:3, 3] = p
     t_handle_e = np.eye(4) if t_handle_e is None else t_handle_e
     tw_e = inv(t0_w) @ t0_handle @ t_handle_e
     y = float((inv(t0_w) @ t0_handle)[1, 3])
-    sign = 1.0 if y < 0 else -1.0
+    sign = (1.0 if y < 0 else -1.0) * (-1.0 if push else 1.0)
     bw = np.zeros((6, 2))
     bw[3] = sorted((0.0, sign * angle))
     goal = np.zeros((6, 2))

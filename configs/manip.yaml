@@ -1,0 +1,31 @@
+# Manipulation analyses (doorlog unlatch / trajectories / replan): mirrors doorlog.manip.config.ManipConfig.
+# Copy, edit and pass with --config; topics/frames sections as in hsr.yaml may be added.
+phases:
+  hand_joint: hand_motor_joint
+  hand_change_rad: 0.3
+  hand_settle_rad_s: 0.05
+  open_start_m: 0.01
+unlatch:
+  torque_threshold_nm: 1.2
+  force_threshold_n: 12.0
+  min_open_force_n: 0.5
+  min_turn_rad: 0.01
+  success_turn_rad: 0.2
+  bias_window_s: 0.5
+trajectory:
+  grasp_offset_m: 0.07
+  hand_stiffness_n_per_m: 900.0
+  palm_frame: hand_palm_link
+  odom_frame: odom
+human:
+  voxel_m: 0.02
+  cluster_m: 0.06
+  min_points: 5
+egomotion:
+  stride: 2
+  min_range_m: 0.3
+  max_range_m: 6.0
+  voxel_m: 0.05
+  initial_threshold_m: 0.3
+  min_motion_m: 0.01
+

@@ -1,0 +1,184 @@
+"""The manipulation stages on a log or an output folder, writing documented Parquet tables."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.config import LogConfig
+from doorlog.errors import DoorlogError
+from doorlog.io import open_log
+from doorlog.manip.config import ManipConfig
+from doorlog.manip.human import moving_handle
+from doorlog.manip.session import analyse_session
+from doorlog.util.atomic import atomic_path, write_parquet
+
+
+@dataclass
+class StageOutput:
+    files: list[Path] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+
+def run_unlatch(
+    log: Path, out: Path, log_cfg: LogConfig | None = None, cfg: ManipConfig | None = None
+) -> StageOutput:
+    """``phases.parquet``, ``unlatch.parquet`` and ``unlatch_attempts.parquet``."""
+    with open_log(log) as reader:
+        a = analyse_session(reader, log_cfg, cfg)
+    res = StageOutput(warnings=a.warnings)
+    for name, df in (
+        ("phases", a.phases),
+        ("unlatch", a.unlatch),
+        ("unlatch_attempts", a.attempts),
+    ):
+        res.files.append(write_parquet(df, out / f"{name}.parquet"))
+    res.summary = a.unlatch.iloc[0].to_dict()
+    return res
+
+
+def handle_observations(grasps: Path) -> pd.DataFrame:
+    """Per-frame handle centroids in odom from the grasp stage's ``grasps.parquet``."""
+    if not grasps.is_file():
+        raise DoorlogError(
+            f"{grasps}: no grasp-stage output (run `doorlog grasp LOG --out DIR` first)"
+        )
+    g = pd.read_parquet(grasps)
+    need = {"stamp_ns", "handle_x", "handle_y", "handle_z"}
+    if not need <= set(g.columns):
+        raise DoorlogError(f"{grasps}: missing columns {sorted(need - set(g.columns))}")
+    ok = g.status.eq("ok") if "status" in g.columns else np.ones(len(g), bool)
+    g = g[ok]
+    return pd.DataFrame(
+        {
+            "stamp_ns": g.stamp_ns.to_numpy(np.int64),
+            "x": g.handle_x.to_numpy(),
+            "y": g.handle_y.to_numpy(),
+            "z": g.handle_z.to_numpy(),
+        }
+    )
+
+
+def run_trajectories(log: Path, out: Path, grasps: Path | None = None, log_cfg: LogConfig | None = None,
+                     cfg: ManipConfig | None = None) -> StageOutput:  # fmt: skip
+    """``trajectory.parquet`` (the handle while the robot held it, or the human demo's moving
+    handle) and ``phases.parquet``; ``trajectory_summary.json``."""
+    cfg = cfg or ManipConfig()
+    with open_log(log) as reader:
+        a = analyse_session(reader, log_cfg, cfg)
+    res = StageOutput(warnings=list(a.warnings))
+    res.files.append(write_parquet(a.phases, out / "phases.parquet"))
+    if len(a.trajectory):
+        traj, summary = (
+            a.trajectory,
+            {"source": "robot_fk", "status": "ok", "n_points": len(a.trajectory)},
+        )
+    else:
+        # nobody held the handle with the robot's hand: a human demonstration
+        obs = handle_observations(grasps or out / "grasps.parquet")
+        traj, summary = moving_handle(obs, cfg.human)
+        traj = traj.assign(source="human_demo")
+        summary["source"] = "human_demo"
+        if summary["status"] != "ok":
+            res.warnings.append(f"human demonstration: {summary['status']}")
+    res.files.append(write_parquet(traj, out / "trajectory.parquet"))
+    with atomic_path(out / "trajectory_summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=1, default=float))
+    res.summary = summary
+    return res
+
+
+def _palm_matrices(traj: pd.DataFrame) -> np.ndarray:
+    from doorlog.util.geometry import quat_to_matrix
+
+    m = np.tile(np.eye(4), (len(traj), 1, 1))
+    m[:, :3, :3] = quat_to_matrix(traj[["palm_qx", "palm_qy", "palm_qz", "palm_qw"]].to_numpy())
+    m[:, :3, 3] = traj[["palm_x", "palm_y", "palm_z"]].to_numpy()
+    return m
+
+
+def run_replan(
+    folder: Path, urdf: Path | None = None, cfg: ManipConfig | None = None
+) -> StageOutput:
+    """Replan the executed opening under the door's TSR: ``replan.parquet`` (joint path),
+    ``replan_summary.parquet`` (planned vs executed, compliance) and ``compliance.parquet``."""
+    from doorlog.articulation import fit_all
+    from doorlog.geometry.ik import WholeBodyIK
+    from doorlog.manip import compliance
+    from doorlog.manip.replan import door_tsr_from_model, plan_opening, score_executed
+
+    cfg = cfg or ManipConfig()
+    res = StageOutput()
+    tpath = folder / "trajectory.parquet"
+    if not tpath.is_file():
+        raise DoorlogError(
+            f"{tpath}: missing (run `doorlog trajectories LOG --out {folder}` first)"
+        )
+    traj = pd.read_parquet(tpath)
+    row: dict = {"status": "ok"}
+    path = pd.DataFrame()
+    comp = pd.DataFrame(columns=["stamp_ns", "tangential_n", "radial_n", "magnitude_n"])
+    unl = folder / "unlatch.parquet"
+    open_ns = grasp_ns = None
+    push = False
+    if unl.is_file():
+        u = pd.read_parquet(unl).iloc[0]
+        push = u.direction == "push"
+        open_ns = int(u.open_ns) if pd.notna(u.open_ns) else None
+        grasp_ns = int(u.grasp_ns) if pd.notna(u.grasp_ns) else None
+    if not len(traj) or "palm_x" not in traj.columns or traj.source.iloc[0] != "robot_fk":
+        row["status"] = "no robot opening to replan (no grasp, or a human demonstration)"
+    else:
+        opening = traj[traj.stamp_ns >= open_ns] if open_ns is not None else traj
+        if len(opening) < 10:
+            row["status"] = "the handle track ends before the door moved (gripper slip?)"
+        else:
+            sel = fit_all(opening[["x", "y", "z"]].to_numpy())
+            model = sel.best
+            params = sel.model.params()
+            row.update(model=model, posterior=float(sel.posterior[model]))
+            if model == "rigid":
+                row["status"] = "the door did not move"
+            else:
+                lo, hi = params["q_range"]
+                amount = float(hi - lo)
+                palms = _palm_matrices(opening)
+                # the TSR holds the hand as it grasped the closed door (before any lever turn)
+                at_grasp = traj[traj.stamp_ns >= grasp_ns] if grasp_ns is not None else traj
+                palm0 = _palm_matrices(at_grasp.iloc[:1])[0]
+                door = door_tsr_from_model(
+                    model, params, palm0, cfg.trajectory.grasp_offset_m, amount, push
+                )
+                ik = WholeBodyIK(urdf)
+                start = ik.solve(palm0)
+                path, summ = plan_opening(door, ik, start.values if start.reachable else None)
+                row.update(
+                    {
+                        f"planned_{k}" if k not in ("kind", "amount", "status") else k: v
+                        for k, v in summ.items()
+                    }
+                )
+                # score the executed motion once the door moves (the lever may still be turning back
+                # when the palm starts to move)
+                qs = sel.model.configuration(opening[["x", "y", "z"]].to_numpy())
+                moving = np.abs(qs - qs[0]) > 0.02 * abs(amount)
+                row.update(score_executed(door, palms[moving], opening.stamp_ns.to_numpy()[moving]))
+                if {"force_x", "force_y", "force_z"} <= set(opening.columns):
+                    comp = compliance.decompose(
+                        opening[["x", "y", "z"]].to_numpy(),
+                        opening[["force_x", "force_y", "force_z"]].to_numpy(),
+                        model,
+                        params,
+                    )
+                    comp.insert(0, "stamp_ns", opening.stamp_ns.to_numpy())
+                    row.update(compliance.summary(comp))
+    summary = pd.DataFrame([row])
+    res.files += [write_parquet(path, folder / "replan.parquet"), write_parquet(summary, folder / "replan_summary.parquet"),
+                  write_parquet(comp, folder / "compliance.parquet")]  # fmt: skip
+    res.summary = row
+    return res
