@@ -1,0 +1,32 @@
+# Articulation learning defaults (doorlog.articulation.config.ArticulationConfig).
+# The dataclass defaults must equal this file; tests/test_articulation_config.py checks it.
+
+# MLESAC observation model
+sigma: 0.01               # inlier noise standard deviation of the handle position [m]
+sigma_orientation: 0.2    # inlier noise of the handle orientation [rad] (use_orientation only)
+e_max: 0.5                # half-width of the uniform outlier density 1/(2 e_max) [m]
+gamma_init: 0.5           # initial inlier ratio of the EM
+em_iterations: 3          # EM iterations when scoring hypotheses
+em_iterations_final: 50   # max Newton steps to the EM fixed point (likelihood of the refined model)
+iterations: 100           # MLESAC hypotheses per model
+score_points: 300         # hypotheses are scored on at most this many random observations
+refine_points: 200        # the best hypothesis is refined on at most this many (evenly spaced)
+refine_rounds: 2          # (EM -> weighted least squares) rounds on the best hypothesis
+inlier_threshold: 0.5     # z_i above which an observation counts as an inlier
+max_radius: 2.0           # largest plausible hinge radius; larger circles are rejected [m]
+use_orientation: false    # add the orientation error to the likelihood when quaternions exist
+seed: 0                   # numpy Generator seed (reproducible fits)
+
+# Incremental fitting
+incremental_min_n: 5      # first prefix length evaluated
+incremental_iterations: 30  # MLESAC hypotheses per model when warm-started from the last prefix
+
+# Priors from experience (Algorithm 6.2)
+merge_top_k: 5            # joint refits per new trajectory after cheap pruning
+merge_max_angle_deg: 30.0   # prune stored models whose axis/direction differs more than this
+merge_max_radius_ratio: 2.0 # prune revolute models whose radius ratio exceeds this
+merge_max_center_dist: 0.5  # prune revolute models whose centres (handle frame) differ more [m]
+
+# Semantic map
+map_match_radius: 0.15    # a handle within this distance of a stored one (same class) is a revisit [m]
+plan_steps: 20            # poses in an open-loop plan

@@ -1,0 +1,96 @@
+"""Defaults of articulation learning; ``configs/articulation.yaml`` holds the same values."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from doorlog.errors import ConfigError
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "configs" / "articulation.yaml"
+
+
+@dataclass(frozen=True)
+class ArticulationConfig:
+    """Parameters of MLESAC, BIC selection, the prior store and the semantic map."""
+
+    sigma: float = 0.01
+    sigma_orientation: float = 0.2
+    e_max: float = 0.5
+    gamma_init: float = 0.5
+    em_iterations: int = 3
+    em_iterations_final: int = 50
+    iterations: int = 100
+    score_points: int = 300
+    refine_points: int = 200
+    refine_rounds: int = 2
+    inlier_threshold: float = 0.5
+    max_radius: float = 2.0
+    use_orientation: bool = False
+    seed: int = 0
+    incremental_min_n: int = 5
+    incremental_iterations: int = 30
+    merge_top_k: int = 5
+    merge_max_angle_deg: float = 30.0
+    merge_max_radius_ratio: float = 2.0
+    merge_max_center_dist: float = 0.5
+    map_match_radius: float = 0.15
+    plan_steps: int = 20
+
+    def __post_init__(self) -> None:
+        positive = ("sigma", "sigma_orientation", "e_max", "max_radius", "map_match_radius")
+        for name in positive:
+            if not float(getattr(self, name)) > 0:
+                raise ConfigError(f"articulation config: {name} must be > 0")
+        if not 0.0 < self.gamma_init < 1.0:
+            raise ConfigError("articulation config: gamma_init must be in (0, 1)")
+        for name in (
+            "iterations",
+            "score_points",
+            "em_iterations",
+            "em_iterations_final",
+            "plan_steps",
+        ):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"articulation config: {name} must be >= 1")
+
+    def replace(self, **changes: Any) -> ArticulationConfig:
+        """A copy with ``changes`` applied (``None`` values are ignored)."""
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+def load_config(path: str | os.PathLike[str] | None = None) -> ArticulationConfig:
+    """Read a YAML file of overrides (unknown keys are an error); ``None`` gives the defaults."""
+    if path is None:
+        return ArticulationConfig()
+    import yaml
+
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{p}: no such config file") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: invalid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: expected a mapping of articulation settings")
+    known = {f.name: f for f in fields(ArticulationConfig)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ConfigError(f"{p}: unknown articulation settings: {', '.join(unknown)}")
+    values: dict[str, Any] = {}
+    for key, value in data.items():
+        kind = type(getattr(ArticulationConfig(), key))
+        try:
+            if kind is bool:
+                if not isinstance(value, bool):
+                    raise TypeError
+                values[key] = value
+            else:
+                values[key] = kind(value)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{p}: {key} must be a {kind.__name__}, got {value!r}") from exc
+    return ArticulationConfig(**values)

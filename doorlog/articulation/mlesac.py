@@ -1,0 +1,209 @@
+"""MLESAC: hypotheses from minimal samples, scored by a Gaussian-uniform mixture likelihood.
+
+Per observation ``p(e) = gamma N(e; 0, sigma^2) + (1 - gamma) / (2 e_max)``; ``gamma`` by EM
+(``z_i = gamma p_i / (gamma p_i + (1 - gamma) p_o)``, ``gamma = mean z_i``, from ``gamma_init``).
+All hypotheses of a model are scored at once ((H, N) error matrix); the best is refined by
+weighted least squares with the EM inlier probabilities as weights, and kept only when the
+refined likelihood is higher. The outlier density is used for every error (also beyond
+``e_max``) so the likelihood never becomes zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from doorlog.articulation import models as m
+from doorlog.articulation.config import ArticulationConfig
+
+
+def em_loglik(
+    errors: np.ndarray,
+    sigma: float,
+    e_max: float,
+    gamma_init: float = 0.5,
+    iterations: int = 3,
+    tol: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """EM on the mixture weight for each row of ``errors`` (H, N) (or a 1-D array).
+
+    Returns ``(loglik, gamma, z)``: the mixture log-likelihood with the final ``gamma`` per row,
+    the weights and the inlier responsibilities (same shape as ``errors``). Stops early when
+    every ``gamma`` changes by less than ``tol``.
+    """
+    e = np.atleast_2d(np.asarray(errors, float))
+    # Densities, not logs, inside the loop: one exp and one log per element in all.
+    p_in = np.exp(-0.5 * (e / sigma) ** 2) * (1.0 / (math.sqrt(2.0 * math.pi) * sigma))
+    p_out = 1.0 / (2.0 * e_max)
+    gamma = np.full((e.shape[0], 1), float(gamma_init))
+    for _ in range(max(1, iterations)):
+        num = gamma * p_in
+        z = num / (num + (1.0 - gamma) * p_out)
+        new = np.clip(z.mean(axis=1, keepdims=True), 1e-12, 1.0 - 1e-12)
+        delta = float(np.max(np.abs(new - gamma))) if len(new) else 0.0
+        gamma = new
+        if delta < tol:
+            break
+    num = gamma * p_in
+    den = num + (1.0 - gamma) * p_out
+    z = num / den
+    loglik = np.log(den).sum(axis=1)
+    gamma = gamma[:, 0]
+    if np.ndim(errors) == 1:
+        return loglik[:1], gamma[:1], z[0]
+    return loglik, gamma, z
+
+
+@dataclass
+class FitResult:
+    """One model fitted by MLESAC to N observations."""
+
+    name: str
+    n: int
+    k: int
+    model: m.Model | None = None
+    loglik: float = -math.inf
+    gamma: float = 0.0
+    inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    row: np.ndarray | None = None
+    warning: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """Whether a model could be fitted at all."""
+        return self.model is not None and math.isfinite(self.loglik)
+
+
+def combined_errors(
+    model: m.Model,
+    points: np.ndarray,
+    orientations: np.ndarray | None,
+    cfg: ArticulationConfig,
+) -> np.ndarray:
+    """Position error, plus the orientation error scaled to metres when orientations are used."""
+    e = model.errors(points)
+    if orientations is None or model.orientation is None:
+        return e
+    eo = m.model_orientation_errors(model, points, orientations)
+    return np.sqrt(e * e + (cfg.sigma / cfg.sigma_orientation * eo) ** 2)
+
+
+def mlesac(
+    name: str,
+    points: np.ndarray,
+    cfg: ArticulationConfig,
+    rng: np.random.Generator,
+    init_row: np.ndarray | None = None,
+    iterations: int | None = None,
+    orientations: np.ndarray | None = None,
+) -> FitResult:
+    """Fit model ``name`` ("rigid", "prismatic", "revolute") to ``points`` (N, 3) by MLESAC.
+
+    ``init_row`` is one or more extra hypotheses (warm start: the previous fit of a growing
+    trajectory, or the stored models of a merge); ``iterations`` overrides ``cfg.iterations``. With ``orientations`` (N, 4) the
+    likelihood also scores the handle orientation (geometry is still sampled on positions).
+    """
+    n = len(points)
+    k = m.K[name]
+    need = m.MIN_SAMPLES[name]
+    res = FitResult(name, n, k, inliers=np.zeros(n, bool))
+    if n < need:
+        res.warning = f"{name}: {n} observation(s), fewer than the minimal sample of {need}"
+        return res
+    h = int(iterations or cfg.iterations)
+    idx = rng.integers(0, n, size=(h, need))
+    if name == "revolute":
+        rows, valid = m.revolute_hypotheses(points, idx, cfg.max_radius)
+    else:
+        rows, valid = m.HYPOTHESES[name](points, idx)
+    if init_row is not None:
+        extra = np.atleast_2d(np.asarray(init_row, float))
+        extra = extra[np.all(np.isfinite(extra), axis=1)]
+        rows = np.vstack([rows, extra])
+        valid = np.append(valid, np.ones(len(extra), bool))
+    rows = rows[valid]
+    if len(rows) == 0:
+        res.warning = (
+            f"{name}: no valid minimal sample (observations coincide or are collinear"
+            + (
+                f", or every circle is larger than max_radius={cfg.max_radius} m"
+                if need == 3
+                else ""
+            )
+            + ")"
+        )
+        return res
+    # Score all hypotheses at once, on a random subset when the trajectory is long.
+    scored = points
+    if n > cfg.score_points:
+        scored = points[rng.choice(n, cfg.score_points, replace=False)]
+    errs = m.ERRORS[name](rows, scored)
+    ll, _, _ = em_loglik(errs, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations)
+    row = rows[int(np.argmax(ll))]
+    ll_best, gamma, z = _final(m.ERRORS[name](row[None], points)[0], cfg)
+    refine = m.REFINE[name]
+    # Refine on an evenly spaced subset of a long trajectory; score on all of it.
+    sub = (
+        slice(None)
+        if n <= cfg.refine_points
+        else np.linspace(0, n - 1, cfg.refine_points).astype(int)
+    )
+    for _ in range(cfg.refine_rounds):
+        cand = refine(points[sub], z[sub], row, max_radius=cfg.max_radius)
+        if not np.all(np.isfinite(cand)):
+            break
+        if name == "revolute" and not cand[6] < cfg.max_radius * (1 + 1e-9):
+            break
+        e_c = m.ERRORS[name](cand[None], points)[0]
+        ll_c, gamma_c, z_c = _final(e_c, cfg)
+        if ll_c <= ll_best + 1e-9:
+            break
+        row, ll_best, gamma, z = cand, ll_c, gamma_c, z_c
+    model = m.build_model(name, row, points, z, orientations)
+    if orientations is not None:
+        ll_best, gamma, z = _final(combined_errors(model, points, orientations, cfg), cfg)
+    res.model, res.loglik, res.gamma, res.row = model, float(ll_best), float(gamma), row
+    res.inliers = z > cfg.inlier_threshold
+    return res
+
+
+def max_loglik(
+    errors: np.ndarray,
+    sigma: float,
+    e_max: float,
+    gamma_init: float = 0.5,
+    iterations: int = 50,
+) -> tuple[float, float, np.ndarray]:
+    """The mixture log-likelihood at its maximum over ``gamma`` (the fixed point of the EM).
+
+    The log-likelihood is concave in ``gamma``, so Newton's method (safeguarded by bisection,
+    at most ``iterations`` steps) finds the same point as EM run to convergence, in a few
+    steps. Returns ``(loglik, gamma, z)``.
+    """
+    e = np.asarray(errors, float)
+    p_in = np.exp(-0.5 * (e / sigma) ** 2) * (1.0 / (math.sqrt(2.0 * math.pi) * sigma))
+    p_out = 1.0 / (2.0 * e_max)
+    diff = p_in - p_out
+    lo, hi, g = 1e-12, 1.0 - 1e-12, float(gamma_init)
+    for _ in range(iterations):
+        den = p_out + g * diff
+        d1 = float(np.sum(diff / den))
+        d2 = -float(np.sum((diff / den) ** 2))
+        if d1 > 0:
+            lo = g
+        else:
+            hi = g
+        step = g - d1 / d2 if d2 < 0 else 0.5 * (lo + hi)
+        new = step if lo < step < hi else 0.5 * (lo + hi)
+        if abs(new - g) < 1e-10:
+            g = new
+            break
+        g = new
+    den = p_out + g * diff
+    return float(np.log(den).sum()), g, g * p_in / den
+
+
+def _final(errors: np.ndarray, cfg: ArticulationConfig) -> tuple[float, float, np.ndarray]:
+    return max_loglik(errors, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations_final)

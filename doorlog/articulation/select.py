@@ -1,0 +1,208 @@
+"""Model selection by BIC and posteriors, for whole or growing trajectories."""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from doorlog.articulation.config import ArticulationConfig
+from doorlog.articulation.mlesac import FitResult, mlesac
+from doorlog.articulation.models import MODEL_NAMES, Model
+from doorlog.errors import DoorlogError
+
+log = logging.getLogger(__name__)
+
+
+def bic(loglik: float, k: int, n: int) -> float:
+    """Bayesian information criterion ``-2 log L + k log N`` (``inf`` for an unfitted model)."""
+    if not math.isfinite(loglik) or n < 1:
+        return math.inf
+    return -2.0 * loglik + k * math.log(n)
+
+
+def posteriors(bics: Sequence[float]) -> np.ndarray:
+    """``exp(-dBIC/2)`` normalised, ``dBIC = BIC - min BIC``; unfitted (inf) models get 0."""
+    b = np.asarray(bics, float)
+    finite = np.isfinite(b)
+    if not finite.any():
+        return np.zeros_like(b)
+    w = np.where(finite, np.exp(-0.5 * (np.where(finite, b, 0.0) - b[finite].min())), 0.0)
+    return w / w.sum()
+
+
+@dataclass
+class Selection:
+    """All candidate models fitted to one trajectory, with BIC and posterior of each."""
+
+    fits: dict[str, FitResult]
+    bic: dict[str, float]
+    posterior: dict[str, float]
+    n: int
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def best(self) -> str:
+        """Name of the model with the lowest BIC."""
+        return min(self.bic, key=lambda k: (self.bic[k], MODEL_NAMES.index(k)))
+
+    @property
+    def model(self) -> Model:
+        """The selected model."""
+        model = self.fits[self.best].model
+        assert model is not None
+        return model
+
+    @property
+    def best_bic(self) -> float:
+        """BIC of the selected model."""
+        return self.bic[self.best]
+
+    def to_dict(self, file: str | None = None) -> dict[str, Any]:
+        """JSON-friendly summary (``bic`` of an unfitted model is ``None``)."""
+        out: dict[str, Any] = {} if file is None else {"file": file}
+        out.update(
+            {
+                "n": self.n,
+                "model": self.best,
+                "posterior": {k: float(v) for k, v in self.posterior.items()},
+                "bic": {k: (float(v) if math.isfinite(v) else None) for k, v in self.bic.items()},
+                "params": self.model.params(),
+            }
+        )
+        return out
+
+
+def clean_points(points: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Drop rows with a NaN or infinite coordinate; a warning says how many."""
+    pts = np.asarray(points, float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise DoorlogError(f"expected an (N, 3) array of positions, got shape {pts.shape}")
+    ok = np.all(np.isfinite(pts), axis=1)
+    warnings = []
+    if not ok.all():
+        warnings.append(f"dropped {int((~ok).sum())} observation(s) with NaN or inf coordinates")
+    return pts[ok], warnings
+
+
+def fit_all(
+    points: np.ndarray,
+    cfg: ArticulationConfig | None = None,
+    orientations: np.ndarray | None = None,
+    rng: np.random.Generator | None = None,
+    init: dict[str, np.ndarray] | None = None,
+    iterations: int | None = None,
+    models: Sequence[str] = MODEL_NAMES,
+) -> Selection:
+    """Fit every candidate model by MLESAC and compare them by BIC.
+
+    Bad input never raises past this point except when no finite observation is left
+    (``DoorlogError``): too few points for a model leave it unfitted (posterior 0) with a
+    warning; identical points give ``rigid``. ``orientations`` are used only when
+    ``cfg.use_orientation`` is set. ``init`` maps model names to warm-start parameter rows.
+    """
+    cfg = cfg or ArticulationConfig()
+    pts = np.asarray(points, float)
+    ori = None
+    if orientations is not None and cfg.use_orientation:
+        ori = np.asarray(orientations, float)
+        if ori.shape != (len(pts), 4):
+            raise DoorlogError(f"orientations must be (N, 4) quaternions, got {ori.shape}")
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise DoorlogError(f"expected an (N, 3) array of positions, got shape {pts.shape}")
+    ok = np.all(np.isfinite(pts), axis=1)
+    if ori is not None:
+        ok &= np.all(np.isfinite(ori), axis=1) & (np.linalg.norm(ori, axis=1) > 1e-6)
+        ori = ori[ok]
+    warnings = []
+    if not ok.all():
+        warnings.append(f"dropped {int((~ok).sum())} observation(s) with NaN or inf values")
+    pts = pts[ok]
+    if len(pts) == 0:
+        raise DoorlogError("no valid observations (empty trajectory or only NaN rows)")
+    rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+    fits: dict[str, FitResult] = {}
+    for name in models:
+        fits[name] = mlesac(
+            name,
+            pts,
+            cfg,
+            rng,
+            init_row=None if init is None else init.get(name),
+            iterations=iterations,
+            orientations=ori,
+        )
+        if fits[name].warning:
+            warnings.append(fits[name].warning)
+    n = len(pts)
+    bics = {name: bic(f.loglik, f.k, n) for name, f in fits.items()}
+    post = posteriors(list(bics.values()))
+    if not any(math.isfinite(b) for b in bics.values()):
+        raise DoorlogError("no articulation model could be fitted to the observations")
+    sel = Selection(fits, bics, dict(zip(bics, post.tolist(), strict=True)), n, warnings)
+    if len(pts) > 1 and np.ptp(pts, axis=0).max() < 1e-9:
+        sel.warnings.append("all observations are identical: the handle did not move")
+    return sel
+
+
+@dataclass
+class IncrementalResult:
+    """Model selection on the first ``n`` observations, for each ``n`` in ``ns``."""
+
+    ns: np.ndarray
+    posterior: dict[str, np.ndarray]  # model -> (len(ns),)
+    best: list[str]
+    selections: list[Selection]
+
+    def param_series(self, model: str, key: str) -> np.ndarray:
+        """A parameter of ``model`` vs n (NaN where that model was not fitted)."""
+        out = []
+        for sel in self.selections:
+            fit = sel.fits.get(model)
+            val = np.nan if fit is None or fit.model is None else fit.model.params().get(key)
+            out.append(np.nan if val is None else val)
+        return np.asarray(out, dtype=float)
+
+
+def incremental(
+    points: np.ndarray,
+    ns: Sequence[int] | None = None,
+    cfg: ArticulationConfig | None = None,
+    rng: np.random.Generator | None = None,
+) -> IncrementalResult:
+    """Posterior and parameters as the trajectory grows, cheaply.
+
+    Each prefix is warm-started from the previous prefix's models (their parameter rows are
+    extra MLESAC hypotheses) with only ``cfg.incremental_iterations`` fresh hypotheses.
+    """
+    cfg = cfg or ArticulationConfig()
+    pts, _ = clean_points(points)
+    if ns is None:
+        ns = default_steps(len(pts), cfg.incremental_min_n)
+    rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+    init: dict[str, np.ndarray] | None = None
+    sels: list[Selection] = []
+    for i, n in enumerate(ns):
+        sel = fit_all(
+            pts[:n],
+            cfg,
+            rng=rng,
+            init=init,
+            iterations=cfg.iterations if i == 0 else cfg.incremental_iterations,
+        )
+        init = {k: f.row for k, f in sel.fits.items() if f.row is not None}
+        sels.append(sel)
+    post = {k: np.array([s.posterior[k] for s in sels]) for k in MODEL_NAMES}
+    return IncrementalResult(np.asarray(ns), post, [s.best for s in sels], sels)
+
+
+def default_steps(n: int, start: int = 5, count: int = 20) -> list[int]:
+    """About ``count`` prefix lengths from ``start`` to ``n`` (denser at the beginning)."""
+    if n <= start:
+        return [n]
+    grid = np.unique(np.round(np.geomspace(start, n, count)).astype(int))
+    return [int(v) for v in grid]
