@@ -1,5 +1,15 @@
-# The default doorlog pipeline: the stages run in order; each declares its inputs and outputs.
-# Per-stage parameters go under `params:` here, or in a --config file keyed by stage name.
+# The default doorlog pipeline (doorlog run): stages in order; each declares its inputs and outputs
+# (see doorlog/pipeline/stages.py). Per-stage parameters go under `params:` here, or in a
+# --config YAML keyed by stage name, e.g.  detect: {stride: 2}  or  grasp: {boxes: detections}.
 name: default
 stages:
   - name: ingest
+  - name: detect
+    params: {stride: 1, conf: 0.25}
+  - name: grasp
+    params: {boxes: auto}
+  - name: unlatch
+  - name: trajectories
+  - name: articulation
+  - name: replan
+  - name: report

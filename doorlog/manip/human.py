@@ -41,7 +41,8 @@ def moving_handle(
     Returns (trajectory, summary with the number of clusters and voxels of each).
     """
     cfg = cfg or HumanDemoConfig()
-    obs = obs[np.isfinite(obs[["x", "y", "z"]].to_numpy()).all(axis=1)]
+    obs = obs[np.isfinite(obs[["x", "y", "z"]].to_numpy(float)).all(axis=1)]
+
     if len(obs) < cfg.min_points:
         return obs.iloc[0:0], {"status": f"only {len(obs)} handle observations", "n_clusters": 0}
     xyz = obs[["x", "y", "z"]].to_numpy()

@@ -28,6 +28,7 @@ from doorlog.util.geometry import matrix_to_quat
 TRAJ_COLUMNS = ["stamp_ns", "x", "y", "z", "palm_x", "palm_y", "palm_z", "palm_qx", "palm_qy",
                 "palm_qz", "palm_qw", "force_x", "force_y", "force_z", "tf_palm_x", "tf_palm_y",
                 "tf_palm_z", "fk_tf_error_m", "source"]  # fmt: skip
+WRENCH_COLUMNS = ["stamp_ns", "fx", "fy", "fz", "tx", "ty", "tz"]
 UNLATCH_COLUMNS = ["mechanism", "direction", "n_attempts", "n_blocked", "peak_abs_torque_nm",
                    "pull_probe_peak_n", "open_force_mean_n", "grasp_ns", "open_ns", "release_ns",
                    "status"]  # fmt: skip
@@ -40,6 +41,7 @@ class SessionAnalysis:
     attempts: pd.DataFrame
     trajectory: pd.DataFrame
     warnings: list[str] = field(default_factory=list)
+    wrench: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=WRENCH_COLUMNS))
 
 
 def _nearest(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -96,6 +98,8 @@ def analyse_session(reader: LogReader, log_cfg: LogConfig | None = None, cfg: Ma
             warnings.append("no wrench before the grasp: bias not compensated")
         bias = np.concatenate([f[pre].mean(0), tau[pre].mean(0)]) if pre.any() else np.zeros(6)
         f, tau = f - bias[:3], tau - bias[3:]
+        wrench_df = pd.DataFrame(np.column_stack([f, tau]), columns=WRENCH_COLUMNS[1:])
+        wrench_df.insert(0, "stamp_ns", w.t_ns)
         attempts = find_attempts(w.t_ns, poses.palm[k, :3, :3], tau[:, 2], g1, release, cfg.unlatch)
         unlatch_end = int(attempts.end_ns.max()) if len(attempts) else g1
         if len(attempts):
@@ -150,6 +154,9 @@ def analyse_session(reader: LogReader, log_cfg: LogConfig | None = None, cfg: Ma
         traj[["palm_x", "palm_y", "palm_z"]].to_numpy() - tf_xyz, axis=1
     )
     traj["source"] = "robot_fk"
-    return SessionAnalysis(
+    out = SessionAnalysis(
         phases.table(unlatch_win), unlatch_df, attempts, traj[TRAJ_COLUMNS], warnings
     )
+    if sig.wrench is not None:
+        out.wrench = wrench_df
+    return out

@@ -28,7 +28,8 @@ class StageOutput:
 def run_unlatch(
     log: Path, out: Path, log_cfg: LogConfig | None = None, cfg: ManipConfig | None = None
 ) -> StageOutput:
-    """``phases.parquet``, ``unlatch.parquet`` and ``unlatch_attempts.parquet``."""
+    """``phases.parquet``, ``unlatch.parquet``, ``unlatch_attempts.parquet`` and ``wrench.parquet``
+    (bias-compensated, palm frame)."""
     with open_log(log) as reader:
         a = analyse_session(reader, log_cfg, cfg)
     res = StageOutput(warnings=a.warnings)
@@ -36,6 +37,7 @@ def run_unlatch(
         ("phases", a.phases),
         ("unlatch", a.unlatch),
         ("unlatch_attempts", a.attempts),
+        ("wrench", a.wrench),
     ):
         res.files.append(write_parquet(df, out / f"{name}.parquet"))
     res.summary = a.unlatch.iloc[0].to_dict()

@@ -1,16 +1,50 @@
-"""The stages doorlog pipelines are built from. Each wraps one stage package."""
+"""The stages doorlog pipelines are built from. Each wraps one stage package.
+
+Parameters (a stage's ``params`` in the pipeline YAML, or a ``--config`` section named after it):
+``ingest.log`` (LogConfig), ``detect.weights|stride|conf``, ``grasp.boxes`` (``auto``: the
+simulator's truth boxes when ``LOG.truth.parquet`` exists, else ``detections.parquet``;
+``truth``; ``detections``), ``grasp.config`` (GraspConfig), ``grasp.urdf``, ``unlatch.config`` /
+``trajectories.config`` / ``replan.config`` (ManipConfig), ``articulation.config``
+(ArticulationConfig).
+"""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
 
 from doorlog.config import LogConfig, from_dict
+from doorlog.errors import DoorlogError
 from doorlog.pipeline.registry import LOG, StageContext, stage
 from doorlog.util.atomic import atomic_path, write_parquet
 
 
 def _log_config(ctx: StageContext) -> LogConfig:
-    return from_dict(LogConfig, ctx.params.get("log", {}), "ingest.log")
+    return from_dict(LogConfig, ctx.params.get("log", {}), "log")
+
+
+def _manip_config(ctx: StageContext):
+    from doorlog.manip.config import ManipConfig
+
+    return from_dict(ManipConfig, ctx.params.get("config", {}), "config")
+
+
+def _write_json(path: Path, data: dict) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1, default=_json_default))
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
 
 
 @stage(
@@ -29,6 +63,143 @@ def ingest(ctx: StageContext) -> None:
         summary = reader.summary()
         df = frame_table(reader, cfg)
         ctx.warnings.extend(reader.warnings)  # already logged by the reader
-    with atomic_path(ctx.path("info.json")) as tmp:
-        tmp.write_text(json.dumps(summary.to_json(), indent=1))
+    if not len(df):
+        raise DoorlogError("no RGB-D frames could be assembled from the log")
+    _write_json(ctx.path("info.json"), summary.to_json())
     write_parquet(df, ctx.path("frames.parquet"))
+
+
+@stage(
+    "detect",
+    inputs=(LOG, "frames.parquet"),
+    outputs=("detections.parquet",),
+    modules=("doorlog.detect.infer", "doorlog.detect.logs"),
+)
+def detect(ctx: StageContext) -> None:
+    """The CNN detector on the log's RGB frames (every ``stride``-th): ``detections.parquet``."""
+    from doorlog.detect.logs import detect_log
+
+    detect_log(
+        ctx.log, ctx.path("detections.parquet"), weights=ctx.params.get("weights"),
+        stride=int(ctx.params.get("stride", 1)), conf=float(ctx.params.get("conf", 0.25)),
+    )  # fmt: skip
+
+
+def _box_source(ctx: StageContext):
+    from doorlog.geometry.detections import (
+        load_detections,
+        load_truth_boxes,
+        table_source,
+        truth_path,
+    )
+
+    mode = ctx.params.get("boxes", "auto")
+    truth = truth_path(ctx.log)
+    if mode == "truth" or (mode == "auto" and truth.is_file()):
+        return table_source(load_truth_boxes(truth)), "truth"
+    if mode in ("auto", "detections"):
+        return table_source(load_detections(ctx.path("detections.parquet"))), "detections"
+    raise DoorlogError(f"grasp.boxes must be auto, truth or detections (got {mode!r})")
+
+
+@stage("grasp", inputs=(LOG, "detections.parquet"), outputs=("features.parquet", "grasps.parquet", "ik.parquet"),
+       modules=("doorlog.geometry.stage", "doorlog.geometry.features", "doorlog.geometry.ik"))  # fmt: skip
+def grasp(ctx: StageContext) -> None:
+    """3-D door and handle features, grasp poses in odom, handle tracks and whole-body IK."""
+    from doorlog.geometry.config import GraspConfig
+    from doorlog.geometry.stage import run_stage, write_outputs
+
+    source, kind = _box_source(ctx)
+    if kind == "truth":
+        ctx.warn("grasp: boxes from the simulator's ground truth (LOG.truth.parquet)")
+    cfg = from_dict(GraspConfig, ctx.params.get("config", {}), "grasp.config")
+    res = run_stage(ctx.log, source, cfg, _log_config(ctx), ctx.params.get("urdf"))
+    write_outputs(res, ctx.out)
+
+
+@stage("unlatch", inputs=(LOG,), outputs=("phases.parquet", "unlatch.parquet", "unlatch_attempts.parquet", "wrench.parquet"),
+       modules=("doorlog.manip.session", "doorlog.manip.unlatch", "doorlog.manip.phases", "doorlog.manip.stage"))  # fmt: skip
+def unlatch(ctx: StageContext) -> None:
+    """Session phases and the unlatch analysis (mechanism, pull or push)."""
+    from doorlog.manip.stage import run_unlatch
+
+    res = run_unlatch(ctx.log, ctx.out, _log_config(ctx), _manip_config(ctx))
+    ctx.warnings.extend(res.warnings)
+
+
+@stage("trajectories", inputs=(LOG, "grasps.parquet", "unlatch.parquet"), outputs=("trajectory.parquet", "trajectory_summary.json"),
+       modules=("doorlog.manip.session", "doorlog.manip.human", "doorlog.manip.stage"))  # fmt: skip
+def trajectories(ctx: StageContext) -> None:
+    """The handle's trajectory: the robot's hand while held, or a human demo's moving handle."""
+    from doorlog.manip.stage import run_trajectories
+
+    res = run_trajectories(
+        ctx.log, ctx.out, ctx.path("grasps.parquet"), _log_config(ctx), _manip_config(ctx)
+    )
+    ctx.warnings.extend(res.warnings)
+
+
+def opening_points(out: Path) -> tuple[np.ndarray, pd.DataFrame]:
+    """The handle positions while the door moved (robot: from the opening on; human: all)."""
+    traj = pd.read_parquet(out / "trajectory.parquet")
+    if len(traj) and traj.source.iloc[0] == "robot_fk" and (out / "unlatch.parquet").is_file():
+        open_ns = pd.read_parquet(out / "unlatch.parquet").open_ns.iloc[0]
+        if pd.notna(open_ns):
+            traj = traj[traj.stamp_ns >= int(open_ns)]
+    return traj[["x", "y", "z"]].to_numpy(float), traj
+
+
+@stage("articulation", inputs=("trajectory.parquet", "unlatch.parquet"), outputs=("articulation.json", "articulation_series.parquet"),
+       modules=("doorlog.articulation.select", "doorlog.articulation.mlesac"))  # fmt: skip
+def articulation(ctx: StageContext) -> None:
+    """Model selection on the opening (MLESAC + BIC), and the posterior as observations grow."""
+    from doorlog.articulation import ArticulationConfig, fit_all, incremental
+    from doorlog.articulation.select import default_steps
+
+    cfg = from_dict(ArticulationConfig, ctx.params.get("config", {}), "articulation.config")
+    pts, _ = opening_points(ctx.out)
+    cols = ["n", "best", "p_rigid", "p_prismatic", "p_revolute", "radius"]
+    if len(pts) < 3:
+        _write_json(
+            ctx.path("articulation.json"),
+            {
+                "status": f"only {len(pts)} observations of the handle",
+                "model": "none",
+                "n": len(pts),
+            },
+        )
+        write_parquet(pd.DataFrame(columns=cols), ctx.path("articulation_series.parquet"))
+        ctx.warn("articulation: too few handle observations to fit a model")
+        return
+    sel = fit_all(pts, cfg)
+    out = {"status": "ok", **sel.to_dict()}
+    out["warnings"] = sel.warnings
+    _write_json(ctx.path("articulation.json"), out)
+    inc = incremental(pts, default_steps(len(pts), cfg.incremental_min_n), cfg)
+    series = pd.DataFrame({
+        "n": inc.ns, "best": inc.best, "p_rigid": inc.posterior["rigid"],
+        "p_prismatic": inc.posterior["prismatic"], "p_revolute": inc.posterior["revolute"],
+        "radius": inc.param_series("revolute", "radius"),
+    })  # fmt: skip
+    write_parquet(series, ctx.path("articulation_series.parquet"))
+
+
+@stage("replan", inputs=("trajectory.parquet", "unlatch.parquet"), outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
+       modules=("doorlog.manip.replan", "doorlog.manip.stage", "doorlog.tsr.doors", "doorlog.tsr.tsr"))  # fmt: skip
+def replan(ctx: StageContext) -> None:
+    """TSR-constrained whole-body replanning of the opening; planned vs executed; compliance."""
+    from doorlog.manip.stage import run_replan
+
+    res = run_replan(ctx.out, ctx.params.get("urdf"), _manip_config(ctx))
+    ctx.warnings.extend(res.warnings)
+    if res.summary.get("status") != "ok":
+        ctx.warn(f"replan: {res.summary.get('status')}")
+
+
+@stage("report", inputs=("info.json", "frames.parquet", "articulation.json", "unlatch.parquet", "replan_summary.parquet"),
+       outputs=("report.md", "scores.json"), modules=("doorlog.report.report",))  # fmt: skip
+def report(ctx: StageContext) -> None:
+    """``report.md`` with plots, and ``scores.json`` (every stage against ground truth if any)."""
+    from doorlog.report.report import write_report
+
+    write_report(ctx.out, ctx.log)

@@ -1,0 +1,81 @@
+"""Detection on the RGB frames of a log: ``detections.parquet`` (``stamp_ns, class, score,
+x1, y1, x2, y2``, pixels, canonical class names)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.config import TopicConfig
+from doorlog.errors import DoorlogError
+from doorlog.util.atomic import write_parquet
+
+COLUMNS = ["stamp_ns", "class", "score", "x1", "y1", "x2", "y2"]
+
+
+def _bgr(img) -> np.ndarray:
+    from doorlog.io.frames import rgb_of
+
+    return np.ascontiguousarray(rgb_of(img)[..., ::-1])
+
+
+def detect_log(
+    log: str | Path,
+    out: str | Path,
+    weights: str | Path | None = None,
+    stride: int = 1,
+    conf: float = 0.25,
+    batch: int = 8,
+    detector: Callable[[list[np.ndarray]], list] | None = None,
+    class_names: list[str] | None = None,
+    topics: TopicConfig | None = None,
+) -> pd.DataFrame:
+    """Run the detector (default: the shipped model) on every ``stride``-th RGB image of ``log``."""
+    from doorlog.io import open_log, pick_topic
+
+    if stride < 1:
+        raise DoorlogError("detect stride must be >= 1")
+    if detector is None:
+        from doorlog.detect.infer import Predictor
+
+        pred = Predictor.from_weights(weights, conf=conf)
+        detector, class_names = pred, list(pred.class_names)
+    names = class_names or []
+    rows: list[tuple] = []
+
+    def flush(stamps: list[int], imgs: list[np.ndarray]) -> None:
+        for t, d in zip(stamps, detector(imgs), strict=True):
+            for (x1, y1, x2, y2), s, c in zip(d.boxes, d.scores, d.classes, strict=True):
+                if s >= conf:
+                    rows.append(
+                        (
+                            int(t),
+                            names[int(c)],
+                            float(s),
+                            float(x1),
+                            float(y1),
+                            float(x2),
+                            float(y2),
+                        )
+                    )
+
+    with open_log(log) as reader:
+        topic = pick_topic(reader, (topics or TopicConfig()).rgb, "RGB image")
+        stamps: list[int] = []
+        imgs: list[np.ndarray] = []
+        for i, msg in enumerate(reader.messages([topic])):
+            if i % stride:
+                continue
+            stamps.append(msg.data.header.stamp_ns)
+            imgs.append(_bgr(msg.data))
+            if len(imgs) >= batch:
+                flush(stamps, imgs)
+                stamps, imgs = [], []
+        if imgs:
+            flush(stamps, imgs)
+    df = pd.DataFrame(rows, columns=COLUMNS).astype({"stamp_ns": "int64", "score": "float32"})
+    write_parquet(df, out)
+    return df

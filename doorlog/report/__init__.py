@@ -1,0 +1,1 @@
+"""Reports of processed logs: the rerun recording (``view``) and ``report.md`` with plots."""

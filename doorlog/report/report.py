@@ -1,0 +1,203 @@
+"""``report.md``: per door its class, model, parameters, posterior, unlatch result and
+reachability, the scores against ground truth when the log has it, and PNG plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.report.scores import score_folder
+from doorlog.report.view import model_polyline
+from doorlog.util.atomic import atomic_path
+
+
+def _read(folder: Path, name: str) -> pd.DataFrame | None:
+    p = folder / name
+    return pd.read_parquet(p) if p.is_file() else None
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float | np.floating):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def markdown_table(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    out = ["| " + " | ".join(map(str, cols)) + " |", "| " + " | ".join("---" for _ in cols) + " |"]
+    for row in df.itertuples(index=False):
+        out.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+    return "\n".join(out)
+
+
+def door_table(folder: Path) -> pd.DataFrame:
+    """One row per handle track seen (``ik.parquet``); the opened door carries model and unlatch."""
+    ik = _read(folder, "ik.parquet")
+    art = (
+        json.loads((folder / "articulation.json").read_text())
+        if (folder / "articulation.json").is_file()
+        else {}
+    )
+    unl = _read(folder, "unlatch.parquet")
+    rep = _read(folder, "replan_summary.parquet")
+    traj = _read(folder, "trajectory.parquet")
+    rows = []
+    opened = None
+    if traj is not None and len(traj) and ik is not None and len(ik):
+        start = traj[["x", "y", "z"]].to_numpy()[0]
+        d = np.linalg.norm(ik[["handle_x", "handle_y", "handle_z"]].to_numpy() - start, axis=1)
+        opened = int(ik.handle_id.iloc[int(np.argmin(d))]) if d.min() < 0.15 else None
+    for r in ik.itertuples() if ik is not None else []:
+        row = {"handle_id": int(r.handle_id), "class": r.door_class, "handle": r.orientation,
+               "position": f"({r.handle_x:.2f}, {r.handle_y:.2f}, {r.handle_z:.2f})", "frames": int(r.n_frames),
+               "reachable": bool(r.reachable), "opened": r.handle_id == opened}  # fmt: skip
+        rows.append(row)
+    if not rows:
+        rows.append({"handle_id": -1, "class": "?", "opened": True})
+    df = pd.DataFrame(rows)
+    sel = df.opened.astype(bool)
+    model = art.get("model", "none")
+    params = art.get("params", {})
+    desc = ""
+    if model == "revolute":
+        desc = f"r={params['radius']:.3f} m, axis=({', '.join(f'{a:.2f}' for a in params['axis'])})"
+    elif model == "prismatic":
+        desc = f"dir=({', '.join(f'{a:.2f}' for a in params['direction'])}), travel={abs(np.diff(params['q_range'])[0]):.3f} m"
+    df["model"] = np.where(sel, model, "")
+    df["parameters"] = np.where(sel, desc, "")
+    df["posterior"] = np.where(
+        sel,
+        f"{art.get('posterior', {}).get(model, float('nan')):.3f}" if model != "none" else "",
+        "",
+    )
+    u = unl.iloc[0] if unl is not None and len(unl) else None
+    df["unlatch"] = np.where(sel, f"{u.mechanism}, {u.direction}" if u is not None else "", "")
+    df["replan"] = np.where(sel, rep.status.iloc[0] if rep is not None and len(rep) else "", "")
+    return df
+
+
+def plots(folder: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = folder / "plots"
+    out.mkdir(exist_ok=True)
+    made = []
+    traj = _read(folder, "trajectory.parquet")
+    art = (
+        json.loads((folder / "articulation.json").read_text())
+        if (folder / "articulation.json").is_file()
+        else {}
+    )
+    grasps = _read(folder, "grasps.parquet")
+    if traj is not None and len(traj):
+        fig, ax = plt.subplots(figsize=(5, 5))
+        if grasps is not None and len(grasps):
+            g = grasps[grasps.status == "ok"]
+            ax.scatter(g.handle_x, g.handle_y, s=4, c="0.7", label="handle detections")
+        ax.plot(traj.x, traj.y, ".", ms=2, label=f"handle trajectory ({traj.source.iloc[0]})")
+        if art.get("model") in ("revolute", "prismatic"):
+            pts, axis = model_polyline(art["model"], art["params"])
+            ax.plot(pts[:, 0], pts[:, 1], "r-", lw=1.5, label=f"fitted {art['model']}")
+            if axis is not None:
+                ax.plot(*axis[:, :2].mean(0), "r+", ms=12, label="hinge axis")
+        ax.set_aspect("equal")
+        ax.set_xlabel("odom x [m]")
+        ax.set_ylabel("odom y [m]")
+        ax.legend(fontsize=7)
+        ax.set_title("handle trajectory and model (top view)")
+        fig.tight_layout()
+        fig.savefig(out / "trajectory.png", dpi=110)
+        plt.close(fig)
+        made.append("plots/trajectory.png")
+    series = _read(folder, "articulation_series.parquet")
+    if series is not None and len(series):
+        fig, ax = plt.subplots(figsize=(6, 3))
+        for m in ("rigid", "prismatic", "revolute"):
+            ax.plot(series.n, series[f"p_{m}"], marker=".", label=m)
+        ax.set_xlabel("observations")
+        ax.set_ylabel("posterior")
+        ax.set_ylim(-0.05, 1.05)
+        ax.legend()
+        ax.set_title("model posterior as observations arrive")
+        fig.tight_layout()
+        fig.savefig(out / "posterior.png", dpi=110)
+        plt.close(fig)
+        made.append("plots/posterior.png")
+    wrench = _read(folder, "wrench.parquet")
+    phases = _read(folder, "phases.parquet")
+    if wrench is not None and len(wrench):
+        t0 = wrench.stamp_ns.iloc[0]
+        t = (wrench.stamp_ns - t0) / 1e9
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 4), sharex=True)
+        a1.plot(t, wrench.fz, lw=0.8, label="force z (into the door)")
+        a1.set_ylabel("N")
+        a2.plot(t, wrench.tz, lw=0.8, c="C1", label="torque z")
+        a2.set_ylabel("Nm")
+        a2.set_xlabel("s")
+        if phases is not None:
+            for i, p in enumerate(phases.itertuples()):
+                for a in (a1, a2):
+                    a.axvspan(
+                        (p.start_ns - t0) / 1e9,
+                        (p.end_ns - t0) / 1e9,
+                        color=f"C{i % 10}",
+                        alpha=0.08,
+                    )
+                a1.text((p.start_ns - t0) / 1e9, a1.get_ylim()[1], p.phase, fontsize=7, va="top")
+        a1.legend(fontsize=7)
+        a2.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "wrench.png", dpi=110)
+        plt.close(fig)
+        made.append("plots/wrench.png")
+    return made
+
+
+def _scores_md(scores: dict) -> list[str]:
+    lines = [
+        "## Scores against ground truth",
+        "",
+        "| stage | measure | value |",
+        "| --- | --- | --- |",
+    ]
+    for stage_name, vals in scores.items():
+        if not isinstance(vals, dict):
+            continue
+        for k, v in vals.items():
+            if isinstance(v, dict):
+                v = ", ".join(f"{a}: {_fmt(b)}" for a, b in v.items())
+            lines.append(f"| {stage_name} | {k} | {_fmt(v)} |")
+    return lines
+
+
+def write_report(folder: Path, log: Path | None) -> dict:
+    folder = Path(folder)
+    info = (
+        json.loads((folder / "info.json").read_text()) if (folder / "info.json").is_file() else {}
+    )
+    scores = score_folder(folder, Path(log) if log else None)
+    doors = door_table(folder)
+    made = plots(folder)
+    lines = [f"# doorlog report: {Path(info.get('path', '?')).name}", "",
+             f"Log: `{info.get('path', '?')}` ({info.get('format', '?')}, {info.get('duration_s', 0):.1f} s).", "",
+             "## Doors", "", markdown_table(doors) if len(doors) else "(none)"
+, ""]  # fmt: skip
+    if scores:
+        lines += _scores_md({k: v for k, v in scores.items() if isinstance(v, dict)}) + [""]
+    for p in made:
+        lines += [f"![{Path(p).stem}]({p})", ""]
+    with atomic_path(folder / "report.md") as tmp:
+        tmp.write_text("\n".join(lines))
+    with atomic_path(folder / "scores.json") as tmp:
+        tmp.write_text(
+            json.dumps(
+                scores, indent=1, default=lambda o: o.item() if hasattr(o, "item") else str(o)
+            )
+        )
+    return scores

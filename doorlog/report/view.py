@@ -1,0 +1,196 @@
+"""A rerun recording of a processed log: the log's timeline with every stage's results.
+
+Entities: ``camera/rgb`` (images) with ``camera/rgb/boxes`` (detections), ``camera/depth``;
+``world/camera`` (pose and pinhole), ``world/robot/palm`` (hand pose by FK);
+``world/handles`` (centroids) and ``world/normals`` (door normals) and ``world/grasps`` (gripper
+goals) per frame; ``world/trajectory`` (the handle's path), ``world/model`` (the fitted line, or arc
+and axis); ``plots/wrench/{fx,fy,fz,tx,ty,tz}``; ``plots/posterior/{rigid,prismatic,revolute}``
+over the ``observations`` timeline.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.errors import DoorlogError
+from doorlog.util.atomic import atomic_path
+
+TIMELINE = "log_time"
+
+
+def _read(folder: Path, name: str) -> pd.DataFrame | None:
+    p = folder / name
+    return pd.read_parquet(p) if p.is_file() else None
+
+
+def _time(rec, t_ns: int) -> None:
+    rec.set_time(TIMELINE, timestamp=np.datetime64(int(t_ns), "ns"))
+
+
+def model_polyline(model: str, params: dict, n: int = 64) -> tuple[np.ndarray, np.ndarray | None]:
+    """Points of the fitted model's path, and (for revolute) the axis segment."""
+    lo, hi = params.get("q_range", (0.0, 1.0))
+    q = np.linspace(lo, hi, n)
+    if model == "prismatic":
+        o, d = np.asarray(params["origin"]), np.asarray(params["direction"])
+        return o + q[:, None] * d, None
+    if model == "revolute":
+        c, ax = np.asarray(params["center"]), np.asarray(params["axis"])
+        ref = np.asarray(params.get("ref", [1.0, 0.0, 0.0]))
+        ref = ref - (ref @ ax) * ax
+        ref /= np.linalg.norm(ref)
+        other = np.cross(ax, ref)
+        r = float(params["radius"])
+        pts = c + r * (np.cos(q)[:, None] * ref + np.sin(q)[:, None] * other)
+        return pts, np.stack([c - 0.5 * ax, c + 0.5 * ax])
+    return np.zeros((0, 3)), None
+
+
+def build_recording(
+    folder: Path, save: Path, log: Path | None = None, image_every: int = 1
+) -> dict[str, int]:
+    """Write ``save`` (.rrd) from the outputs in ``folder`` (and the log's images); entity counts."""
+    import rerun as rr
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DoorlogError(f"{folder}: no such output folder")
+    counts: dict[str, int] = {}
+
+    def logged(entity: str, n: int = 1) -> None:
+        counts[entity] = counts.get(entity, 0) + n
+
+    rec = rr.RecordingStream("doorlog", recording_id=folder.resolve().name)
+    with atomic_path(save) as tmp:
+        rec.save(str(tmp))
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        frames = _read(folder, "frames.parquet")
+        dets = _read(folder, "detections.parquet")
+        if log is None and (folder / "info.json").is_file():
+            p = Path(json.loads((folder / "info.json").read_text())["path"])
+            log = p if p.exists() else None
+        if log is not None:
+            from doorlog.io import iter_rgbd_frames, open_log
+
+            with open_log(log) as reader:
+                for i, fr in enumerate(iter_rgbd_frames(reader)):
+                    if i % image_every:
+                        continue
+                    _time(rec, fr.stamp_ns)
+                    rec.log("camera/rgb", rr.Image(fr.rgb).compress(jpeg_quality=80))
+                    rec.log(
+                        "camera/depth", rr.DepthImage(np.nan_to_num(fr.depth, nan=0.0), meter=1.0)
+                    )
+                    logged("camera/rgb")
+                    logged("camera/depth")
+                    if fr.info is not None:
+                        rec.log(
+                            "world/camera",
+                            rr.Pinhole(
+                                image_from_camera=fr.info.k,
+                                resolution=[fr.rgb.shape[1], fr.rgb.shape[0]],
+                            ),
+                        )
+        if frames is not None:
+            for r in frames.itertuples():
+                if np.isfinite(r.cam_x):
+                    _time(rec, r.stamp_ns)
+                    rec.log(
+                        "world/camera",
+                        rr.Transform3D(
+                            translation=[r.cam_x, r.cam_y, r.cam_z],
+                            quaternion=[r.cam_qx, r.cam_qy, r.cam_qz, r.cam_qw],
+                        ),
+                    )
+                    logged("world/camera")
+        if dets is not None and len(dets):
+            for t, g in dets.groupby("stamp_ns"):
+                _time(rec, int(t))
+                rec.log("camera/rgb/boxes", rr.Boxes2D(array=g[["x1", "y1", "x2", "y2"]].to_numpy(), array_format=rr.Box2DFormat.XYXY,
+                                                       labels=[f"{c} {s:.2f}" for c, s in zip(g["class"], g.score, strict=True)]))  # fmt: skip
+                logged("camera/rgb/boxes")
+        grasps = _read(folder, "grasps.parquet")
+        if grasps is not None and len(grasps):
+            ok = grasps[grasps.status == "ok"]
+            for t, g in ok.groupby("stamp_ns"):
+                _time(rec, int(t))
+                h = g[["handle_x", "handle_y", "handle_z"]].to_numpy()
+                rec.log(
+                    "world/handles",
+                    rr.Points3D(h, labels=[str(i) for i in g.handle_id], radii=0.015),
+                )
+                rec.log(
+                    "world/normals",
+                    rr.Arrows3D(
+                        origins=h, vectors=0.2 * g[["normal_x", "normal_y", "normal_z"]].to_numpy()
+                    ),
+                )
+                rec.log(
+                    "world/grasps",
+                    rr.Points3D(
+                        g[["grasp_x", "grasp_y", "grasp_z"]].to_numpy(),
+                        radii=0.01,
+                        colors=[255, 160, 0],
+                    ),
+                )
+                logged("world/handles")
+        traj = _read(folder, "trajectory.parquet")
+        if traj is not None and len(traj):
+            rec.log(
+                "world/trajectory",
+                rr.LineStrips3D([traj[["x", "y", "z"]].to_numpy()], colors=[0, 200, 255]),
+                static=True,
+            )
+            logged("world/trajectory")
+            if "palm_x" in traj.columns:
+                for r in traj.iloc[:: max(1, len(traj) // 200)].itertuples():
+                    _time(rec, r.stamp_ns)
+                    rec.log(
+                        "world/robot/palm",
+                        rr.Transform3D(
+                            translation=[r.palm_x, r.palm_y, r.palm_z],
+                            quaternion=[r.palm_qx, r.palm_qy, r.palm_qz, r.palm_qw],
+                        ),
+                    )
+                    logged("world/robot/palm")
+        art = folder / "articulation.json"
+        if art.is_file():
+            a = json.loads(art.read_text())
+            pts, axis = model_polyline(a["model"], a["params"])
+            if len(pts):
+                rec.log(
+                    "world/model",
+                    rr.LineStrips3D([pts], colors=[255, 60, 60], labels=[a["model"]]),
+                    static=True,
+                )
+                logged("world/model")
+            if axis is not None:
+                rec.log(
+                    "world/model/axis",
+                    rr.Arrows3D(
+                        origins=[axis[0]], vectors=[axis[1] - axis[0]], colors=[255, 60, 60]
+                    ),
+                    static=True,
+                )
+                logged("world/model/axis")
+        series = _read(folder, "articulation_series.parquet")
+        if series is not None:
+            for r in series.itertuples():
+                rec.set_time("observations", sequence=int(r.n))
+                for m in ("rigid", "prismatic", "revolute"):
+                    rec.log(f"plots/posterior/{m}", rr.Scalars(float(getattr(r, f"p_{m}"))))
+                logged("plots/posterior", 3)
+        wrench = _read(folder, "wrench.parquet")
+        if wrench is not None:
+            for r in wrench.itertuples():
+                _time(rec, r.stamp_ns)
+                for c in ("fx", "fy", "fz", "tx", "ty", "tz"):
+                    rec.log(f"plots/wrench/{c}", rr.Scalars(float(getattr(r, c))))
+            logged("plots/wrench", 6 * len(wrench))
+        rec.flush()
+        rec.disconnect()
+    return counts
