@@ -13,3 +13,5 @@ stages:
   - name: articulation
   - name: replan
   - name: report
+  - name: view
+    params: {every: 1}

@@ -12,20 +12,17 @@ DEFAULT_SCENARIO = "cabinet-left"
 def register(app: typer.Typer) -> None:
     app.command("run")(run)
     app.command("batch")(batch)
+    app.command("view")(view)
 
 
 def _simulate_default(out: Path) -> Path:
-    """The embedded default: a simulated HSR session written into ``out``."""
-    from doorlog.errors import DoorlogError
+    """The embedded default: a simulated HSR session (with ground truth) written into ``out``."""
+    from doorlog.sim.simulate import SimOptions, simulate
 
-    try:
-        from doorlog.sim import simulate_default
-    except ImportError:
-        raise DoorlogError("no LOG given and the simulator is not available: pass a log") from None
     path = out / "session.mcap"
     if not path.exists():
-        typer.echo(f"simulating the default session ({DEFAULT_SCENARIO}) -> {path}", err=True)
-        simulate_default(path, scenario=DEFAULT_SCENARIO)
+        typer.echo(f"simulating the default HSR session ({DEFAULT_SCENARIO}) -> {path}", err=True)
+        simulate(SimOptions(DEFAULT_SCENARIO, seed=0), out=path, progress=True)
     return path
 
 
@@ -60,6 +57,13 @@ def run(
     typer.echo(f"pipeline {pipe.name}: {' -> '.join(pipe.names)}", err=True)
     result = run_pipeline(pipe, log_path, out, force=force, from_stage=from_stage, on_stage=show)
     typer.echo(f"outputs in {out}")
+    for name, what in (
+        ("report.md", "report"),
+        ("recording.rrd", "recording (open with: rerun FILE)"),
+    ):
+        if (out / name).exists():
+            typer.echo(f"{what}: {out / name}")
+
     if not result.ok:
         raise typer.Exit(1)
 
@@ -109,3 +113,23 @@ def batch(
     typer.echo(f"{ok} of {len(per_log)} logs ok; summary: {out / 'summary.parquet'}")
     for _, r in per_log[per_log.status != "ok"].iterrows():
         typer.echo(f"  failed: {r.log}: {r.reason}", err=True)
+
+
+def view(
+    folder: Path = typer.Argument(..., help="Output folder of `doorlog run`."),
+    save: Path | None = typer.Option(
+        None, "--save", help="Write the recording here (default: FOLDER/recording.rrd)."
+    ),
+    log: Path | None = typer.Option(
+        None, "--log", help="The log (default: the one info.json names)."
+    ),
+    every: int = typer.Option(1, "--every", min=1, help="Log every n-th camera image."),
+) -> None:
+    """A rerun recording of a processed log: images, boxes, depth, poses, trajectory, model, wrench."""
+    from doorlog.report.view import build_recording
+
+    path = save or folder / "recording.rrd"
+    counts = build_recording(folder, path, log, every)
+    typer.echo(
+        f"recording: {path} ({sum(counts.values())} entries in {len(counts)} entities); open it with: rerun {path}"
+    )

@@ -251,6 +251,10 @@ def run_batch(
     )
     write_parquet(summary, out / "summary.parquet")
     gather(out, [j.log_id for j in jobs])
+    from doorlog.pipeline.knowledge import update_knowledge
+
+    update_knowledge(out, [j.log_id for j in jobs])
+
     return summary
 
 

@@ -139,14 +139,29 @@ def trajectories(ctx: StageContext) -> None:
     ctx.warnings.extend(res.warnings)
 
 
-def opening_points(out: Path) -> tuple[np.ndarray, pd.DataFrame]:
-    """The handle positions while the door moved (robot: from the opening on; human: all)."""
+def spaced(points: np.ndarray, min_step: float) -> np.ndarray:
+    """Indices of observations at least ``min_step`` from the previously kept one."""
+    keep, last = [], None
+    for i, p in enumerate(points):
+        if last is None or np.linalg.norm(p - last) >= min_step:
+            keep.append(i)
+            last = p
+    return np.asarray(keep, int)
+
+
+def opening_points(out: Path, min_step: float = 0.005) -> tuple[np.ndarray, pd.DataFrame]:
+    """Handle observations while the door moved (robot: from the opening on; human: all), one
+    every ``min_step`` metres of motion, so a hand held still does not pile up observations."""
     traj = pd.read_parquet(out / "trajectory.parquet")
     if len(traj) and traj.source.iloc[0] == "robot_fk" and (out / "unlatch.parquet").is_file():
         open_ns = pd.read_parquet(out / "unlatch.parquet").open_ns.iloc[0]
         if pd.notna(open_ns):
             traj = traj[traj.stamp_ns >= int(open_ns)]
-    return traj[["x", "y", "z"]].to_numpy(float), traj
+    pts = traj[["x", "y", "z"]].to_numpy(float)
+    if min_step > 0 and len(pts):
+        idx = spaced(pts, min_step)
+        traj, pts = traj.iloc[idx], pts[idx]
+    return pts, traj
 
 
 @stage("articulation", inputs=("trajectory.parquet", "unlatch.parquet"), outputs=("articulation.json", "articulation_series.parquet"),
@@ -203,3 +218,16 @@ def report(ctx: StageContext) -> None:
     from doorlog.report.report import write_report
 
     write_report(ctx.out, ctx.log)
+
+
+@stage(
+    "view",
+    inputs=("info.json", "frames.parquet", "report.md"),
+    outputs=("recording.rrd",),
+    modules=("doorlog.report.view",),
+)
+def view(ctx: StageContext) -> None:
+    """The rerun recording of the processed log (``recording.rrd``; open with ``rerun``)."""
+    from doorlog.report.view import build_recording
+
+    build_recording(ctx.out, ctx.path("recording.rrd"), ctx.log, int(ctx.params.get("every", 1)))

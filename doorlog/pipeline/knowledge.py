@@ -1,0 +1,105 @@
+"""Knowledge across the logs of a batch: the semantic map and the priors, updated in time order.
+
+Logs are taken by their start time. For each opened door: its class (from the grasp stage's
+track nearest the handle's first position), the map's stored door near that handle (a revisit)
+or else the class's prior store; the number of observations the model selection needed without
+and with that knowledge (the first prefix after which the final model keeps a posterior of at
+least 0.9); then the map and the store are updated with the new trajectory (Algorithm 6.2).
+
+Writes ``DIR/map.parquet``, ``DIR/priors.parquet`` and ``DIR/knowledge.parquet``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.util.atomic import write_parquet
+
+COLUMNS = ["log_id", "start_ns", "door_id", "door_class", "revisit", "prior", "model", "n_observations",
+           "n_needed_without", "n_needed_with"]  # fmt: skip
+
+
+def needed(series, final: str, level: float = 0.9) -> int:
+    """Observations after which ``final`` stays the best model with posterior >= ``level``."""
+    ok = np.array(
+        [
+            b == final and p >= level
+            for b, p in zip(series.best, series.posterior[final], strict=True)
+        ]
+    )
+    if not ok[-1]:
+        return -1
+    bad = np.nonzero(~ok)[0]
+    return int(series.ns[bad[-1] + 1] if bad.size else series.ns[0])
+
+
+def _door_class(folder: Path, start: np.ndarray) -> str:
+    ik = folder / "ik.parquet"
+    if ik.is_file():
+        t = pd.read_parquet(ik)
+        if len(t):
+            d = np.linalg.norm(
+                t[["handle_x", "handle_y", "handle_z"]].to_numpy(float) - start, axis=1
+            )
+            if d.min() < 0.2 and t.door_class.iloc[int(np.argmin(d))] in (
+                "door",
+                "cabinet_door",
+                "refrigerator_door",
+            ):
+                return str(t.door_class.iloc[int(np.argmin(d))])
+    return "door"
+
+
+def update_knowledge(out: Path, log_ids: list[str]) -> pd.DataFrame:
+    from doorlog.articulation import ArticulationConfig
+    from doorlog.articulation.prior import PriorStore, incremental_with_prior, to_handle_frame
+    from doorlog.articulation.select import default_steps
+    from doorlog.articulation.semantic_map import SemanticMap
+    from doorlog.pipeline.stages import opening_points
+
+    cfg = ArticulationConfig()
+    smap, store = SemanticMap(cfg), PriorStore(cfg)
+    items = []
+    for lid in log_ids:
+        folder = out / "logs" / lid
+        info, art = folder / "info.json", folder / "articulation.json"
+        if not (info.is_file() and art.is_file() and (folder / "trajectory.parquet").is_file()):
+            continue
+        if json.loads(art.read_text()).get("model") in (None, "none", "rigid"):
+            continue
+        items.append((json.loads(info.read_text())["start_ns"], lid, folder))
+    rows = []
+    for start_ns, lid, folder in sorted(items):
+        pts, _ = opening_points(folder)
+        if len(pts) < 10:
+            continue
+        cls = _door_class(folder, pts[0])
+        ns = default_steps(len(pts), cfg.incremental_min_n)
+        alone = incremental_with_prior(pts, cls, None, ns, cfg)
+        final = alone.best[-1]
+        stored = smap.lookup(pts[0], cls, max_distance=cfg.map_match_radius)
+        if stored is not None:  # a revisit: the door's own stored trajectory is the prior
+            own = PriorStore(cfg)
+            own.add(stored.trajectory, cls, source=stored.door_id)
+            helped, prior = incremental_with_prior(pts, cls, own, ns, cfg), "map"
+        elif len(store.entries[cls]):
+            helped, prior = (
+                incremental_with_prior(to_handle_frame(pts), cls, store, ns, cfg),
+                "class",
+            )
+        else:
+            helped, prior = alone, "none"
+        rec = smap.add(pts, cls, door_id=stored.door_id if stored is not None else None)
+        store.add(to_handle_frame(pts), cls, source=lid)
+        rows.append({"log_id": lid, "start_ns": int(start_ns), "door_id": rec.door_id, "door_class": cls,
+                     "revisit": stored is not None, "prior": prior, "model": final, "n_observations": len(pts),
+                     "n_needed_without": needed(alone, final), "n_needed_with": needed(helped, final)})  # fmt: skip
+    smap.save(out / "map.parquet")
+    store.save(out / "priors.parquet")
+    df = pd.DataFrame(rows, columns=COLUMNS)
+    write_parquet(df, out / "knowledge.parquet")
+    return df
