@@ -253,9 +253,27 @@ def run_batch(
     gather(out, [j.log_id for j in jobs])
     from doorlog.pipeline.knowledge import update_knowledge
 
-    update_knowledge(out, [j.log_id for j in jobs])
-
+    knowledge = update_knowledge(out, [j.log_id for j in jobs])
+    write_batch_report(out, summary, knowledge)
     return summary
+
+
+def write_batch_report(out: Path, summary: pd.DataFrame, knowledge: pd.DataFrame) -> Path:
+    """``DIR/report.md``: per log status and time, and what earlier logs taught later ones."""
+    from doorlog.report.report import markdown_table
+    from doorlog.util.atomic import atomic_path
+
+    per_log = summary[summary.stage == "(log)"][
+        ["log_id", "status", "seconds", "n_warnings", "reason"]
+    ]
+    lines = ["# doorlog batch report", "", f"{int((per_log.status == 'ok').sum())} of {len(per_log)} logs ok.", "",
+             "## Logs", "", markdown_table(per_log), "", "## Knowledge across logs (in time order)", "",
+             "Observations the model selection needed (final model kept with posterior >= 0.9; -1: never) "
+             "without and with the semantic map (revisits) or the class priors:", "",
+             markdown_table(knowledge) if len(knowledge) else "(no opened doors)", ""]  # fmt: skip
+    with atomic_path(out / "report.md") as tmp:
+        tmp.write_text("\n".join(lines))
+    return out / "report.md"
 
 
 __all__ = ["LogJob", "discover", "gather", "log_id", "run_batch", "run_job"]
