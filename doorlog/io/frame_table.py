@@ -44,11 +44,14 @@ def load_tf(reader: LogReader, cfg: LogConfig) -> TFBuffer | None:
 
 
 def frame_table(
-    reader: LogReader, cfg: LogConfig, on_frame: Callable[[], None] | None = None
+    reader: LogReader,
+    cfg: LogConfig,
+    on_frame: Callable[[], None] | None = None,
+    stats: dict[str, int] | None = None,
 ) -> pd.DataFrame:
     tf = load_tf(reader, cfg)
     rows = []
-    for fr in iter_rgbd_frames(reader, cfg.topics, cfg.frames):
+    for fr in iter_rgbd_frames(reader, cfg.topics, cfg.frames, stats):
         d = fr.depth
         finite = d[np.isfinite(d)]
         k = fr.info.k if fr.info is not None else np.full((3, 3), np.nan)

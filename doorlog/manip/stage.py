@@ -38,6 +38,7 @@ def run_unlatch(
         ("unlatch", a.unlatch),
         ("unlatch_attempts", a.attempts),
         ("wrench", a.wrench),
+        ("robot_trajectory", a.trajectory),
     ):
         res.files.append(write_parquet(df, out / f"{name}.parquet"))
     res.summary = a.unlatch.iloc[0].to_dict()
@@ -66,31 +67,38 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
     )
 
 
+def trajectory_from(
+    robot: pd.DataFrame, grasps: Path, cfg: ManipConfig
+) -> tuple[pd.DataFrame, dict, list[str]]:
+    """The robot's held-handle trajectory if it grasped, else the human demo's moving handle."""
+    if len(robot):
+        return robot, {"source": "robot_fk", "status": "ok", "n_points": len(robot)}, []
+    # nobody held the handle with the robot's hand: a human demonstration
+    traj, summary = moving_handle(handle_observations(grasps), cfg.human)
+    summary["source"] = "human_demo"
+    warnings = [] if summary["status"] == "ok" else [f"human demonstration: {summary['status']}"]
+    return traj.assign(source="human_demo"), summary, warnings
+
+
+def write_trajectory(out: Path, traj: pd.DataFrame, summary: dict) -> list[Path]:
+    files = [write_parquet(traj, out / "trajectory.parquet")]
+    with atomic_path(out / "trajectory_summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=1, default=float))
+    return [*files, out / "trajectory_summary.json"]
+
+
 def run_trajectories(log: Path, out: Path, grasps: Path | None = None, log_cfg: LogConfig | None = None,
                      cfg: ManipConfig | None = None) -> StageOutput:  # fmt: skip
     """``trajectory.parquet`` (the handle while the robot held it, or the human demo's moving
-    handle) and ``phases.parquet``; ``trajectory_summary.json``."""
+    handle), ``trajectory_summary.json`` and ``phases.parquet``."""
     cfg = cfg or ManipConfig()
     with open_log(log) as reader:
         a = analyse_session(reader, log_cfg, cfg)
     res = StageOutput(warnings=list(a.warnings))
     res.files.append(write_parquet(a.phases, out / "phases.parquet"))
-    if len(a.trajectory):
-        traj, summary = (
-            a.trajectory,
-            {"source": "robot_fk", "status": "ok", "n_points": len(a.trajectory)},
-        )
-    else:
-        # nobody held the handle with the robot's hand: a human demonstration
-        obs = handle_observations(grasps or out / "grasps.parquet")
-        traj, summary = moving_handle(obs, cfg.human)
-        traj = traj.assign(source="human_demo")
-        summary["source"] = "human_demo"
-        if summary["status"] != "ok":
-            res.warnings.append(f"human demonstration: {summary['status']}")
-    res.files.append(write_parquet(traj, out / "trajectory.parquet"))
-    with atomic_path(out / "trajectory_summary.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=1, default=float))
+    traj, summary, warnings = trajectory_from(a.trajectory, grasps or out / "grasps.parquet", cfg)
+    res.warnings += warnings
+    res.files += write_trajectory(out, traj, summary)
     res.summary = summary
     return res
 

@@ -216,12 +216,18 @@ def run_pipeline(
         t0 = time.perf_counter()
         try:
             spec.run(ctx)
-        except DoorlogError as exc:
+        except Exception as exc:  # noqa: BLE001 - one stage's failure must not stop the others
             dt = time.perf_counter() - t0
-            records.append(StageRecord(spec.name, "failed", dt, str(exc), ctx.warnings))
+            if isinstance(exc, DoorlogError):
+                reason = str(exc)
+            else:  # a bug, not bad input: say so, keep the traceback in the debug log
+                log.debug("stage %s crashed", spec.name, exc_info=True)
+                reason = f"internal error: {type(exc).__name__}: {exc}"
+            records.append(StageRecord(spec.name, "failed", dt, reason, ctx.warnings))
             failed_outputs.update(spec.outputs)
             rec_path.unlink(missing_ok=True)
-            log.error("stage %s failed: %s", spec.name, exc)
+            log.error("stage %s failed: %s", spec.name, reason)
+
             if on_stage:
                 on_stage(records[-1])
             continue

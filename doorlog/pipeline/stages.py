@@ -61,10 +61,14 @@ def ingest(ctx: StageContext) -> None:
     cfg = _log_config(ctx)
     with open_log(ctx.log) as reader:
         summary = reader.summary()
-        df = frame_table(reader, cfg)
+        stats: dict[str, int] = {}
+        df = frame_table(reader, cfg, stats=stats)
         ctx.warnings.extend(reader.warnings)  # already logged by the reader
     if not len(df):
-        raise DoorlogError("no RGB-D frames could be assembled from the log")
+        raise DoorlogError(
+            f"no RGB-D frames could be assembled: {stats.get('rgb', 0)} RGB and "
+            f"{stats.get('depth', 0)} depth images in the log"
+        )
     _write_json(ctx.path("info.json"), summary.to_json())
     write_parquet(df, ctx.path("frames.parquet"))
 
@@ -117,26 +121,30 @@ def grasp(ctx: StageContext) -> None:
     write_outputs(res, ctx.out)
 
 
-@stage("unlatch", inputs=(LOG,), outputs=("phases.parquet", "unlatch.parquet", "unlatch_attempts.parquet", "wrench.parquet"),
+@stage("unlatch", inputs=(LOG,),
+       outputs=("phases.parquet", "unlatch.parquet", "unlatch_attempts.parquet", "wrench.parquet", "robot_trajectory.parquet"),
        modules=("doorlog.manip.session", "doorlog.manip.unlatch", "doorlog.manip.phases", "doorlog.manip.stage"))  # fmt: skip
 def unlatch(ctx: StageContext) -> None:
-    """Session phases and the unlatch analysis (mechanism, pull or push)."""
+    """Session phases, the unlatch analysis (mechanism, pull or push) and the robot's handle
+    trajectory while held (one pass over the joint states and the wrench)."""
     from doorlog.manip.stage import run_unlatch
 
     res = run_unlatch(ctx.log, ctx.out, _log_config(ctx), _manip_config(ctx))
     ctx.warnings.extend(res.warnings)
 
 
-@stage("trajectories", inputs=(LOG, "grasps.parquet", "unlatch.parquet"), outputs=("trajectory.parquet", "trajectory_summary.json"),
-       modules=("doorlog.manip.session", "doorlog.manip.human", "doorlog.manip.stage"))  # fmt: skip
+@stage("trajectories", inputs=("grasps.parquet", "robot_trajectory.parquet"), outputs=("trajectory.parquet", "trajectory_summary.json"),
+       modules=("doorlog.manip.human", "doorlog.manip.stage"))  # fmt: skip
 def trajectories(ctx: StageContext) -> None:
-    """The handle's trajectory: the robot's hand while held, or a human demo's moving handle."""
-    from doorlog.manip.stage import run_trajectories
+    """The handle's trajectory: the robot's hand while held (from the unlatch stage), or a human
+    demo's moving handle (from the grasp stage's per-frame handle centroids)."""
+    from doorlog.manip.stage import trajectory_from, write_trajectory
 
-    res = run_trajectories(
-        ctx.log, ctx.out, ctx.path("grasps.parquet"), _log_config(ctx), _manip_config(ctx)
-    )
-    ctx.warnings.extend(res.warnings)
+    robot = pd.read_parquet(ctx.path("robot_trajectory.parquet"))
+    traj, summary, warnings = trajectory_from(robot, ctx.path("grasps.parquet"), _manip_config(ctx))
+    for w in warnings:
+        ctx.warn(w)
+    write_trajectory(ctx.out, traj, summary)
 
 
 def spaced(points: np.ndarray, min_step: float) -> np.ndarray:

@@ -160,7 +160,8 @@ def build_recording(
         art = folder / "articulation.json"
         if art.is_file():
             a = json.loads(art.read_text())
-            pts, axis = model_polyline(a["model"], a["params"])
+            pts, axis = model_polyline(a.get("model", "none"), a.get("params", {}))
+
             if len(pts):
                 rec.log(
                     "world/model",

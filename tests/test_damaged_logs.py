@@ -1,0 +1,146 @@
+"""A corpus of damaged logs through `doorlog batch`: partial results with warnings or a clean
+failure in the summary; never an internal error; every Parquet written is readable."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from doorlog.io import msgs
+from doorlog.io.writer import TYPESTORE
+
+RGB = "/hsrb/head_rgbd_sensor/rgb/image_rect_color"
+DEPTH = "/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw"
+
+
+def rewrite(src, dst, edit):
+    """Copy an MCAP message by message; ``edit(topic, log_time, data)`` returns a list of
+    (log_time, data) to write instead (empty drops the message)."""
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        r = make_reader(f)
+        summ = r.get_summary()
+        w = Writer(g, chunk_size=200_000)
+        w.start(profile="ros2")
+        sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in summ.schemas.items()}
+        cid = {
+            i: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id])
+            for i, c in summ.channels.items()
+        }
+        out = []
+        for _, ch, m in r.iter_messages(log_time_order=True):
+            for t, data in edit(ch.topic, m.log_time, m.data):
+                out.append((cid[ch.id], t, data))
+        for c, t, data in out:  # written in the edited order (may be out of order)
+            w.add_message(c, t, data, t)
+        w.finish()
+
+
+@pytest.fixture(scope="module")
+def corpus(sim_log, tmp_path_factory):
+    src = sim_log("cabinet-left", 1)
+    d = tmp_path_factory.mktemp("damaged")
+    data = src.read_bytes()
+    (d / "truncated.mcap").write_bytes(data[: int(len(data) * 0.6)])
+    (d / "zero.mcap").write_bytes(b"")
+    rewrite(src, d / "no_depth.mcap", lambda tp, t, b: [] if tp == DEPTH else [(t, b)])
+    rng = np.random.default_rng(0)
+
+    def corrupt(tp, t, b):
+        if tp == RGB and rng.random() < 0.4:
+            return [(t, bytes(rng.integers(0, 255, 64, dtype=np.uint8)))]
+        return [(t, b)]
+
+    rewrite(src, d / "corrupt_images.mcap", corrupt)
+
+    def nan_depth(tp, t, b):
+        if tp != DEPTH:
+            return [(t, b)]
+        img = TYPESTORE.deserialize_cdr(b, "sensor_msgs/msg/Image")
+        nan = np.full((img.height, img.width), np.nan, np.float32)
+        msg = msgs.image(
+            nan, img.header.stamp.sec * 10**9 + img.header.stamp.nanosec, img.header.frame_id
+        )
+        return [(t, bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/Image")))]
+
+    rewrite(src, d / "nan_depth.mcap", nan_depth)
+    t_mid = 1_700_000_000_000_000_000 + 6_000_000_000
+    rewrite(
+        src,
+        d / "tf_gap.mcap",
+        lambda tp, t, b: [] if tp == "/tf" and t_mid <= t < t_mid + 2_000_000_000 else [(t, b)],
+    )
+
+    def dup_shuffle(tp, t, b):
+        return [(t, b), (t, b)] if rng.random() < 0.2 else [(t, b)]
+
+    tmp = d / "dup.tmp.mcap"
+    rewrite(src, tmp, dup_shuffle)
+    # out of order: swap neighbouring messages in the file
+    with open(tmp, "rb") as f:
+        r = make_reader(f)
+        summ = r.get_summary()
+        items = [(ch.id, m.log_time, m.data) for _, ch, m in r.iter_messages(log_time_order=True)]
+    for i in range(0, len(items) - 1, 7):
+        items[i], items[i + 1] = items[i + 1], items[i]
+    with open(d / "dup_out_of_order.mcap", "wb") as g:
+        w = Writer(g)
+        w.start(profile="ros2")
+        sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in summ.schemas.items()}
+        cid = {
+            i: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id])
+            for i, c in summ.channels.items()
+        }
+        for c, t, data in items:
+            w.add_message(cid[c], t, data, t)
+        w.finish()
+    tmp.unlink()
+    return d
+
+
+def test_damaged_corpus(corpus, tmp_path):
+    from doorlog.pipeline.batch import run_batch
+
+    out = tmp_path / "out"
+    summary = run_batch([corpus], out, workers=1)
+    per_log = summary[summary.stage == "(log)"].set_index(
+        summary[summary.stage == "(log)"].log_id.str.rsplit("-", n=1).str[0]
+    )
+    assert set(per_log.index) == {
+        "truncated",
+        "zero",
+        "no_depth",
+        "corrupt_images",
+        "nan_depth",
+        "tf_gap",
+        "dup_out_of_order",
+    }
+    internal = summary[summary.reason.astype(str).str.contains("internal error")]
+    assert not len(internal), internal[["log_id", "stage", "reason"]].to_string()
+    # clean failures, with a reason
+    assert per_log.loc["zero", "status"] == "failed" and "empty" in per_log.loc["zero", "reason"]
+    assert (
+        per_log.loc["no_depth", "status"] == "failed"
+        and "0 depth images" in per_log.loc["no_depth", "reason"]
+    )
+    # partial results with warnings
+    for name in ("truncated", "corrupt_images", "nan_depth", "tf_gap", "dup_out_of_order"):
+        rows = summary[summary.log_id == per_log.loc[name, "log_id"]]
+        ingest = rows[rows.stage == "ingest"].iloc[0]
+        assert ingest.status == "done", (name, ingest.reason)
+    for name in ("truncated", "corrupt_images", "tf_gap"):
+        assert per_log.loc[name, "n_warnings"] > 0, name
+    # no half-written Parquet anywhere, and no temporary files left behind
+    for f in out.rglob("*.parquet"):
+        pd.read_parquet(f)
+    assert not list(out.rglob("*.tmp"))
+    frames = pd.read_parquet(out / "logs" / per_log.loc["nan_depth", "log_id"] / "frames.parquet")
+    assert (frames.depth_valid_ratio == 0).all()
+    tfg = pd.read_parquet(out / "logs" / per_log.loc["tf_gap", "log_id"] / "frames.parquet")
+    assert (tfg.tf_status != "ok").any() and (tfg.tf_status == "ok").any()
+    dup = pd.read_parquet(
+        out / "logs" / per_log.loc["dup_out_of_order", "log_id"] / "frames.parquet"
+    )
+    assert dup.stamp_ns.is_monotonic_increasing
