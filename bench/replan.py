@@ -33,8 +33,18 @@ def main() -> None:
     args = ap.parse_args()
     ik = WholeBodyIK()
     cases = {
-        "hinged door 90 deg": ("revolute", {"center": [2.0, 0.8, 1.0], "axis": [0, 0, 1]}, np.pi / 2, grasp([2.0, 0.0, 1.0], True)),
-        "drawer 40 cm": ("prismatic", {"direction": [-1, 0, 0]}, 0.40, grasp([2.0, 0.0, 0.6], True)),
+        "hinged door 90 deg": (
+            "revolute",
+            {"center": [2.0, 0.8, 1.0], "axis": [0, 0, 1]},
+            np.pi / 2,
+            grasp([2.0, 0.0, 1.0], True),
+        ),
+        "drawer 40 cm": (
+            "prismatic",
+            {"direction": [-1, 0, 0]},
+            0.40,
+            grasp([2.0, 0.0, 0.6], True),
+        ),
     }
     for name, (kind, params, amount, palm0) in cases.items():
         door = door_tsr_from_model(kind, params, palm0, 0.07, amount)

@@ -20,6 +20,11 @@ from doorlog.errors import DoorlogError
 COMMAND_MODULES: tuple[str, ...] = (
     "doorlog.cli.logs",
     "doorlog.cli.run",
+    "doorlog.cli.articulation",
+    "doorlog.cli.detect",
+    "doorlog.cli.simulate",
+    "doorlog.cli.grasp",
+    "doorlog.cli.manip",
 )
 
 app = typer.Typer(
@@ -59,7 +64,12 @@ for _name in COMMAND_MODULES:
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit code 2, never a traceback."""
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code:  # typer returns e.g. 130 after Ctrl-C
+            if code == 130:
+                print("doorlog: interrupted", file=sys.stderr)
+            sys.exit(code)
+
     except DoorlogError as exc:
         print(f"doorlog: error: {exc}", file=sys.stderr)
         sys.exit(2)

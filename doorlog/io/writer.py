@@ -58,7 +58,9 @@ class McapLogWriter:
             assert self._writer is not None
             sid = self._schemas.get(msgtype)
             if sid is None:
-                text, _ = self.typestore.generate_msgdef(msgtype)
+                # ROS 2 syntax (rosbags defaults to ROS 1's, e.g. `time stamp`)
+                text, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
+
                 sid = self._writer.register_schema(msgtype, "ros2msg", text.encode())
                 self._schemas[msgtype] = sid
             cid = self._writer.register_channel(topic, "cdr", sid)

@@ -1,0 +1,51 @@
+# Geometry and grasp stage (doorlog grasp). Equal to doorlog.geometry.config.GraspConfig defaults
+# (a test checks); pass a file with any subset of these keys to `doorlog grasp --config FILE`.
+roi:
+  max_points: 400          # door boxes: every s-th pixel, s chosen to keep about this many
+  handle_max_points: 1200  # handle boxes: the same
+  min_points: 30           # fewer points with valid depth in a box: status "too few points"
+filters:
+  order: strided           # strided: pixel stride, outlier removal, voxel | literal: full ROI
+  sor_k: 50                # outlier removal neighbours at full resolution (thesis: 50)
+  sor_min_k: 8             # strided: k / stride^2 neighbours (same radius), at least this many
+  sor_std_ratio: 1.0       # keep mean neighbour distance <= mu + ratio * sigma (thesis: 1)
+  voxel_size: 0.015        # m (thesis: 15 mm)
+plane:
+  distance_threshold: 0.01 # m, RANSAC inlier distance
+  probability: 0.99        # p in k = log(1-p) / log(1-(1-eps)^3)
+  outlier_ratio: 0.5       # initial eps; lowered to the best plane's outlier ratio as it runs
+  max_iterations: 500
+  min_inliers: 20          # fewer: status "too few points for a plane"
+  refine: true             # least-squares refit on the inliers
+  area_weighted: true      # strided ROIs: consensus weighted by z^2 (the area a pixel covers)
+  seed: 0
+handle:
+  segmentation: door_plane # door_plane: handle = points off the assigned door's plane | roi:
+                           # off a RANSAC plane of the handle box itself (thesis' literal step)
+  min_points: 5            # fewer handle points: status "no handle points off the door plane"
+  min_height: 0.02         # m, handle points lie at least this far in front of the plane
+  max_height: 0.15         # m, and at most this far
+  reject_cut: true         # handle boxes touching the image border: "handle cut by the image border"
+  max_behind: 0.3          # if more of the handle box lies behind the door plane, that plane is
+                           # another surface: segment on the handle box's own plane instead
+  depth_offset: 0.01       # m, centroid moved back along the viewing ray (visible-surface bias)
+  max_door_distance: 0.25  # m, handle outside every door box and farther from every door plane
+  robot_frames: [arm_flex_link, arm_roll_link, hand_palm_link]  # the arm in TF ([]: no check)
+  robot_radius: 0.055      # m, arm as balls along it; over a handle box or this near: "occluded
+                           # by the robot"
+grasp:
+  standoff: 0.07           # m, gripper goal this far back along the handle z
+  horizontal_roll_deg: 90.0
+tracks:
+  gate: 0.1                # m, farther from every track's latest position: a new handle
+  outlier_mad: 3.0         # track average drops samples beyond this many robust deviations
+ik:
+  frame: hand_palm_link
+  max_iterations: 100      # per seed
+  damping: 0.0001          # Levenberg-Marquardt damping (plus 0.05 |error|^2)
+  step_limit: 0.5          # max change of one variable per iteration (m or rad)
+  position_tolerance: 0.001    # m: reachable when within this ...
+  orientation_tolerance_deg: 0.5  # ... and this
+  n_seeds: 6
+  base_standoff: 0.6       # m, first seed: base this far behind the goal, facing it
+  seed: 0

@@ -1,0 +1,112 @@
+"""Settings of the geometry and grasp stage: typed dataclasses whose defaults equal
+``configs/grasp.yaml`` (a test keeps the two equal). ``load_grasp_config(path)`` reads a YAML file
+with any subset of the sections over the defaults; unknown keys are a ``ConfigError``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from doorlog.config import load_config
+
+
+@dataclass(frozen=True)
+class RoiConfig:
+    """ROI extraction from the organized cloud."""
+
+    max_points: int = 400  # door boxes: pixel stride chosen to keep at most about this many pixels
+    handle_max_points: int = 1200  # handle boxes: the same
+    min_points: int = 30  # fewer finite points: status "too few points"
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Statistical outlier removal and voxel grid."""
+
+    order: str = "strided"  # strided: ROI pixel stride, SOR, voxel | literal: full ROI, SOR, voxel
+    sor_k: int = 50  # neighbours at full resolution
+    sor_min_k: int = 8  # strided: k / stride^2 neighbours (same radius), at least this many
+    sor_std_ratio: float = 1.0
+    voxel_size: float = 0.015  # m
+
+
+@dataclass(frozen=True)
+class PlaneConfig:
+    """RANSAC plane fit (iterations ``log(1-p)/log(1-(1-eps)^3)``, eps updated from the best)."""
+
+    distance_threshold: float = 0.01  # m
+    probability: float = 0.99
+    outlier_ratio: float = 0.5  # initial eps
+    max_iterations: int = 500
+    min_inliers: int = 20
+    refine: bool = True  # least-squares refit on the inliers
+    area_weighted: bool = True  # strided ROIs: consensus weighted by z^2 (area per pixel)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class HandleConfig:
+    """Handle segmentation and handle-door assignment."""
+
+    segmentation: str = "door_plane"  # door_plane: outliers of the assigned door's plane | roi
+    min_points: int = 5  # handle points (plane outliers) needed
+    min_height: float = 0.02  # m, handle points lie at least this far in front of the plane
+    max_height: float = 0.15  # m, and at most this far
+    reject_cut: bool = True  # handle boxes touching the image border: "cut by the image border"
+    max_behind: float = 0.3  # door plane in front of more of the handle box: use the box's plane
+    depth_offset: float = 0.01  # m, centroid moved this far along the viewing ray (0: literal)
+    max_door_distance: float = 0.25  # m, nearest door plane farther than this: "no door"
+    # the robot's arm in TF, shoulder to hand (empty: no self-occlusion check)
+    robot_frames: list[str] = field(
+        default_factory=lambda: ["arm_flex_link", "arm_roll_link", "hand_palm_link"]
+    )
+    robot_radius: float = 0.055  # m, arm as balls along it: over or this near a handle hides it
+
+
+@dataclass(frozen=True)
+class GraspPoseConfig:
+    """Gripper goal relative to the handle frame."""
+
+    standoff: float = 0.07  # m back along the handle z
+    horizontal_roll_deg: float = 90.0
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Association of handles across frames (odom)."""
+
+    gate: float = 0.10  # m, a handle farther than this from every track starts a new track
+    outlier_mad: float = 3.0  # robust average: drop samples beyond this many MADs
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Whole-body IK (damped least squares with joint limits)."""
+
+    frame: str = "hand_palm_link"
+    max_iterations: int = 100
+    damping: float = 1.0e-4
+    step_limit: float = 0.5  # max joint step per iteration (rad or m)
+    position_tolerance: float = 0.001  # m
+    orientation_tolerance_deg: float = 0.5
+    n_seeds: int = 6
+    base_standoff: float = 0.6  # m, first seed: base this far behind the goal, facing it
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """All settings of ``doorlog grasp``."""
+
+    roi: RoiConfig = field(default_factory=RoiConfig)
+    filters: FilterConfig = field(default_factory=FilterConfig)
+    plane: PlaneConfig = field(default_factory=PlaneConfig)
+    handle: HandleConfig = field(default_factory=HandleConfig)
+    grasp: GraspPoseConfig = field(default_factory=GraspPoseConfig)
+    tracks: TrackConfig = field(default_factory=TrackConfig)
+    ik: IKConfig = field(default_factory=IKConfig)
+
+
+def load_grasp_config(path: str | Path | None = None) -> GraspConfig:
+    """Defaults overridden by the YAML file ``path`` (``None``: the defaults)."""
+    return load_config(GraspConfig, path)

@@ -1,0 +1,150 @@
+"""Detection boxes for the grasp stage: from a Parquet file, the simulator's truth, or the
+detector.
+
+A detections Parquet has one row per box: ``stamp_ns`` (int64, the RGB image's header stamp),
+``class`` (``door``, ``handle``, ``cabinet_door``, ``refrigerator_door``), ``score``, ``x1, y1,
+x2, y2`` (pixels, x right, y down). The simulator's ``LOG.truth.parquet`` (``docs/simulator.md``)
+gives boxes ``vx0 vy0 vx1 vy1`` (visible pixels) or ``x0 y0 x1 y1`` (projected), class ``cls``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.errors import DoorlogError
+
+CLASSES: tuple[str, ...] = ("door", "handle", "cabinet_door", "refrigerator_door")
+DOOR_CLASSES: frozenset[str] = frozenset({"door", "cabinet_door", "refrigerator_door"})
+DETECTION_COLUMNS: tuple[str, ...] = ("stamp_ns", "class", "score", "x1", "y1", "x2", "y2")
+
+
+@dataclass(frozen=True, slots=True)
+class Detection:
+    """One box of one RGB image (pixels); ``object_id`` names the true object when known."""
+
+    stamp_ns: int
+    cls: str
+    score: float
+    x1: float
+    y1: float
+    x2: float
+    y2: float
+    object_id: str = ""
+
+
+DetectionSource = Callable[[int, np.ndarray], list[Detection]]
+
+
+def _from_frame(df: pd.DataFrame, where: str) -> dict[int, list[Detection]]:
+    bad = sorted(set(df["class"]) - set(CLASSES))
+    if bad:
+        raise DoorlogError(f"{where}: unknown class(es) {', '.join(map(str, bad))}")
+    out: dict[int, list[Detection]] = {}
+    oid = df["object_id"].astype(str) if "object_id" in df else pd.Series([""] * len(df))
+    cols = zip(
+        df["stamp_ns"].astype("int64"), df["class"].astype(str), df["score"].astype(float),
+        df["x1"].astype(float), df["y1"].astype(float), df["x2"].astype(float),
+        df["y2"].astype(float), oid, strict=True,
+    )  # fmt: skip
+    for s, c, sc, a, b, x, y, o in cols:
+        out.setdefault(int(s), []).append(Detection(int(s), c, sc, a, b, x, y, o))
+    return out
+
+
+def load_detections(path: str | Path) -> dict[int, list[Detection]]:
+    """Boxes of a detections Parquet, keyed by RGB stamp."""
+    p = Path(path)
+    if not p.is_file():
+        raise DoorlogError(f"{p}: detections file not found")
+    try:
+        df = pd.read_parquet(p)
+    except Exception as exc:  # noqa: BLE001 - any reader failure is a bad input file
+        raise DoorlogError(f"{p}: not a readable Parquet file ({exc})") from None
+    missing = [c for c in DETECTION_COLUMNS if c not in df.columns]
+    if missing:
+        raise DoorlogError(
+            f"{p}: missing column(s) {', '.join(missing)} (need {', '.join(DETECTION_COLUMNS)})"
+        )
+    return _from_frame(df, str(p))
+
+
+def truth_path(log_path: str | Path) -> Path:
+    """``X.truth.parquet`` beside log ``X.mcap`` (the simulator's box truth)."""
+    p = Path(log_path)
+    stem = p.name[: -len(p.suffix)] if p.suffix else p.name
+    return p.with_name(stem + ".truth.parquet")
+
+
+def load_truth_boxes(
+    path: str | Path, visible: bool = True, min_visible_px: int = 1
+) -> dict[int, list[Detection]]:
+    """Boxes of a simulator truth Parquet as detections (score 1): visible-pixel boxes by default,
+    objects with fewer than ``min_visible_px`` visible pixels left out."""
+    p = Path(path)
+    if not p.is_file():
+        raise DoorlogError(f"{p}: truth file not found")
+    df = pd.read_parquet(p)
+    need = ["stamp_ns", "cls", "object_id", "vx0", "vy0", "vx1", "vy1", "x0", "y0", "x1", "y1"]
+    missing = [c for c in need if c not in df.columns]
+    if missing:
+        raise DoorlogError(f"{p}: not a simulator box truth (missing {', '.join(missing)})")
+    if "visible_px" in df:
+        df = df[df["visible_px"] >= min_visible_px]
+    k = ("vx0", "vy0", "vx1", "vy1") if visible else ("x0", "y0", "x1", "y1")
+    out = pd.DataFrame({
+        "stamp_ns": df["stamp_ns"], "class": df["cls"], "score": 1.0,
+        "x1": df[k[0]], "y1": df[k[1]], "x2": df[k[2]], "y2": df[k[3]],
+        "object_id": df["object_id"],
+    })  # fmt: skip
+    return _from_frame(out, str(p))
+
+
+def table_source(
+    boxes: dict[int, list[Detection]], tolerance_ns: int = 1_000_000
+) -> DetectionSource:
+    """Look up the boxes of an image by its stamp (nearest within ``tolerance_ns``)."""
+    stamps = np.array(sorted(boxes), dtype=np.int64)
+
+    def get(stamp_ns: int, rgb: np.ndarray) -> list[Detection]:
+        if stamp_ns in boxes:
+            return boxes[stamp_ns]
+        if not len(stamps):
+            return []
+        i = int(np.searchsorted(stamps, stamp_ns))
+        cand = [j for j in (i - 1, i) if 0 <= j < len(stamps)]
+        j = min(cand, key=lambda j: abs(int(stamps[j]) - stamp_ns))
+        if abs(int(stamps[j]) - stamp_ns) <= tolerance_ns:
+            return [Detection(stamp_ns, *_fields(d)) for d in boxes[int(stamps[j])]]
+        return []
+
+    return get
+
+
+def _fields(d: Detection) -> tuple:
+    return (d.cls, d.score, d.x1, d.y1, d.x2, d.y2, d.object_id)
+
+
+def detector_source(weights: str | Path | None, min_score: float = 0.25) -> DetectionSource:
+    """Run ``doorlog.detect``'s predictor on each RGB image (boxes with score >= ``min_score``)."""
+    try:
+        from doorlog.detect.infer import Predictor
+    except ImportError as exc:
+        raise DoorlogError(f"the detector is not available ({exc})") from None
+    pred = Predictor.from_weights(weights)
+    names = list(pred.class_names)
+
+    def get(stamp_ns: int, rgb: np.ndarray) -> list[Detection]:
+        (det,) = pred([np.ascontiguousarray(rgb[..., ::-1])])  # the predictor takes BGR
+        out = []
+        for b, s, c in zip(det.boxes, det.scores, det.classes, strict=True):
+            name = names[int(c)] if int(c) < len(names) else str(c)
+            if s >= min_score and name in CLASSES:
+                out.append(Detection(stamp_ns, name, float(s), *map(float, b)))
+        return out
+
+    return get

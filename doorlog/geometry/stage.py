@@ -1,0 +1,308 @@
+"""The geometry and grasp stage over a log: features, grasps and IK tables.
+
+``run_stage`` streams the log's RGB-D frames, asks a detection source for each image's boxes,
+computes the features of every box (:mod:`doorlog.geometry.features`), the grasp pose of every
+handle in odom with the log's TF at the RGB stamp (:mod:`doorlog.geometry.grasp`), associates
+handles across frames (:mod:`doorlog.geometry.tracks`) and solves the whole-body IK of each track's
+average grasp (:mod:`doorlog.geometry.ik`). Columns are documented in ``docs/grasp.md``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.config import LogConfig
+from doorlog.errors import ConfigError, TFLookupError
+from doorlog.geometry.config import GraspConfig
+from doorlog.geometry.detections import DetectionSource
+from doorlog.geometry.features import OK, Feature, frame_features
+from doorlog.geometry.grasp import grasp_from_camera, gripper_pose, handle_frame
+from doorlog.geometry.tracks import associate, robust_average
+from doorlog.util.atomic import write_parquet
+from doorlog.util.geometry import matrix_to_quat
+
+_XYZ = ("x", "y", "z")
+_Q = ("qx", "qy", "qz", "qw")
+FEATURE_COLUMNS = [
+    "stamp_ns", "det_index", "class", "score", "x1", "y1", "x2", "y2", "object_id", "stride",
+    "n_roi", "n_finite", "n_sor", "n_voxel", "inlier_ratio",
+    *(f"normal_cam_{a}" for a in _XYZ), *(f"centroid_cam_{a}" for a in _XYZ),
+    *(f"normal_odom_{a}" for a in _XYZ), *(f"centroid_odom_{a}" for a in _XYZ),
+    "orientation", "door_index", "handle_plane", "n_handle", *(f"handle_cam_{a}" for a in _XYZ),
+    *(f"handle_odom_{a}" for a in _XYZ), "status",
+]  # fmt: skip
+GRASP_COLUMNS = [
+    "stamp_ns", "det_index", "handle_id", "object_id", "score", "door_index", "door_class",
+    "orientation", "handle_x", "handle_y", "handle_z", "normal_x", "normal_y", "normal_z",
+    *(f"handle_{q}" for q in _Q), "grasp_x", "grasp_y", "grasp_z", *(f"grasp_{q}" for q in _Q),
+    "status",
+]  # fmt: skip
+IK_VALUE_COLUMNS = [
+    "base_x", "base_y", "base_yaw", "arm_lift_joint", "arm_flex_joint", "arm_roll_joint",
+    "wrist_flex_joint", "wrist_roll_joint", "torso_lift_joint",
+]  # fmt: skip
+IK_COLUMNS = [
+    "handle_id", "door_class", "orientation", "n_frames", "n_used", "first_stamp_ns",
+    "last_stamp_ns", "handle_x", "handle_y", "handle_z", "normal_x", "normal_y", "normal_z",
+    "position_spread_m", "normal_spread_deg", "grasp_x", "grasp_y", "grasp_z",
+    *(f"grasp_{q}" for q in _Q), *IK_VALUE_COLUMNS, "position_error_m", "orientation_error_deg",
+    "reachable", "iterations", "ik_ms", "status",
+]  # fmt: skip
+
+
+@dataclass
+class StageResult:
+    features: pd.DataFrame
+    grasps: pd.DataFrame
+    ik: pd.DataFrame
+    frames: int  # frames with at least one detection
+    geometry_seconds: float  # features + grasps, without decoding or detection
+
+
+def validate(cfg: GraspConfig) -> None:
+    if cfg.filters.order not in ("strided", "literal"):
+        raise ConfigError(f"filters.order must be strided or literal, got {cfg.filters.order!r}")
+    if cfg.handle.segmentation not in ("door_plane", "roi"):
+        raise ConfigError(
+            f"handle.segmentation must be door_plane or roi, got {cfg.handle.segmentation!r}"
+        )
+    if cfg.filters.voxel_size < 0 or cfg.filters.sor_k < 1 or cfg.plane.distance_threshold <= 0:
+        raise ConfigError(
+            "filters.voxel_size >= 0, filters.sor_k >= 1, plane.distance_threshold > 0"
+        )
+
+
+def _vec(v: np.ndarray | None, prefix: str) -> dict[str, float]:
+    v = np.full(3, np.nan) if v is None else v
+    return {f"{prefix}{a}": float(x) for a, x in zip(_XYZ, v, strict=True)}
+
+
+def _quat(m: np.ndarray | None, prefix: str) -> dict[str, float]:
+    q = np.full(4, np.nan) if m is None else matrix_to_quat(m[:3, :3])
+    return {f"{prefix}{a}": float(x) for a, x in zip(_Q, q, strict=True)}
+
+
+def frame_rows(
+    stamp_ns: int, feats: list[Feature], t_odom_cam: np.ndarray | None, tf_error: str,
+    cfg: GraspConfig,
+) -> tuple[list[dict], list[dict]]:  # fmt: skip
+    """Feature rows and grasp rows of one frame's features (``t_odom_cam`` None: TF missing)."""
+    frows, grows = [], []
+
+    def to_odom(p: np.ndarray, point: bool = True) -> np.ndarray | None:
+        if t_odom_cam is None or not np.all(np.isfinite(p)):
+            return None
+        return t_odom_cam[:3, :3] @ p + (t_odom_cam[:3, 3] if point else 0.0)
+
+    for i, f in enumerate(feats):
+        d = f.det
+        status = f.status
+        if status == OK and t_odom_cam is None:
+            status = f"no tf: {tf_error}"
+        row = {
+            "stamp_ns": stamp_ns, "det_index": i, "class": d.cls, "score": d.score,
+            "x1": d.x1, "y1": d.y1, "x2": d.x2, "y2": d.y2, "object_id": d.object_id,
+            "stride": f.stride, "n_roi": f.n_roi, "n_finite": f.n_finite, "n_sor": f.n_sor,
+            "n_voxel": f.n_voxel, "inlier_ratio": f.inlier_ratio,
+            **_vec(f.normal_cam, "normal_cam_"), **_vec(f.centroid_cam, "centroid_cam_"),
+            **_vec(to_odom(f.normal_cam, False), "normal_odom_"),
+            **_vec(to_odom(f.centroid_cam), "centroid_odom_"),
+            "orientation": f.orientation, "door_index": f.door, "handle_plane": f.handle_plane,
+            "n_handle": f.n_handle,
+            **_vec(f.position_cam, "handle_cam_"), **_vec(to_odom(f.position_cam), "handle_odom_"),
+            "status": status,
+        }  # fmt: skip
+        frows.append(row)
+        if f.is_door:
+            continue
+        c = n = h = g = None
+        if status == OK:
+            try:
+                c, n, h, g = grasp_from_camera(
+                    f.position_cam, f.normal_cam, t_odom_cam, f.orientation,  # type: ignore[arg-type]
+                    cfg.grasp.standoff, cfg.grasp.horizontal_roll_deg,
+                )  # fmt: skip
+            except ValueError as exc:
+                status = str(exc)
+        elif np.all(np.isfinite(f.position_cam)):
+            c = to_odom(f.position_cam)
+        grows.append({
+            "stamp_ns": stamp_ns, "det_index": i, "handle_id": -1, "object_id": d.object_id,
+            "score": d.score, "door_index": f.door,
+            "door_class": feats[f.door].det.cls if f.door >= 0 else "",
+            "orientation": f.orientation, **_vec(c, "handle_"), **_vec(n, "normal_"),
+            **_quat(h, "handle_"), **_vec(None if g is None else g[:3, 3], "grasp_"),
+            **_quat(g, "grasp_"), "status": status,
+        })  # fmt: skip
+    return frows, grows
+
+
+def _typed(df: pd.DataFrame, ints: list[str]) -> pd.DataFrame:
+    return df.astype({c: "int64" for c in ints if c in df})
+
+
+def track_table(grasps: pd.DataFrame, cfg: GraspConfig, ik_solver=None) -> pd.DataFrame:
+    """Per handle track: robust average pose, spread, grasp pose and IK (``ik_solver`` optional)."""
+    rows = []
+    ok = grasps[(grasps["status"] == OK) & (grasps["handle_id"] >= 0)]
+    for hid, g in ok.groupby("handle_id", sort=True):
+        pos = g[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
+        nrm = g[["normal_x", "normal_y", "normal_z"]].to_numpy(float)
+        s = robust_average(pos, nrm, cfg.tracks.outlier_mad)
+        orient = Counter(g["orientation"]).most_common(1)[0][0]
+        dcls = Counter(g["door_class"]).most_common(1)[0][0]
+        row = {
+            "handle_id": int(hid), "door_class": dcls, "orientation": orient,
+            "n_frames": len(g), "n_used": s.n_used, "first_stamp_ns": int(g["stamp_ns"].min()),
+            "last_stamp_ns": int(g["stamp_ns"].max()), **_vec(s.position, "handle_"),
+            **_vec(s.normal, "normal_"), "position_spread_m": s.position_spread,
+            "normal_spread_deg": s.normal_spread_deg,
+        }  # fmt: skip
+        try:
+            goal = gripper_pose(handle_frame(s.position, s.normal), orient, cfg.grasp.standoff,
+                                cfg.grasp.horizontal_roll_deg)  # fmt: skip
+        except ValueError as exc:
+            row.update(status=str(exc))
+            rows.append(row)
+            continue
+        row.update(**_vec(goal[:3, 3], "grasp_"), **_quat(goal, "grasp_"))
+        if ik_solver is None:
+            row.update(status="ik not run")
+        else:
+            r = ik_solver.solve(goal)
+            row.update({k: r.joints.get(k, np.nan) for k in IK_VALUE_COLUMNS})
+            row.update(
+                position_error_m=r.position_error, orientation_error_deg=r.orientation_error_deg,
+                reachable=bool(r.reachable), iterations=r.iterations, ik_ms=r.seconds * 1e3,
+                status=OK if r.reachable else "unreachable",
+            )  # fmt: skip
+        rows.append(row)
+    df = pd.DataFrame(rows, columns=IK_COLUMNS)
+    df["reachable"] = df["reachable"].fillna(False).astype(bool)
+    return _typed(df, ["handle_id", "n_frames", "n_used", "first_stamp_ns", "last_stamp_ns"])
+
+
+def robot_points(tf, cam_frame: str, stamp_ns: int, cfg: GraspConfig) -> np.ndarray | None:
+    """Points (camera frame) every 4 cm along the robot's arm: the origins of
+    ``handle.robot_frames`` in order, then the fingers (8 cm beyond the last along its z)."""
+    poses: list[np.ndarray] = []
+    prev = cam_frame
+    for name in cfg.handle.robot_frames:  # chained: each lookup walks one short TF branch
+        try:
+            t = tf.lookup(prev, name, stamp_ns)
+        except TFLookupError:
+            continue
+        poses.append(poses[-1] @ t if poses else t)
+        prev = name
+    if not poses:
+        return None
+    chain = [p[:3, 3] for p in poses] + [poses[-1][:3, 3] + 0.08 * poses[-1][:3, 2]]
+    out = [chain[0]]
+    for a, b in zip(chain[:-1], chain[1:], strict=True):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / 0.04)))
+        out += [a + (b - a) * (i / n) for i in range(1, n + 1)]
+    return np.array(out)
+
+
+def mark_self_occlusion(
+    feats: list[Feature], pts: np.ndarray, k: np.ndarray, cfg: GraspConfig
+) -> None:  # fmt: skip
+    """Handles the robot's own arm or hand covers get the status "occluded by the robot": a ball
+    of ``handle.robot_radius`` around one of ``pts`` is that near the handle, or in front of it
+    with its image overlapping the handle's box. Their visible points' centroid is not the
+    handle's."""
+    r = cfg.handle.robot_radius
+    pts = pts[pts[:, 2] > 0.05]
+    if not len(pts):
+        return
+    u = k[0, 0] * pts[:, 0] / pts[:, 2] + k[0, 2] + 0.5
+    v = k[1, 1] * pts[:, 1] / pts[:, 2] + k[1, 2] + 0.5
+    m = k[0, 0] * r / pts[:, 2]  # the ball's radius in pixels
+    for f in feats:
+        if f.is_door or f.status != OK:
+            continue
+        d, p = f.det, f.position_cam
+        over = (u >= d.x1 - m) & (u <= d.x2 + m) & (v >= d.y1 - m) & (v <= d.y2 + m)
+        near = np.linalg.norm(pts - p, axis=1) < r
+        if (near | (over & (pts[:, 2] < p[2] + r))).any():
+            f.status = "occluded by the robot"
+
+
+def run_stage(
+    log_path: str | Path, source: DetectionSource, cfg: GraspConfig | None = None,
+    log_cfg: LogConfig | None = None, urdf: str | Path | None = None, solve_ik: bool = True,
+    on_frame: Callable[[], None] | None = None,
+) -> StageResult:  # fmt: skip
+    """Run the stage on a log with detections from ``source(stamp_ns, rgb)``."""
+    from doorlog.io import iter_rgbd_frames, open_log
+    from doorlog.io.frame_table import load_tf
+
+    cfg = cfg or GraspConfig()
+    log_cfg = log_cfg or LogConfig()
+    validate(cfg)
+    rng = np.random.default_rng(cfg.plane.seed)
+    frows: list[dict] = []
+    grows: list[dict] = []
+    n_frames, secs = 0, 0.0
+    with open_log(log_path) as reader:
+        tf = load_tf(reader, log_cfg)
+        for fr in iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames):
+            if on_frame:
+                on_frame()
+            dets = source(fr.stamp_ns, fr.rgb)
+            if not dets:
+                continue
+            n_frames += 1
+            t0 = time.perf_counter()
+            t_oc, tf_err = None, "log has no TF"
+            cam_frame = log_cfg.frames.camera_frame or fr.frame_id
+            if tf is not None:
+                try:
+                    t_oc = tf.lookup(log_cfg.frames.odom_frame, cam_frame, fr.stamp_ns)
+                except TFLookupError as exc:
+                    tf_err = str(exc)
+            if fr.info is None:
+                feats = [Feature(d, status="no camera info") for d in dets]
+            else:
+                feats = frame_features(dets, fr.depth, fr.info.k, cfg, rng)
+                if tf is not None and cfg.handle.robot_frames and cfg.handle.robot_radius > 0:
+                    pts = robot_points(tf, cam_frame, fr.stamp_ns, cfg)
+                    if pts is not None:
+                        mark_self_occlusion(feats, pts, fr.info.k, cfg)
+            fr_rows, gr_rows = frame_rows(fr.stamp_ns, feats, t_oc, tf_err, cfg)
+            secs += time.perf_counter() - t0
+            frows += fr_rows
+            grows += gr_rows
+    features = _typed(pd.DataFrame(frows, columns=FEATURE_COLUMNS), ["stamp_ns", "det_index",
+                      "stride", "n_roi", "n_finite", "n_sor", "n_voxel", "door_index", "n_handle"])  # fmt: skip
+    grasps = _typed(pd.DataFrame(grows, columns=GRASP_COLUMNS),
+                    ["stamp_ns", "det_index", "handle_id", "door_index"])  # fmt: skip
+    if len(grasps):
+        valid = (grasps["status"] == OK).to_numpy()
+        grasps["handle_id"] = associate(
+            grasps["stamp_ns"].to_numpy(), grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float),
+            valid, cfg.tracks.gate,
+        )  # fmt: skip
+    solver = None
+    if solve_ik and len(grasps):
+        from doorlog.geometry.ik import WholeBodyIK
+
+        solver = WholeBodyIK(urdf, cfg.ik)
+    ik = track_table(grasps, cfg, solver)
+    return StageResult(features, grasps, ik, n_frames, secs)
+
+
+def write_outputs(res: StageResult, out: str | Path) -> dict[str, Path]:
+    """``features.parquet``, ``grasps.parquet``, ``ik.parquet`` in ``out`` (atomic writes)."""
+    out = Path(out)
+    return {
+        name: write_parquet(getattr(res, name), out / f"{name}.parquet")
+        for name in ("features", "grasps", "ik")
+    }

@@ -1,0 +1,411 @@
+"""``simulate()``: scene + session + rendering + sensor models -> an MCAP log and its truth."""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.errors import ConfigError
+from doorlog.robot.hsr import (
+    CAMERA_FRAME,
+    ODOM_FRAME,
+    PALM_FRAME,
+    ROOT_LINK,
+    STATE_JOINTS,
+    WRENCH_FRAME,
+    BasePose,
+    HSRModel,
+)
+from doorlog.sim.config import SimConfig
+from doorlog.sim.render import Renderer, SceneState, intrinsics
+from doorlog.sim.scene import SCENARIOS, build_scene, pick_target
+from doorlog.sim.session import human_parts, human_session, robot_hand_parts, robot_session
+from doorlog.sim.truth import BOX_COLUMNS, box_rows, door_table, quat, truth_paths
+from doorlog.sim.wrench import sensor_wrench
+from doorlog.util.atomic import write_parquet
+
+log = logging.getLogger(__name__)
+
+TOPIC_RGB = "/hsrb/head_rgbd_sensor/rgb/image_rect_color"
+TOPIC_DEPTH = "/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw"
+TOPIC_INFO = "/hsrb/head_rgbd_sensor/rgb/camera_info"
+TOPIC_JOINTS = "/hsrb/joint_states"
+TOPIC_WRENCH = "/hsrb/wrist_wrench/raw"
+TOPIC_ODOM = "/hsrb/odom"
+TOPIC_TF, TOPIC_TF_STATIC = "/tf", "/tf_static"
+TOPIC_DESCRIPTION = "/robot_description"
+TOPIC_RGB_COMPRESSED = TOPIC_RGB + "/compressed"
+TOPIC_DEPTH_COMPRESSED = TOPIC_DEPTH + "/compressedDepth"
+TOPIC_CLOUD = "/hsrb/head_rgbd_sensor/depth_registered/rectified_points"
+
+
+@dataclass
+class SimOptions:
+    """What to simulate and which optional streams to add."""
+
+    scenario: str
+    seed: int = 0
+    scene_seed: int | None = None
+    duration: float | None = None
+    fps: float | None = None
+    width: int | None = None
+    height: int | None = None
+    compressed: bool = False
+    pointcloud: bool = False
+    tf: bool = True
+    workers: int | None = None  # render processes (None: 2 when there are many frames)
+
+
+@dataclass
+class SimResult:
+    path: Path
+    truth: dict[str, Path]
+    frames: int
+    messages: int
+    seconds: float
+    render_seconds: float
+    target: str
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+
+def resolve_config(cfg: SimConfig, opts: SimOptions) -> SimConfig:
+    """Apply command-line overrides (duration, fps, image size scaling the intrinsics)."""
+    if opts.scenario not in SCENARIOS:
+        raise ConfigError(
+            f"unknown scenario {opts.scenario!r} (choose from {', '.join(SCENARIOS)})"
+        )
+    cam = cfg.camera
+    if opts.width or opts.height:
+        w = opts.width or round(cam.width * (opts.height / cam.height))
+        h = opts.height or round(cam.height * (opts.width / cam.width))
+        if w < 16 or h < 16:
+            raise ConfigError(f"image size {w}x{h} is too small (>= 16x16)")
+        sx, sy = w / cam.width, h / cam.height
+        cam = replace(cam, width=w, height=h, fx=cam.fx * sx, fy=cam.fy * sy,
+                      cx=(cam.cx + 0.5) * sx - 0.5, cy=(cam.cy + 0.5) * sy - 0.5)  # fmt: skip
+    if opts.fps is not None:
+        if not 0 < opts.fps <= 60:
+            raise ConfigError(f"--fps must be in (0, 60], got {opts.fps}")
+        cam = replace(cam, fps=float(opts.fps))
+    sess = cfg.session
+    if opts.duration is not None:
+        if not 0.5 <= opts.duration <= 600:
+            raise ConfigError(f"--duration must be in [0.5, 600] s, got {opts.duration}")
+        sess = replace(sess, duration=float(opts.duration))
+    return replace(cfg, camera=cam, session=sess)
+
+
+def _tf_msg(parent: str, child: str, m: np.ndarray, stamp: int, q: np.ndarray | None = None):
+    from doorlog.io import msgs
+
+    return msgs.transform(parent, child, m[:3, 3], quat(m[:3, :3]) if q is None else q, stamp)
+
+
+def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathLike[str] = "",
+             progress: bool = False) -> SimResult:  # fmt: skip
+    """Simulate a session and write ``out`` (MCAP) and its truth tables atomically."""
+    from doorlog.io import msgs
+    from doorlog.io.writer import McapLogWriter
+    from doorlog.sim.messages import compressed_depth, rgb_pointcloud
+
+    t_start = time.perf_counter()
+    cfg = resolve_config(cfg or SimConfig(), opts)
+    out = Path(out)
+    scene_seed = opts.seed if opts.scene_seed is None else opts.scene_seed
+    target = pick_target(opts.scenario, opts.seed)
+    scene = build_scene(scene_seed, cfg.scene, target)
+    door = scene.door(target)
+    rng = np.random.default_rng(np.random.SeedSequence([int(opts.seed), 1]))
+    model = HSRModel()
+    if opts.scenario.startswith("human-demo"):
+        tl = human_session(scene, door, cfg, rng, moving=opts.scenario == "human-demo-moving")
+    else:
+        tl = robot_session(scene, door, cfg, rng, model)
+    n = len(tl.t)
+    rate = cfg.session.control_rate
+    t0 = int(cfg.session.start_stamp_ns)
+    stamps = t0 + np.round(tl.t * 1e9).astype(np.int64)
+    noise = cfg.session.joint_noise
+    logged = tl.joints + (rng.normal(0, noise, tl.joints.shape) if noise > 0 else 0.0)
+    vel = np.gradient(tl.joints, 1.0 / rate, axis=0)
+
+    # kinematics per tick: every link pose in odom (TF from the logged joints)
+    poses = [model.poses(dict(zip(STATE_JOINTS, logged[k], strict=True)),
+                         BasePose(*tl.base[k])) for k in range(n)]  # fmt: skip
+    sensor_rot = np.stack([p[WRENCH_FRAME][:3, :3] for p in poses])
+    sensor_pos = np.stack([p[WRENCH_FRAME][:3, 3] for p in poses])
+    palm_pos = np.stack([p[PALM_FRAME][:3, 3] for p in poses])
+    torque = tl.torque + np.cross(palm_pos + 0.0 - sensor_pos, tl.force)
+    wc = cfg.wrench
+    bias = np.concatenate([rng.normal(0, wc.bias_force, 3), rng.normal(0, wc.bias_torque, 3)])
+    wrench = sensor_wrench(tl.force, torque, sensor_rot, bias, wc, rng)
+
+    cam = cfg.camera
+    renderer = Renderer(scene, cam, cfg.depth_noise, cfg.rgb_noise)
+    k_mat = intrinsics(cam)
+    frame_ticks = np.unique(np.round(np.arange(0.0, tl.t[-1] + 1e-9, 1.0 / cam.fps) * rate)).astype(
+        int
+    )
+    frame_ticks = frame_ticks[frame_ticks < n]
+    frame_of = {int(k): i for i, k in enumerate(frame_ticks)}
+    odom_every = max(1, int(round(rate / cfg.session.odom_rate)))
+    edges_moving = [(p, c) for p, c, _, _, mv in model._tf_edges if mv]
+    tf_t, tf_q = _edge_transforms(poses, [(ODOM_FRAME, ROOT_LINK)] + edges_moving)
+    tf_names = [(ODOM_FRAME, ROOT_LINK)] + edges_moving
+    base_q = tf_q[:, 0]
+    edges_static = [(p, c) for p, c, _, _, mv in model._tf_edges if not mv]
+
+    jobs = []
+    for fi, k in enumerate(frame_ticks):
+        k = int(k)
+        pk = poses[k]
+        if tl.human is not None:
+            extra = human_parts(tl.human[k])
+        else:
+            extra = robot_hand_parts(pk[PALM_FRAME], pk["wrist_roll_link"],
+                                     float(tl.joints[k, STATE_JOINTS.index("hand_motor_joint")]))  # fmt: skip
+        state = SceneState({door.id: float(tl.door_q[k])}, {door.id: float(tl.lever[k])}, extra)
+        jobs.append((fi, state, pk[CAMERA_FRAME], (int(opts.seed), fi)))
+    workers = opts.workers if opts.workers is not None else _default_workers(len(jobs))
+    box_data: list[dict] = []
+    render_s = 0.0
+    bar = None
+    if progress and not os.environ.get("DOORLOG_QUIET"):
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(frame_ticks), unit="frame", desc=f"simulate {opts.scenario}")
+    paths = truth_paths(out)
+    with _FrameSource(renderer, jobs, workers) as frames, \
+            McapLogWriter(out) as w:  # fmt: skip
+        w.write(TOPIC_DESCRIPTION, "std_msgs/msg/String", msgs.string(model.urdf), int(stamps[0]))
+        if opts.tf:
+            p0 = poses[0]
+            st = [
+                _tf_msg(p, c, np.linalg.inv(p0[p]) @ p0[c], int(stamps[0])) for p, c in edges_static
+            ]
+            w.write(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", msgs.tf_message(st), int(stamps[0]))
+        for k in range(n):
+            s = int(stamps[k])
+            w.write(TOPIC_JOINTS, "sensor_msgs/msg/JointState",
+                    msgs.joint_state(STATE_JOINTS, logged[k], s, vel[k]), s)  # fmt: skip
+            w.write(TOPIC_WRENCH, "geometry_msgs/msg/WrenchStamped",
+                    msgs.wrench(wrench[k, :3], wrench[k, 3:], s, WRENCH_FRAME), s)  # fmt: skip
+            if opts.tf:
+                tfs = [
+                    msgs.transform(p, c, tf_t[k, e], tf_q[k, e], s)
+                    for e, (p, c) in enumerate(tf_names)
+                ]
+                w.write(TOPIC_TF, "tf2_msgs/msg/TFMessage", msgs.tf_message(tfs), s)
+            if k % odom_every == 0:
+                x, y, yaw = tl.base[k]
+                kn = min(k + 1, n - 1)
+                kp = max(k - 1, 0)
+                dxy = (tl.base[kn] - tl.base[kp]) * rate / max(kn - kp, 1)
+                dyaw = (dxy[2] + math.pi * rate) % (2 * math.pi * rate) - math.pi * rate
+                c, sn = math.cos(yaw), math.sin(yaw)
+                lin = (c * dxy[0] + sn * dxy[1], -sn * dxy[0] + c * dxy[1], 0.0)
+                w.write(TOPIC_ODOM, "nav_msgs/msg/Odometry",
+                        msgs.odometry((x, y, 0.0), base_q[k], s,
+                                      linear=lin, angular=(0.0, 0.0, dyaw)), s)  # fmt: skip
+            fi = frame_of.get(k)
+            if fi is None:
+                continue
+            _, state, cam_pose, _ = jobs[fi]
+            t_r = time.perf_counter()
+            fr = next(frames)
+            render_s += time.perf_counter() - t_r
+            w.write(
+                TOPIC_RGB, "sensor_msgs/msg/Image", msgs.image(fr.rgb, s, CAMERA_FRAME, "rgb8"), s
+            )
+            w.write(TOPIC_DEPTH, "sensor_msgs/msg/Image",
+                    msgs.image(fr.depth_mm, s, CAMERA_FRAME, "16UC1"), s)  # fmt: skip
+            w.write(TOPIC_INFO, "sensor_msgs/msg/CameraInfo",
+                    msgs.camera_info(k_mat, cam.width, cam.height, s, CAMERA_FRAME), s)  # fmt: skip
+            if opts.compressed:
+                w.write(TOPIC_RGB_COMPRESSED, "sensor_msgs/msg/CompressedImage",
+                        msgs.compressed_image(fr.rgb, s, CAMERA_FRAME), s)  # fmt: skip
+                w.write(TOPIC_DEPTH_COMPRESSED, "sensor_msgs/msg/CompressedImage",
+                        compressed_depth(fr.depth_mm, s, CAMERA_FRAME), s)  # fmt: skip
+            if opts.pointcloud:
+                w.write(TOPIC_CLOUD, "sensor_msgs/msg/PointCloud2",
+                        rgb_pointcloud(depth_cloud(fr.depth_mm, k_mat), fr.rgb, s, CAMERA_FRAME), s)  # fmt: skip
+            box_data += box_rows(fi, s, fr.boxes, scene, state.door_q, state.lever, cam_pose)
+            if bar is not None:
+                bar.update(1)
+        messages = w.count
+        # truth tables are written before the log is renamed into place
+        _write_truth(paths, scene, tl, door, stamps, poses, box_data)
+    if bar is not None:
+        bar.close()
+    secs = time.perf_counter() - t_start
+    return SimResult(out, paths, len(frame_ticks), messages, secs, render_s, target)
+
+
+def _default_workers(n_frames: int) -> int:
+    env = os.environ.get("DOORLOG_SIM_WORKERS")
+    if env:
+        return max(1, int(env))
+    return min(2, os.cpu_count() or 1) if n_frames >= 40 else 1
+
+
+_WORKER: dict = {}
+
+
+def _worker_init(renderer: Renderer) -> None:
+    import signal
+
+    # the parent handles interrupts and terminates the pool; workers just stop quietly
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    renderer.threads = 1
+    _WORKER["r"] = renderer
+
+
+def _render_job(job):
+    fi, state, cam_pose, seed = job
+    fr = _WORKER["r"].render(
+        state, cam_pose, np.random.default_rng(np.random.SeedSequence([*seed, 2]))
+    )
+    return fr.rgb, fr.depth_mm, fr.boxes
+
+
+def _render_chunk(jobs):
+    return [_render_job(j) for j in jobs]
+
+
+class _FrameSource:
+    """Rendered frames in order: in this process, or from a pool of worker processes.
+
+    Workers get runs of ``CHUNK`` consecutive frames (so unchanged views reuse their cast) and at
+    most ``AHEAD`` runs are in flight, which bounds the memory held by finished frames.
+    """
+
+    CHUNK, AHEAD = 4, 4
+
+    def __init__(self, renderer: Renderer, jobs: list, workers: int) -> None:
+        self.renderer, self.jobs, self.workers = renderer, jobs, workers
+        self._pool = None
+
+    def __enter__(self):
+        if self.workers > 1:
+            import collections
+            import multiprocessing as mp
+
+            ctx = mp.get_context("fork")
+            self._pool = ctx.Pool(self.workers, initializer=_worker_init, initargs=(self.renderer,))
+            self._chunks = iter(
+                [self.jobs[i : i + self.CHUNK] for i in range(0, len(self.jobs), self.CHUNK)]
+            )
+            self._pending = collections.deque()
+            self._ready: list = []
+            for _ in range(self.AHEAD + self.workers):
+                self._submit()
+        else:
+            _WORKER["r"] = self.renderer
+            self._it = map(_render_job, self.jobs)
+        return self
+
+    def _submit(self) -> None:
+        chunk = next(self._chunks, None)
+        if chunk is not None:
+            self._pending.append(self._pool.apply_async(_render_chunk, (chunk,)))
+
+    def __next__(self):
+        if self._pool is None:
+            return _RenderedFrame(*next(self._it))
+        if not self._ready:
+            if not self._pending:
+                raise StopIteration
+            self._ready = list(reversed(self._pending.popleft().get()))
+            self._submit()
+        return _RenderedFrame(*self._ready.pop())
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+
+
+@dataclass
+class _RenderedFrame:
+    rgb: np.ndarray
+    depth_mm: np.ndarray
+    boxes: list
+
+
+def _edge_transforms(poses: list[dict[str, np.ndarray]], edges: list[tuple[str, str]]):
+    """Translations ``(N, E, 3)`` and quaternions ``(N, E, 4)`` of parent->child per tick."""
+    n, e = len(poses), len(edges)
+    rel = np.empty((n, e, 4, 4))
+    for j, (p, c) in enumerate(edges):
+        cm = np.stack([q[c] for q in poses])
+        if p == ODOM_FRAME:
+            rel[:, j] = cm
+            continue
+        pm = np.stack([q[p] for q in poses])
+        rt = np.transpose(pm[:, :3, :3], (0, 2, 1))
+        rel[:, j, :3, :3] = rt @ cm[:, :3, :3]
+        rel[:, j, :3, 3] = np.einsum("nij,nj->ni", rt, cm[:, :3, 3] - pm[:, :3, 3])
+        rel[:, j, 3] = (0, 0, 0, 1)
+    q = quat(rel[:, :, :3, :3].reshape(-1, 3, 3)).reshape(n, e, 4)
+    return rel[:, :, :3, 3], q
+
+
+def depth_cloud(depth_mm: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Organized ``(H, W, 3)`` float32 points (optical frame) of a depth image; NaN where invalid."""
+    h, w = depth_mm.shape
+    z = depth_mm.astype(np.float32) / 1000.0
+    u = (np.arange(w, dtype=np.float32) - k[0, 2]) / k[0, 0]
+    v = (np.arange(h, dtype=np.float32) - k[1, 2]) / k[1, 1]
+    pts = np.empty((h, w, 3), np.float32)
+    pts[..., 0] = u[None, :] * z
+    pts[..., 1] = v[:, None] * z
+    pts[..., 2] = z
+    pts[depth_mm == 0] = np.nan
+    return pts
+
+
+def _write_truth(paths, scene, tl, door, stamps, poses, box_data) -> None:
+    n = len(tl.t)
+    hfs = np.stack([door.handle_frame(float(tl.door_q[k]), float(tl.lever[k])) for k in range(n)])
+    hq = quat(hfs[:, :3, :3])
+    palm = np.stack([p[PALM_FRAME] for p in poses])
+    pq = quat(palm[:, :3, :3])
+    traj = pd.DataFrame({
+        "tick": np.arange(n), "t": tl.t, "stamp_ns": stamps, "phase": tl.phase.astype(str),
+        "actor": tl.actor, "door_id": tl.door_id, "door_q": tl.door_q, "lever": tl.lever,
+        "handle_x": hfs[:, 0, 3], "handle_y": hfs[:, 1, 3], "handle_z": hfs[:, 2, 3],
+        "handle_qx": hq[:, 0], "handle_qy": hq[:, 1], "handle_qz": hq[:, 2], "handle_qw": hq[:, 3],
+        "palm_x": palm[:, 0, 3], "palm_y": palm[:, 1, 3], "palm_z": palm[:, 2, 3],
+        "palm_qx": pq[:, 0], "palm_qy": pq[:, 1], "palm_qz": pq[:, 2], "palm_qw": pq[:, 3],
+        "base_x": tl.base[:, 0], "base_y": tl.base[:, 1], "base_yaw": tl.base[:, 2],
+        "force_x": tl.force[:, 0], "force_y": tl.force[:, 1], "force_z": tl.force[:, 2],
+        "contact": (tl.human[:, 6] > 0) if tl.human is not None else np.isin(
+            tl.phase.astype(str), ["close", "unlatch", "probe", "open"]),
+    })  # fmt: skip
+    events = pd.DataFrame(
+        [
+            {
+                "tick": e["tick"],
+                "stamp_ns": int(stamps[min(e["tick"], n - 1)]),
+                "event": e["event"],
+                "value": e["value"],
+            }
+            for e in tl.events
+        ],  # fmt: skip
+        columns=["tick", "stamp_ns", "event", "value"],
+    )
+    write_parquet(pd.DataFrame(box_data, columns=BOX_COLUMNS), paths["boxes"])
+    write_parquet(door_table(scene, door.id, tl.push), paths["doors"])
+    write_parquet(traj, paths["trajectory"])
+    write_parquet(events, paths["events"])

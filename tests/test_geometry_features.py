@@ -1,0 +1,185 @@
+"""Door and handle features on a hand-built depth image with a known plane and handles."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from doorlog.geometry.config import GraspConfig
+from doorlog.geometry.detections import Detection
+from doorlog.geometry.features import OK, frame_features
+
+W, H = 640, 480
+K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
+A = math.radians(20.0)
+P0 = np.array([-0.1, 0.0, 2.0])  # door centre (camera frame)
+U = np.array([math.cos(A), 0.0, math.sin(A)])  # door plane, horizontal axis
+V = np.array([0.0, 1.0, 0.0])  # door plane, downwards
+N_IN = np.cross(U, V)  # into the door, away from the camera
+DOOR = (-0.4, 0.4, -0.6, 0.6)  # u0, u1, v0, v1 (m)
+# handles: (u centre, v centre, half width u, half height v, height in front of the door)
+HANDLES = {"h_bar": (0.25, 0.05, 0.06, 0.015, 0.05), "v_bar": (-0.25, 0.0, 0.015, 0.08, 0.04)}
+
+
+def _rays() -> np.ndarray:
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    return np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+
+
+def _project(p: np.ndarray) -> np.ndarray:
+    q = p @ K.T
+    return q[:, :2] / q[:, 2:] + 0.5  # pixel (x, y) covers [x, x + 1)
+
+
+def _rect(uc, vc, hu, hv, h) -> np.ndarray:
+    c = P0 + uc * U + vc * V - h * N_IN
+    return np.array([c + su * hu * U + sv * hv * V for su in (-1, 1) for sv in (-1, 1)])
+
+
+def scene(noise: float = 0.001, seed: int = 0) -> tuple[np.ndarray, list[Detection], dict]:
+    """Depth image (wall at 4 m, door plane, box-shaped handles), boxes and truth."""
+    rng = np.random.default_rng(seed)
+    r = _rays()
+    depth = np.full((H, W), 4.0)
+    t = (N_IN @ P0) / (r @ N_IN)
+    hit = P0 + 0  # noqa: F841 - readability
+    pts = r * t[..., None]
+    du, dv = (pts - P0) @ U, (pts - P0) @ V
+    on_door = (du >= DOOR[0]) & (du <= DOOR[1]) & (dv >= DOOR[2]) & (dv <= DOOR[3])
+    depth[on_door] = t[on_door]
+    truth: dict = {}
+    dets = []
+    for name, (uc, vc, hu, hv, h) in HANDLES.items():
+        th = (N_IN @ P0 - h) / (r @ N_IN)
+        p = r * th[..., None]
+        c = P0 + uc * U + vc * V - h * N_IN
+        on = (np.abs((p - c) @ U) <= hu) & (np.abs((p - c) @ V) <= hv)
+        depth[on] = th[on]
+        truth[name] = c
+        xy = _project(_rect(uc, vc, hu, hv, h))
+        dets.append(Detection(0, "handle", 0.9, *(xy.min(0) - 2), *(xy.max(0) + 2), name))
+    xy = _project(_rect(0.0, 0.0, 0.4, 0.6, 0.0))
+    dets.insert(0, Detection(0, "door", 0.95, *xy.min(0), *xy.max(0), "door"))
+    depth += rng.normal(0, noise, depth.shape)
+    fly = rng.random(depth.shape) < 0.005  # flying pixels
+    depth[fly] = rng.uniform(0.5, 4.0, fly.sum())
+    depth[rng.random(depth.shape) < 0.02] = np.nan  # dropouts
+    return depth.astype(np.float32), dets, truth
+
+
+def _cfg(**handle) -> GraspConfig:
+    c = GraspConfig()
+    return dataclasses.replace(c, handle=dataclasses.replace(c.handle, **handle))
+
+
+def _angle(a, b) -> float:
+    return math.degrees(math.acos(min(1.0, abs(float(a @ b)))))
+
+
+@pytest.mark.parametrize("order", ["strided", "literal"])
+def test_known_plane_and_handles(order):
+    depth, dets, truth = scene()
+    cfg = _cfg(depth_offset=0.0)
+    cfg = dataclasses.replace(cfg, filters=dataclasses.replace(cfg.filters, order=order))
+    feats = frame_features(dets, depth, K, cfg)
+    door, hbar, vbar = feats
+    assert [f.status for f in feats] == [OK, OK, OK]
+    assert _angle(door.normal_cam, N_IN) < 0.3
+    assert door.normal_cam[2] > 0  # away from the camera
+    assert abs(N_IN @ door.centroid_cam - N_IN @ P0) < 0.003  # centroid on the plane
+    assert door.inlier_ratio > 0.7  # the box also holds some wall
+    assert door.n_roi >= door.n_finite >= door.n_sor >= door.n_voxel > 0
+    for f, name in ((hbar, "h_bar"), (vbar, "v_bar")):
+        assert f.door == 0
+        assert np.linalg.norm(f.position_cam - truth[name]) < 0.006, name
+        assert np.allclose(f.normal_cam, door.normal_cam)
+    assert hbar.orientation == "horizontal" and vbar.orientation == "vertical"
+    if order == "literal":
+        assert door.stride == 1 and door.n_roi > 50_000
+
+
+def test_strided_order_equals_literal_order():
+    depth, dets, _ = scene(seed=3)
+    lit = GraspConfig()
+    lit = dataclasses.replace(lit, filters=dataclasses.replace(lit.filters, order="literal"))
+    a = frame_features(dets, depth, K, GraspConfig())
+    b = frame_features(dets, depth, K, lit)
+    assert _angle(a[0].normal_cam, b[0].normal_cam) < 0.2
+    for fa, fb in zip(a[1:], b[1:], strict=True):
+        assert np.linalg.norm(fa.position_cam - fb.position_cam) < 0.004
+    assert a[0].stride > 5  # ~100x fewer points through the outlier removal
+
+
+def test_depth_offset_moves_the_centroid_along_the_ray():
+    depth, dets, _ = scene()
+    a = frame_features(dets, depth, K, _cfg(depth_offset=0.0))[1].position_cam
+    b = frame_features(dets, depth, K, _cfg(depth_offset=0.01))[1].position_cam
+    assert np.allclose(b - a, 0.01 * a / np.linalg.norm(a), atol=1e-9)
+
+
+def test_roi_segmentation_literal_thesis_step():
+    depth, dets, truth = scene()
+    feats = frame_features(dets, depth, K, _cfg(segmentation="roi", depth_offset=0.0))
+    assert feats[1].status == OK
+    assert np.linalg.norm(feats[1].position_cam - truth["h_bar"]) < 0.01
+
+
+def test_bad_boxes_get_a_status_and_the_others_go_on():
+    depth, dets, _ = scene()
+    depth[400:, :100] = np.nan  # a corner without depth
+    bad = [
+        Detection(0, "door", 0.5, 700, 10, 800, 90),  # outside the image
+        Detection(0, "door", 0.5, 10, 410, 90, 470),  # all-NaN depth
+        Detection(0, "handle", 0.5, 300, 300, 302, 302),  # too few points
+        Detection(0, "handle", 0.5, 600, 400, 630, 410),  # on the wall, no door near
+        Detection(0, "handle", 0.5, 0, 200, 20, 230),  # touches the image border
+    ]
+    feats = frame_features(dets + bad, depth, K, GraspConfig())
+    status = [f.status for f in feats]
+    assert status[:3] == [OK, OK, OK]
+    assert status[3] == "box outside image"
+    assert status[4] == "no valid depth in box"
+    assert status[5].startswith("too few points in box")
+    assert status[6] == "no door for handle" or status[7].startswith("no handle points")
+
+
+def test_handle_without_any_door():
+    depth, dets, _ = scene()
+    feats = frame_features(dets[1:], depth, K, GraspConfig())  # the door box is missing
+    assert [f.status for f in feats] == ["no door for handle"] * 2
+    assert np.isfinite(feats[0].position_cam).all()  # from the handle box's own plane
+
+
+def test_all_nan_depth():
+    depth, dets, _ = scene()
+    feats = frame_features(dets, np.full_like(depth, np.nan), K, GraspConfig())
+    assert {f.status for f in feats} == {"no valid depth in box"}
+
+
+def test_too_few_points_for_a_plane():
+    depth = np.full((H, W), np.nan, np.float32)
+    depth[30, 100:200] = 1.0  # one row of points: collinear, no plane through them
+    cfg = dataclasses.replace(
+        GraspConfig(), roi=dataclasses.replace(GraspConfig().roi, max_points=10**6)
+    )
+    (f,) = frame_features([Detection(0, "door", 0.5, 90, 20, 210, 40)], depth, K, cfg)
+    assert f.status.startswith("too few points for a plane"), f.status
+
+
+def test_self_occlusion_by_the_robot_arm():
+    from doorlog.geometry.stage import mark_self_occlusion
+
+    depth, dets, truth = scene()
+    cfg = GraspConfig()
+    feats = frame_features(dets, depth, K, cfg)
+    p = truth["h_bar"]
+    arm = np.array([p + np.array([0.0, 0.0, -0.5]), p - 0.3 * N_IN])  # in front of h_bar
+    mark_self_occlusion(feats, arm, K, cfg)
+    assert [f.status for f in feats] == [OK, "occluded by the robot", OK]
+    far = np.array([[2.0, -1.5, 1.0]])
+    feats = frame_features(dets, depth, K, cfg)
+    mark_self_occlusion(feats, far, K, cfg)
+    assert [f.status for f in feats] == [OK, OK, OK]
