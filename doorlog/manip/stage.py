@@ -67,17 +67,59 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
     )
 
 
-def trajectory_from(
-    robot: pd.DataFrame, grasps: Path, cfg: ManipConfig
-) -> tuple[pd.DataFrame, dict, list[str]]:
-    """The robot's held-handle trajectory if it grasped, else the human demo's moving handle."""
+def camera_observations(features: Path) -> pd.DataFrame:
+    """Handle centroids in the camera frame (``handle_cam_*``) of the grasp stage's features:
+    what is left of a human demo when the log has no TF."""
+    if not features.is_file():
+        return pd.DataFrame(columns=["stamp_ns", "x", "y", "z"])
+    f = pd.read_parquet(features)
+    cols = ["handle_cam_x", "handle_cam_y", "handle_cam_z"]
+    f = f[(f["class"] == "handle") & np.isfinite(f[cols].to_numpy(float)).all(axis=1)]
+    f = f[f.status.astype(str).eq("ok") | f.status.astype(str).str.startswith("no tf")]
+    return pd.DataFrame({"stamp_ns": f.stamp_ns.to_numpy(np.int64), "x": f[cols[0]].to_numpy(float),
+                         "y": f[cols[1]].to_numpy(float), "z": f[cols[2]].to_numpy(float)})  # fmt: skip
+
+
+def in_first_camera_frame(log: Path, obs: pd.DataFrame, cfg: ManipConfig,
+                          log_cfg: LogConfig | None = None) -> tuple[pd.DataFrame, int]:  # fmt: skip
+    """Camera-frame observations moved into the first camera frame with KISS-ICP ego-motion."""
+    from doorlog.io import iter_rgbd_frames
+    from doorlog.manip.egomotion import camera_motion
+
+    log_cfg = log_cfg or LogConfig()
+    with open_log(log) as reader:
+        em = camera_motion(iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames), cfg.egomotion)
+    if not len(em.t_ns):
+        raise DoorlogError("no frames with intrinsics for the camera ego-motion")
+    i = np.clip(np.searchsorted(em.t_ns, obs.stamp_ns.to_numpy()), 0, len(em.t_ns) - 1)
+    p = np.column_stack([obs[["x", "y", "z"]].to_numpy(float), np.ones(len(obs))])
+    world = np.einsum("nij,nj->ni", em.poses[i], p)[:, :3]
+    return obs.assign(x=world[:, 0], y=world[:, 1], z=world[:, 2]), len(em.t_ns)
+
+
+def trajectory_from(robot: pd.DataFrame, grasps: Path, cfg: ManipConfig, log: Path | None = None,
+                    features: Path | None = None,
+                    log_cfg: LogConfig | None = None) -> tuple[pd.DataFrame, dict, list[str]]:  # fmt: skip
+    """The robot's held-handle trajectory if it grasped, else the human demo's moving handle:
+    in odom from the grasp stage, or (no TF in the log) in the first camera frame by KISS-ICP."""
     if len(robot):
         return robot, {"source": "robot_fk", "status": "ok", "n_points": len(robot)}, []
     # nobody held the handle with the robot's hand: a human demonstration
-    traj, summary = moving_handle(handle_observations(grasps), cfg.human)
-    summary["source"] = "human_demo"
-    warnings = [] if summary["status"] == "ok" else [f"human demonstration: {summary['status']}"]
-    return traj.assign(source="human_demo"), summary, warnings
+    obs, source, frame = handle_observations(grasps), "human_demo", "odom"
+    warnings: list[str] = []
+    if not len(obs) and log is not None and features is not None:
+        cam = camera_observations(features)
+        if len(cam):
+            obs, n = in_first_camera_frame(log, cam, cfg, log_cfg)
+            source, frame = "human_demo_icp", "first camera frame (KISS-ICP)"
+            warnings.append(
+                f"no TF: handle positions in the first camera frame by KISS-ICP on {n} depth frames"
+            )
+    traj, summary = moving_handle(obs, cfg.human)
+    summary.update(source=source, frame=frame)
+    if summary["status"] != "ok":
+        warnings.append(f"human demonstration: {summary['status']}")
+    return traj.assign(source=source), summary, warnings
 
 
 def write_trajectory(out: Path, traj: pd.DataFrame, summary: dict) -> list[Path]:
@@ -96,7 +138,9 @@ def run_trajectories(log: Path, out: Path, grasps: Path | None = None, log_cfg: 
         a = analyse_session(reader, log_cfg, cfg)
     res = StageOutput(warnings=list(a.warnings))
     res.files.append(write_parquet(a.phases, out / "phases.parquet"))
-    traj, summary, warnings = trajectory_from(a.trajectory, grasps or out / "grasps.parquet", cfg)
+    traj, summary, warnings = trajectory_from(a.trajectory, grasps or out / "grasps.parquet", cfg, log,
+                                              (grasps or out / "grasps.parquet").with_name("features.parquet"), log_cfg)  # fmt: skip
+
     res.warnings += warnings
     res.files += write_trajectory(out, traj, summary)
     res.summary = summary

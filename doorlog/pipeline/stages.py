@@ -133,15 +133,18 @@ def unlatch(ctx: StageContext) -> None:
     ctx.warnings.extend(res.warnings)
 
 
-@stage("trajectories", inputs=("grasps.parquet", "robot_trajectory.parquet"), outputs=("trajectory.parquet", "trajectory_summary.json"),
-       modules=("doorlog.manip.human", "doorlog.manip.stage"))  # fmt: skip
+@stage("trajectories", inputs=(LOG, "features.parquet", "grasps.parquet", "robot_trajectory.parquet"),
+       outputs=("trajectory.parquet", "trajectory_summary.json"),
+       modules=("doorlog.manip.human", "doorlog.manip.stage", "doorlog.manip.egomotion"))  # fmt: skip
 def trajectories(ctx: StageContext) -> None:
     """The handle's trajectory: the robot's hand while held (from the unlatch stage), or a human
     demo's moving handle (from the grasp stage's per-frame handle centroids)."""
     from doorlog.manip.stage import trajectory_from, write_trajectory
 
     robot = pd.read_parquet(ctx.path("robot_trajectory.parquet"))
-    traj, summary, warnings = trajectory_from(robot, ctx.path("grasps.parquet"), _manip_config(ctx))
+    traj, summary, warnings = trajectory_from(robot, ctx.path("grasps.parquet"), _manip_config(ctx), ctx.log,
+                                              ctx.path("features.parquet"), _log_config(ctx))  # fmt: skip
+
     for w in warnings:
         ctx.warn(w)
     write_trajectory(ctx.out, traj, summary)
