@@ -133,3 +133,33 @@ def test_kiss_icp_camera_motion_while_the_robot_drives(sim_log):
     err, length, ratio = drift(em.poses[:, :3, 3], truth)
     assert length > 0.3  # the robot did drive
     assert ratio < 0.03
+
+
+@pytest.mark.parametrize("scenario", ["human-demo", "human-demo-moving"])
+def test_human_demo_moving_handle_found(sim_log, tmp_path, scenario):
+    """Grasp stage on truth boxes, then the human-demo clustering: the target handle's path."""
+    from doorlog.geometry.detections import load_truth_boxes, table_source, truth_path
+    from doorlog.geometry.stage import run_stage, write_outputs
+    from doorlog.manip.stage import run_trajectories
+    from doorlog.sim.truth import truth_paths
+
+    log = sim_log(scenario, 1, fps=10.0, width=640, height=480)
+    write_outputs(
+        run_stage(log, table_source(load_truth_boxes(truth_path(log))), solve_ik=False), tmp_path
+    )
+    res = run_trajectories(log, tmp_path)
+    assert res.summary["source"] == "human_demo" and res.summary["status"] == "ok"
+    traj = pd.read_parquet(tmp_path / "trajectory.parquet")
+    truth = pd.read_parquet(truth_paths(log)["trajectory"]).set_index("stamp_ns")
+    i = np.clip(
+        np.searchsorted(truth.index.to_numpy(), traj.stamp_ns.to_numpy()), 0, len(truth) - 1
+    )
+    err = np.linalg.norm(
+        traj[["x", "y", "z"]].to_numpy()
+        - truth[["handle_x", "handle_y", "handle_z"]].to_numpy()[i],
+        axis=1,
+    )
+    assert np.median(err) < 0.05  # it is the target handle ...
+    # ... and it moved (still handles spread over 2-3 cm; the door turns the handle out of view
+    # before the end of the opening, so not all of the true path is seen)
+    assert res.summary["extent_m"] > 0.1

@@ -3,7 +3,10 @@
 All per-frame handle centroids (odom, or the first camera frame for a hand-held recording) are
 reduced by a voxel grid to constant density, the occupied voxels are grouped by Euclidean
 clustering (two voxels join when closer than ``cluster_m``), and the cluster that spreads over the
-most voxels is the moving handle: its observations in time order are the trajectory.
+most voxels is the moving handle (counted as min(voxels, observations / 2), so a sparse scatter of
+one-off outliers does not win): its observations in time order are the trajectory.
+
+
 """
 
 from __future__ import annotations
@@ -54,7 +57,13 @@ def moving_handle(
     centres /= np.bincount(inverse, minlength=len(uniq))[:, None]
     labels = euclidean_clusters(centres, cfg.cluster_m)
     voxels_per_cluster = np.bincount(labels)
-    best = int(np.argmax(voxels_per_cluster))
+    # the moving handle spreads over the most voxels, counted as min(voxels, observations / 2) so
+    # that a sparse scatter of one-off outliers (a hand in front of a handle) does not win
+    per_voxel = np.bincount(inverse, minlength=len(uniq))
+    points = np.bincount(labels, weights=per_voxel.astype(float), minlength=len(voxels_per_cluster))
+    score = np.minimum(voxels_per_cluster, points / 2.0)
+    best = int(np.argmax(score))
+
     keep = labels[inverse] == best
     traj = obs[keep].sort_values("stamp_ns").reset_index(drop=True)
     extent = (

@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
-import shutil
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -199,20 +198,50 @@ def _ray(
             ray.shutdown()
 
 
+def _unified_schema(schemas: list) -> object:
+    """Field order of the first schema; each field's type the first that is not null."""
+    import pyarrow as pa
+
+    fields: dict[str, object] = {}
+    for sch in schemas:
+        for f in sch:
+            if f.name not in fields or pa.types.is_null(fields[f.name]):
+                fields[f.name] = f.type
+    return pa.schema(
+        [(n, t if not pa.types.is_null(t) else pa.string()) for n, t in fields.items()]
+    )
+
+
 def gather(out: Path, ids: Sequence[str]) -> list[str]:
-    """Copy every per-log Parquet output into ``datasets/<table>/log_id=<id>/part-0.parquet``."""
-    tables: set[str] = set()
-    ds = out / "datasets"
+    """Every per-log Parquet output as ``datasets/<table>/log_id=<id>/part-0.parquet``, with one
+    schema per table (empty tables are left out; all-null columns take the others' type), so a
+    table reads in one call with pandas, pyarrow or DuckDB."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    per_table: dict[str, list[tuple[str, object]]] = {}
     for lid in ids:
         for f in sorted((out / "logs" / lid).glob("*.parquet")):
-            table = f.stem
+            t = pq.read_table(f)
+            if t.num_rows:
+                per_table.setdefault(f.stem, []).append((lid, t))
+    ds = out / "datasets"
+    for table, parts in per_table.items():
+        schema = _unified_schema([t.schema for _, t in parts])
+        for lid, t in parts:
+            cols = []
+            for field in schema:
+                if field.name in t.column_names:
+                    c = t.column(field.name)
+                    cols.append(c.cast(field.type) if not c.type.equals(field.type) else c)
+                else:
+                    cols.append(pa.nulls(t.num_rows, field.type))
             dest = ds / table / f"log_id={lid}" / "part-0.parquet"
             dest.parent.mkdir(parents=True, exist_ok=True)
             tmp = dest.with_name(".part-0.parquet.tmp")
-            shutil.copyfile(f, tmp)
+            pq.write_table(pa.Table.from_arrays(cols, schema=schema.remove_metadata()), tmp)
             os.replace(tmp, dest)
-            tables.add(table)
-    return sorted(tables)
+    return sorted(per_table)
 
 
 def run_batch(

@@ -152,6 +152,8 @@ def stage_key(spec: StageSpec, params: dict[str, Any], log_path: Path | None, ou
     h = hashlib.sha256()
     h.update(_code_digest(spec).encode())
     h.update(json.dumps(params, sort_keys=True, default=str).encode())
+    for f in spec.key_files(params) if spec.key_files else []:
+        h.update(_file_digest(Path(f), whole=True).encode() if Path(f).exists() else b"-")
     for name in spec.inputs:
         p = log_path if name == LOG else out / name
         h.update(name.encode())

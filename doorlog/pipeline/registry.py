@@ -38,19 +38,27 @@ class StageSpec:
     run: Callable[[StageContext], None]
     modules: tuple[str, ...]  # modules whose source counts as the stage's code version
     doc: str = ""
+    # data files (e.g. model weights) whose content counts too, from the stage's parameters
+    key_files: Callable[[dict[str, Any]], list[Path]] | None = None
 
 
 STAGES: dict[str, StageSpec] = {}
 
 
 def stage(
-    name: str, inputs: tuple[str, ...], outputs: tuple[str, ...], modules: tuple[str, ...] = ()
+    name: str,
+    inputs: tuple[str, ...],
+    outputs: tuple[str, ...],
+    modules: tuple[str, ...] = (),
+    key_files: Callable[[dict[str, Any]], list[Path]] | None = None,
 ) -> Callable[[Callable[[StageContext], None]], Callable[[StageContext], None]]:
     """Register ``fn`` as stage ``name``."""
 
     def deco(fn: Callable[[StageContext], None]) -> Callable[[StageContext], None]:
         mods = (fn.__module__, *modules)
-        STAGES[name] = StageSpec(name, inputs, outputs, fn, mods, (fn.__doc__ or "").strip())
+        STAGES[name] = StageSpec(
+            name, inputs, outputs, fn, mods, (fn.__doc__ or "").strip(), key_files
+        )
         return fn
 
     return deco

@@ -32,7 +32,14 @@ def _manip_config(ctx: StageContext):
     return from_dict(ManipConfig, ctx.params.get("config", {}), "config")
 
 
+def _default_weights() -> Path:
+    from doorlog.detect.infer import default_weights
+
+    return default_weights()
+
+
 def _write_json(path: Path, data: dict) -> None:
+
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data, indent=1, default=_json_default))
 
@@ -78,6 +85,7 @@ def ingest(ctx: StageContext) -> None:
     inputs=(LOG, "frames.parquet"),
     outputs=("detections.parquet",),
     modules=("doorlog.detect.infer", "doorlog.detect.logs"),
+    key_files=lambda p: [Path(p["weights"]) if p.get("weights") else _default_weights()],
 )
 def detect(ctx: StageContext) -> None:
     """The CNN detector on the log's RGB frames (every ``stride``-th): ``detections.parquet``."""

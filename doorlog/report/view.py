@@ -1,7 +1,7 @@
 """A rerun recording of a processed log: the log's timeline with every stage's results.
 
 Entities: ``camera/rgb`` (images) with ``camera/rgb/boxes`` (detections), ``camera/depth``;
-``world/camera`` (pose and pinhole), ``world/robot/palm`` (hand pose by FK);
+``world/camera`` (pose) and ``world/camera/image`` (pinhole), ``world/robot/palm`` (hand pose by FK);
 ``world/handles`` (centroids) and ``world/normals`` (door normals) and ``world/grasps`` (gripper
 goals) per frame; ``world/trajectory`` (the handle's path), ``world/model`` (the fitted line, or arc
 and axis); ``plots/wrench/{fx,fy,fz,tx,ty,tz}``; ``plots/posterior/{rigid,prismatic,revolute}``
@@ -77,7 +77,9 @@ def build_recording(
             from doorlog.io import iter_rgbd_frames, open_log
 
             with open_log(log) as reader:
+                pinhole = False
                 for i, fr in enumerate(iter_rgbd_frames(reader)):
+
                     if i % image_every:
                         continue
                     _time(rec, fr.stamp_ns)
@@ -87,14 +89,17 @@ def build_recording(
                     )
                     logged("camera/rgb")
                     logged("camera/depth")
-                    if fr.info is not None:
+                    if fr.info is not None and not pinhole:
+                        # the camera model, once: the frustum under the moving camera pose
                         rec.log(
-                            "world/camera",
+                            "world/camera/image",
                             rr.Pinhole(
                                 image_from_camera=fr.info.k,
                                 resolution=[fr.rgb.shape[1], fr.rgb.shape[0]],
                             ),
+                            static=True,
                         )
+                        pinhole = True
         if frames is not None:
             for r in frames.itertuples():
                 if np.isfinite(r.cam_x):

@@ -1,0 +1,402 @@
+"""Training loop: AdamW, warmup + cosine schedule, EMA of weights, validation mAP every epoch,
+resumable full checkpoints and a compact (fp16 EMA) checkpoint of the best epoch."""
+
+from __future__ import annotations
+
+import copy
+import csv
+import itertools
+import logging
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from doorlog.detect.config import DetectorConfig, ModelConfig
+from doorlog.detect.data import TrainAugmenter, YoloDataset, read_image
+from doorlog.detect.evaluate import EvalResult, ImageBoxes, evaluate
+from doorlog.detect.infer import CHECKPOINT_FORMAT, Predictor, load_checkpoint
+from doorlog.detect.loss import DetectionLoss
+from doorlog.detect.model import Detector
+from doorlog.errors import DoorlogError
+from doorlog.util.atomic import atomic_path
+
+log = logging.getLogger(__name__)
+
+HISTORY_FIELDS = [
+    "epoch",
+    "loss",
+    "box",
+    "cls",
+    "lr",
+    "val_mAP",
+    "val_coco_mAP",
+    "epoch_s",
+    "wall_s",
+    "train_img_s",
+]
+
+
+class EMA:
+    """Exponential moving average of weights, decay ramped up as ``d * (1 - exp(-n / tau))``."""
+
+    def __init__(self, model: nn.Module, decay: float, tau: float, updates: int = 0) -> None:
+        self.module = copy.deepcopy(model).eval()
+        for p in self.module.parameters():
+            p.requires_grad_(False)
+        self.decay, self.tau, self.updates = decay, tau, updates
+
+    @torch.no_grad()
+    def update(self, model: nn.Module) -> None:
+        self.updates += 1
+        d = self.decay * (1 - math.exp(-self.updates / self.tau))
+        msd = model.state_dict()
+        for k, v in self.module.state_dict().items():
+            if v.dtype.is_floating_point:
+                v.mul_(d).add_(msd[k].detach(), alpha=1 - d)
+            else:
+                v.copy_(msd[k])
+
+
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`."""
+
+    best_map: float
+    best_epoch: int
+    epochs_done: int
+    history: list[dict[str, float]]
+
+
+def collate(samples: list[tuple[np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Images (BGR uint8) -> ``(B, 3, S, S)`` float RGB; boxes -> ``(K, 6)`` (image, cls, xyxy)."""
+    imgs = (
+        np.stack([s[0][:, :, ::-1].transpose(2, 0, 1) for s in samples]).astype(np.float32) / 255.0
+    )
+    tg = [
+        np.concatenate((np.full((len(b), 1), i, np.float32), b), 1)
+        for i, (_, b) in enumerate(samples)
+        if len(b)
+    ]
+    t = np.concatenate(tg, 0) if tg else np.zeros((0, 6), np.float32)
+    return torch.from_numpy(imgs), torch.from_numpy(t)
+
+
+def lr_at(it: float, total: float, warmup: float, cfg) -> float:
+    """Learning-rate factor at iteration ``it``: linear warmup then cosine to ``lr_final_ratio``."""
+    if it < warmup:
+        return (it + 1) / warmup
+    p = min(1.0, (it - warmup) / max(1.0, total - warmup))
+    return cfg.lr_final_ratio + (1 - cfg.lr_final_ratio) * 0.5 * (1 + math.cos(math.pi * p))
+
+
+def make_optimizer(model: nn.Module, cfg) -> torch.optim.Optimizer:
+    """AdamW; no weight decay on BatchNorm weights and biases."""
+    decay, no_decay = [], []
+    for n, p in model.named_parameters():
+        (no_decay if p.ndim <= 1 or n.endswith(".bias") else decay).append(p)
+    return torch.optim.AdamW(
+        [
+            {"params": decay, "weight_decay": cfg.weight_decay},
+            {"params": no_decay, "weight_decay": 0.0},
+        ],
+        lr=cfg.lr,
+        betas=(0.9, 0.999),
+    )
+
+
+def compact_state(model: nn.Module) -> dict[str, torch.Tensor]:
+    """fp16 copy of the floating tensors of a state dict (integers kept)."""
+    return {
+        k: (v.detach().half() if v.is_floating_point() else v.detach()).clone()
+        for k, v in model.state_dict().items()
+    }
+
+
+def save_checkpoint(obj: dict[str, Any], path: str | Path) -> None:
+    """``torch.save`` atomically."""
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
+        os.chmod(tmp, 0o644)
+
+
+def validate(
+    model: nn.Module,
+    val_images: list[np.ndarray],
+    val_gts: list[ImageBoxes],
+    cfg: DetectorConfig,
+    batch: int = 16,
+) -> EvalResult:
+    """VOC mAP (and COCO mAP) of ``model`` on cached validation images."""
+    model.eval()
+    inf = cfg.infer
+    pred = Predictor(model, cfg.class_names, cfg.train.img_size, inf.conf, inf.iou_nms, inf.max_det)
+    dets = []
+    for i in range(0, len(val_images), batch):
+        ims = val_images[i : i + batch]
+        for im, d in zip(ims, pred(ims), strict=True):
+            h, w = im.shape[:2]
+            dets.append(
+                ImageBoxes(d.boxes / np.array([w, h, w, h], np.float32), d.classes, d.scores)
+            )
+    return evaluate(val_gts, dets, cfg.class_names, 0.5, coco=True)
+
+
+def train(
+    cfg: DetectorConfig,
+    data: list[str | Path],
+    out: str | Path,
+    work_dir: str | Path | None = None,
+    resume: str | Path | None = None,
+    max_steps: int | None = None,
+    progress: bool = True,
+    on_best: Callable[[Path, dict[str, Any]], None] | None = None,
+    time_limit_s: float | None = None,
+) -> TrainResult:
+    """Train on the train part of the YOLO folders ``data``, validating on their val part.
+
+    Writes ``work_dir/last.pt`` (full, resumable) every epoch, ``out`` (compact fp16 EMA weights,
+    config, class names, metrics) whenever the validation mAP improves, and
+    ``work_dir/history.csv`` (the learning curve). ``max_steps`` stops after that many optimiser
+    steps (smoke tests). ``resume`` accepts a full or a compact checkpoint.
+    """
+    tc = cfg.train
+    out = Path(out)
+    work = Path(work_dir) if work_dir is not None else out.with_name(out.stem + "_work")
+    work.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(max(1, tc.threads))
+    cv2.setNumThreads(1)
+    torch.manual_seed(tc.seed)
+    nc = len(cfg.class_names)
+
+    ckpt = None
+    if resume is not None:
+        ckpt = load_checkpoint(resume)
+        names = list(ckpt["config"]["class_names"])
+        if names != list(cfg.class_names):
+            raise DoorlogError(
+                f"checkpoint {resume} was trained for classes {names}, not {list(cfg.class_names)}"
+            )
+        if ckpt["config"]["model"] != cfg.model.__dict__ and ckpt["config"]["model"] != dict(
+            vars(cfg.model)
+        ):
+            raise DoorlogError(
+                f"checkpoint {resume} has another model config: {ckpt['config']['model']}"
+            )
+
+    train_ds = YoloDataset.load(data, nc, "train", tc.val_fraction)
+    val_ds = YoloDataset.load(data, nc, "val", tc.val_fraction)
+    for w in train_ds.warnings + val_ds.warnings:
+        log.warning(w)
+    if len(train_ds) == 0:
+        raise DoorlogError(f"no training images in {', '.join(map(str, data))}")
+    log.info("train images: %d, val images: %d", len(train_ds), len(val_ds))
+    rng = np.random.default_rng(tc.seed + (ckpt["epoch"] if ckpt else 0))
+    aug = TrainAugmenter(train_ds, tc.img_size, tc, rng)
+    if len(aug) == 0:
+        raise DoorlogError("none of the training images could be read")
+    val_images, val_gts = [], []
+    for s in val_ds.samples:
+        try:
+            val_images.append(read_image(s.path))
+        except DoorlogError as exc:
+            log.warning("%s; skipped", exc)
+            continue
+        val_gts.append(ImageBoxes.from_labels(s.labels))
+
+    model = Detector(nc, ModelConfig(**vars(cfg.model)))
+    ema = EMA(model, tc.ema_decay, tc.ema_tau)
+    opt = make_optimizer(model, tc)
+    start_epoch, best_map, best_epoch, history = 0, -1.0, -1, []
+    if ckpt is not None:
+        sd = {k: v.float() if v.is_floating_point() else v for k, v in ckpt["model"].items()}
+        model.load_state_dict(sd)
+        ema_sd = ckpt.get("ema") or ckpt["model"]
+        ema.module.load_state_dict(
+            {k: v.float() if v.is_floating_point() else v for k, v in ema_sd.items()}
+        )
+        ema.updates = int(ckpt.get("updates", 0)) or 10**6
+        if "optimizer" in ckpt:
+            opt.load_state_dict(ckpt["optimizer"])
+        start_epoch = int(ckpt["epoch"])
+        best_map = float(ckpt.get("best_map", ckpt.get("metrics", {}).get("val_mAP", -1.0)))
+        best_epoch = int(ckpt.get("best_epoch", start_epoch))
+        history = [dict(h) for h in ckpt.get("history", [])]
+        log.info("resumed from %s at epoch %d (best mAP %.4f)", resume, start_epoch, best_map)
+
+    crit = DetectionLoss(nc, model.strides, tc)
+    bs = tc.batch_size
+    n = len(aug)
+    steps_per_epoch = max(1, math.ceil(n / bs))
+    total_steps = tc.epochs * steps_per_epoch
+    warmup = max(50.0, tc.warmup_epochs * steps_per_epoch)
+    step = start_epoch * steps_per_epoch
+    wall0 = time.time() - (history[-1]["wall_s"] if history else 0.0)
+    done_steps = 0
+    epoch = start_epoch
+    run0 = time.time()
+    requested_epochs = tc.epochs
+    for epoch in itertools.count(start_epoch):
+        if epoch >= tc.epochs:
+            epoch -= 1
+            break
+        model.train()
+        t0 = time.time()
+        perm = rng.permutation(n)
+        use_mosaic = epoch < tc.epochs - tc.close_mosaic
+        sums = np.zeros(3)
+        it = range(steps_per_epoch)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(
+                it,
+                desc=f"epoch {epoch + 1}/{tc.epochs}",
+                file=sys.stderr,
+                mininterval=5 if sys.stderr.isatty() else 60,
+                leave=True,
+            )
+            it = bar
+        nb_done = 0
+        for bi in it:
+            idx = perm[bi * bs : (bi + 1) * bs]
+            if len(idx) < 2 and n >= 2:  # BatchNorm needs two samples
+                idx = np.concatenate((idx, perm[:1]))
+            imgs, targets = collate([aug.sample(int(i), use_mosaic) for i in idx])
+            f = lr_at(step, total_steps, warmup, tc)
+            for g in opt.param_groups:
+                g["lr"] = tc.lr * f
+            raw = model(imgs)
+            loss, parts = crit(raw, targets, (imgs.shape[2], imgs.shape[3]))
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            opt.step()
+            ema.update(model)
+            step += 1
+            done_steps += 1
+            nb_done += 1
+            sums += (loss.item() / len(idx), parts["box"], parts["cls"])
+            if bar is not None:
+                bar.set_postfix(
+                    loss=f"{sums[0] / nb_done:.3f}", lr=f"{tc.lr * f:.2e}", refresh=False
+                )
+            if max_steps is not None and done_steps >= max_steps:
+                break
+        if bar is not None:
+            bar.close()
+        train_s = time.time() - t0
+        res = validate(ema.module, val_images, val_gts, cfg) if val_images else None
+        vmap = res.mAP if res else 0.0
+        row = {
+            "epoch": epoch + 1,
+            "loss": sums[0] / max(nb_done, 1),
+            "box": sums[1] / max(nb_done, 1),
+            "cls": sums[2] / max(nb_done, 1),
+            "lr": tc.lr * lr_at(step, total_steps, warmup, tc),
+            "val_mAP": vmap,
+            "val_coco_mAP": (res.coco_mAP or 0.0) if res else 0.0,
+            "epoch_s": time.time() - t0,
+            "wall_s": time.time() - wall0,
+            "train_img_s": nb_done * bs / max(train_s, 1e-9),
+        }
+        if res:
+            for name, r in res.classes.items():
+                row[f"ap_{name}"] = r.ap
+        row = {k: (int(v) if k == "epoch" else float(v)) for k, v in row.items()}
+        history.append(row)
+        aps = " ".join(f"{k[3:]}={v:.3f}" for k, v in row.items() if k.startswith("ap_"))
+        log.info(
+            "epoch %d/%d loss %.3f val mAP %.4f coco %.4f [%s] %.0fs (%.1f img/s)",
+            epoch + 1,
+            tc.epochs,
+            row["loss"],
+            vmap,
+            row["val_coco_mAP"],
+            aps,
+            row["epoch_s"],
+            row["train_img_s"],
+        )
+        if not sys.stderr.isatty():
+            print(
+                f"epoch {epoch + 1}/{tc.epochs} loss {row['loss']:.3f} val_mAP {vmap:.4f} [{aps}]",
+                file=sys.stderr,
+                flush=True,
+            )
+        improved = vmap > best_map
+        if improved:
+            best_map, best_epoch = vmap, epoch + 1
+        base = {
+            "format": CHECKPOINT_FORMAT,
+            "version": 1,
+            "config": cfg.to_dict(),
+            "epoch": epoch + 1,
+            "best_map": float(best_map),
+            "best_epoch": best_epoch,
+            "history": history,
+        }
+        full = dict(
+            base,
+            kind="full",
+            model=model.state_dict(),
+            ema=ema.module.state_dict(),
+            optimizer=opt.state_dict(),
+            updates=ema.updates,
+        )
+        save_checkpoint(full, work / "last.pt")
+        write_history(history, work / "history.csv")
+        if improved:
+            metrics = {
+                "val_mAP": float(vmap),
+                "val_coco_mAP": row["val_coco_mAP"],
+                **{k: v for k, v in row.items() if k.startswith("ap_")},
+            }
+            compact = dict(
+                base,
+                kind="compact",
+                model=compact_state(ema.module),
+                metrics=metrics,
+                updates=ema.updates,
+            )
+            save_checkpoint(compact, out)
+            if on_best is not None:
+                on_best(out, metrics)
+        if max_steps is not None and done_steps >= max_steps:
+            break
+        if time_limit_s is not None:
+            used = time.time() - run0
+            per_epoch = used / (epoch + 1 - start_epoch)
+            fit = epoch + 1 + int((time_limit_s - used) / (1.05 * per_epoch))
+            new = min(max(fit, epoch + 1), requested_epochs)
+            if new != tc.epochs:
+                log.info("time limit: %d epochs (%.0f s per epoch so far)", new, per_epoch)
+                tc.epochs = new
+                total_steps = tc.epochs * steps_per_epoch
+    return TrainResult(best_map, best_epoch, epoch + 1, history)
+
+
+def write_history(history: list[dict[str, float]], path: str | Path) -> None:
+    """Learning curve CSV (one row per epoch)."""
+    keys = list(HISTORY_FIELDS)
+    for h in history:
+        keys += [k for k in h if k not in keys]
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for h in history:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in h.items()})
+
+
+def env_threads() -> int:
+    """Thread count from ``DOORLOG_THREADS`` (unset: 0 = keep the config)."""
+    return int(os.environ.get("DOORLOG_THREADS", "0") or 0)

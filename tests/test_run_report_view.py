@@ -1,0 +1,114 @@
+"""The whole pipeline on simulated sessions: report, rerun recording, batches on both executors."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections import Counter
+
+import pandas as pd
+import pytest
+
+from doorlog.pipeline import load_pipeline, run_pipeline
+
+SCENARIOS = [
+    "drawer",
+    "cabinet-left",
+    "cabinet-right",
+    "refrigerator",
+    "room-door",
+    "human-demo",
+    "human-demo-moving",
+]
+
+
+@pytest.fixture(scope="module")
+def processed(sim_log, tmp_path_factory):
+    log = sim_log("cabinet-left", 1)
+    out = tmp_path_factory.mktemp("run")
+    res = run_pipeline(load_pipeline("default"), log, out)
+    return log, out, res
+
+
+def test_default_pipeline_report_and_scores(processed):
+    log, out, res = processed
+    assert [r.stage for r in res.records] == load_pipeline("default").names
+    assert all(r.status == "done" for r in res.records), [(r.stage, r.reason) for r in res.records]
+    report = (out / "report.md").read_text()
+    assert "## Doors" in report and "## Scores against ground truth" in report
+    scores = json.loads((out / "scores.json").read_text())
+    assert scores["articulation"]["model"] == "revolute" and scores["articulation"]["model_correct"]
+    assert scores["unlatch"]["mechanism_correct"] and scores["unlatch"]["direction_correct"]
+    assert scores["trajectory"]["rms_m"] < 0.01
+    assert scores["replan"]["status"] == "ok"
+    for png in ("trajectory", "posterior", "wrench"):
+        assert (out / "plots" / f"{png}.png").stat().st_size > 1000
+
+
+def test_recording_reads_back_with_rerun(processed):
+    from rerun.chunk import RrdReader
+
+    log, out, _ = processed
+    rows: Counter = Counter()
+    for chunk in RrdReader(out / "recording.rrd").stream():
+        rows[chunk.entity_path] += chunk.num_rows
+    frames = pd.read_parquet(out / "frames.parquet")
+    wrench = pd.read_parquet(out / "wrench.parquet")
+    series = pd.read_parquet(out / "articulation_series.parquet")
+    assert rows["/camera/rgb"] == len(frames) and rows["/camera/depth"] == len(frames)
+    assert rows["/world/camera"] == int(frames.cam_x.notna().sum())
+    assert rows["/plots/wrench/fz"] == len(wrench) and rows["/plots/wrench/tz"] == len(wrench)
+    assert rows["/plots/posterior/revolute"] == len(series)
+    for entity in (
+        "/world/trajectory",
+        "/world/model",
+        "/world/model/axis",
+        "/world/robot/palm",
+        "/world/handles",
+        "/camera/rgb/boxes",
+    ):
+        assert rows[entity] > 0, entity
+
+
+def test_view_command_writes_a_recording(processed, cli, tmp_path):
+    _, out, _ = processed
+    code, stdout, err = cli("view", out, "--save", tmp_path / "x.rrd", "--every", "3")
+    assert code == 0, err
+    assert (tmp_path / "x.rrd").stat().st_size > 0 and "rerun" in stdout
+
+
+def test_batch_over_all_scenarios_same_on_both_executors(sim_log, tmp_path):
+    from doorlog.pipeline.batch import run_batch
+
+    corpus = tmp_path / "logs"
+    corpus.mkdir()
+    for s in SCENARIOS:
+        src = sim_log(s, 2)
+        for f in src.parent.glob(src.name.replace(".mcap", "") + "*"):
+            shutil.copy(f, corpus / f.name)
+    tables = {}
+    for executor in ("local", "ray"):
+        out = tmp_path / executor
+        summary = run_batch([corpus], out, executor=executor, workers=2)
+        per_log = summary[summary.stage == "(log)"]
+        assert len(per_log) == len(SCENARIOS)
+        assert not summary.reason.astype(str).str.contains("internal error").any()
+        tables[executor] = {
+            d.name: pd.read_parquet(d) for d in sorted((out / "datasets").iterdir())
+        }
+        assert (out / "knowledge.parquet").is_file() and (out / "report.md").is_file()
+    assert tables["local"].keys() == tables["ray"].keys()
+    for name, a in tables["local"].items():
+        b = tables["ray"][name]
+        key = [
+            c
+            for c in ("log_id", "stamp_ns", "det_index", "phase", "waypoint", "n")
+            if c in a.columns
+        ]
+        a = a.assign(log_id=a.log_id.astype(str)).sort_values(key).reset_index(drop=True)
+        b = b.assign(log_id=b.log_id.astype(str)).sort_values(key).reset_index(drop=True)
+        drop = [
+            c for c in ("ik_ms", "seconds", "planning_s", "planned_planning_s") if c in a.columns
+        ]
+        assert len(a) == len(b), (name, len(a), len(b))
+        pd.testing.assert_frame_equal(a.drop(columns=drop), b.drop(columns=drop), check_like=True)
