@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from doorlog.config import from_dict, load_yaml
 from doorlog.errors import ConfigError
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "configs" / "articulation.yaml"
@@ -66,31 +67,4 @@ def load_config(path: str | os.PathLike[str] | None = None) -> ArticulationConfi
     """Read a YAML file of overrides (unknown keys are an error); ``None`` gives the defaults."""
     if path is None:
         return ArticulationConfig()
-    import yaml
-
-    p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{p}: no such config file") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: invalid YAML: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: expected a mapping of articulation settings")
-    known = {f.name: f for f in fields(ArticulationConfig)}
-    unknown = sorted(set(data) - set(known))
-    if unknown:
-        raise ConfigError(f"{p}: unknown articulation settings: {', '.join(unknown)}")
-    values: dict[str, Any] = {}
-    for key, value in data.items():
-        kind = type(getattr(ArticulationConfig(), key))
-        try:
-            if kind is bool:
-                if not isinstance(value, bool):
-                    raise TypeError
-                values[key] = value
-            else:
-                values[key] = kind(value)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"{p}: {key} must be a {kind.__name__}, got {value!r}") from exc
-    return ArticulationConfig(**values)
+    return from_dict(ArticulationConfig, load_yaml(path), str(path))

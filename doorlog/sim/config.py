@@ -6,16 +6,12 @@ unknown section or key, or a value of the wrong type, raises :class:`~doorlog.er
 
 from __future__ import annotations
 
-import dataclasses
 import os
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from doorlog.config import from_dict, load_yaml
 from doorlog.errors import ConfigError
 
 
@@ -137,62 +133,9 @@ class SimConfig:
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "configs" / "simulator.yaml"
 
 
-def _coerce(value: Any, tp: Any, where: str) -> Any:
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        return _coerce(value, next(a for a in args if a is not type(None)), where)
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple) or len(value) != len(args):
-            raise ConfigError(f"{where}: expected a list of {len(args)} numbers, got {value!r}")
-        out = tuple(_coerce(v, a, where) for v, a in zip(value, args, strict=True))
-        if len(out) == 2 and out[0] > out[1]:
-            raise ConfigError(f"{where}: range [{out[0]}, {out[1]}] has low > high")
-        return out
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true/false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        return value
-    raise ConfigError(f"{where}: unsupported value {value!r}")
-
-
-def _build(cls: type, data: Any, where: str) -> Any:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(map(str, unknown))}")
-    kwargs = {}
-    for key, value in data.items():
-        tp = hints[key]
-        sub = f"{where}.{key}" if where else key
-        if dataclasses.is_dataclass(tp):
-            kwargs[key] = _build(tp, value, sub)
-        else:
-            kwargs[key] = _coerce(value, tp, sub)
-    return cls(**kwargs)
-
-
 def config_from_dict(data: dict[str, Any] | None) -> SimConfig:
     """A :class:`SimConfig` from a nested mapping over the defaults (validated)."""
-    cfg = _build(SimConfig, data or {}, "")
+    cfg = from_dict(SimConfig, data or {}, "")
     validate(cfg)
     return cfg
 
@@ -227,14 +170,8 @@ def load_config(path: str | os.PathLike[str] | None = None) -> SimConfig:
     """Read a simulator YAML config over the defaults; ``None`` gives the defaults."""
     if path is None:
         return SimConfig()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"config file not found: {p}")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    data = load_yaml(path)
     try:
         return config_from_dict(data)
     except ConfigError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
+        raise ConfigError(f"{path}: {exc}") from None
