@@ -32,7 +32,7 @@ def _images(n: int) -> list[np.ndarray]:
     return [rng.integers(0, 255, (480, 640, 3), dtype=np.uint8) for _ in range(n)]
 
 
-def _rate(fn, images: list[np.ndarray], batch: int, repeat: int = 2) -> float:
+def _rate(fn, images: list[np.ndarray], batch: int, repeat: int = 3) -> float:
     fn(images[:batch])  # warm-up
     best = 0.0
     for _ in range(repeat):
@@ -127,7 +127,11 @@ def main() -> None:
         "--weights", type=Path, default=None, help="checkpoint (default: shipped model)"
     )
     ap.add_argument(
-        "--threads", type=int, default=os.cpu_count() or 1, help="torch threads for detect"
+        "--threads",
+        type=int,
+        nargs="+",
+        default=sorted({1, os.cpu_count() or 1}),
+        help="thread counts to measure detect with",
     )
     ap.add_argument("--train-threads", type=int, default=1, help="torch threads for training")
     ap.add_argument("--n", type=int, default=64, help="images for the detect benchmark")
@@ -139,27 +143,33 @@ def main() -> None:
     import torch
 
     cv2.setNumThreads(1)
-    torch.set_num_threads(a.threads)
     images = _images(a.n)
-    det = bench_detect(a.weights, images, a.batch)
+    dets = []
+    for th in a.threads:
+        torch.set_num_threads(th)
+        dets.append(bench_detect(a.weights, images, a.batch))
     torch.set_num_threads(a.train_threads)
-    tr = bench_train(a.train_steps, 16, det["img_size"])
+    tr = bench_train(a.train_steps, 16, dets[0]["img_size"])
+    src = "doordetect" if (DOORDETECT / "images").is_dir() else "random"
     res = {
-        "detect": det,
+        "detect": dets,
         "train": tr,
-        "images": "doordetect" if (DOORDETECT / "images").is_dir() else "random",
+        "images": src,
+        "cpus": os.cpu_count(),
+        "load_avg_1min": os.getloadavg()[0],
     }
     if a.json:
         print(json.dumps(res))
         return
+    print(f"{a.n} {src} images, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    for det in dets:
+        print(f"detect at {det['img_size']}px, conf {det['conf']}, {det['threads']} thread(s):")
+        for k, v in det.items():
+            if k.startswith(("torch", "onnx")):
+                print(f"  {k:<18} {v:7.1f} images/s")
     print(
-        f"detect at {det['img_size']}px, conf {det['conf']}, {det['threads']} threads, {a.n} {res['images']} images:"
-    )
-    for k, v in det.items():
-        if k.startswith(("torch", "onnx")):
-            print(f"  {k:<18} {v:7.1f} images/s")
-    print(
-        f"train at {tr['img_size']}px, batch {tr['batch']}, {tr['threads']} thread(s): {tr['train_img_s']:.1f} images/s"
+        f"train at {tr['img_size']}px, batch {tr['batch']}, {tr['threads']} thread(s): "
+        f"{tr['train_img_s']:.1f} images/s"
     )
 
 
