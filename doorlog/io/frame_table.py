@@ -2,7 +2,7 @@
 
 Columns (documented in ``docs/logs.md``): ``stamp_ns`` (RGB header stamp), ``depth_stamp_ns``,
 ``dt_ms`` (depth minus RGB stamp), ``frame_id``, ``width``, ``height``, ``depth_encoding``,
-``depth_valid_ratio`` (finite depth pixels / all), ``depth_median_m``, ``fx fy cx cy`` (NaN
+``depth_valid_ratio`` (finite depth pixels / all), ``depth_median_m`` (of every 2nd pixel), ``fx fy cx cy`` (NaN
 without camera info), ``cam_x cam_y cam_z cam_qx cam_qy cam_qz cam_qw`` (camera pose in odom, NaN
 when TF cannot say), ``tf_status`` (``ok`` or why the lookup failed).
 """
@@ -43,6 +43,32 @@ def load_tf(reader: LogReader, cfg: LogConfig) -> TFBuffer | None:
     return tf
 
 
+def camera_poses(
+    tf: TFBuffer, target: str, frames: list[str], stamps: list[int]
+) -> tuple[np.ndarray, list[str]]:
+    """``(N, 7)`` poses (x y z qx qy qz qw, NaN if unknown) of ``frames[i]`` in ``target`` at
+    ``stamps[i]`` and a status per row: one batched lookup per frame name, row by row only where
+    the batch fails."""
+    poses = np.full((len(stamps), 7), np.nan)
+    status = ["ok"] * len(stamps)
+    st = np.asarray(stamps, dtype=np.int64)
+    for name in sorted(set(frames)):
+        idx = np.array([i for i, f in enumerate(frames) if f == name])
+        try:
+            m = tf.lookup_many(target, name, st[idx])
+            poses[idx] = np.column_stack([m[:, :3, 3], matrix_to_quat(m[:, :3, :3])])
+            continue
+        except TFLookupError:
+            pass
+        for i in idx:
+            try:
+                m = tf.lookup(target, name, int(st[i]))
+                poses[i] = np.concatenate([m[:3, 3], matrix_to_quat(m[:3, :3])])
+            except TFLookupError as exc:
+                status[i] = str(exc)
+    return poses, status
+
+
 def frame_table(
     reader: LogReader,
     cfg: LogConfig,
@@ -50,12 +76,12 @@ def frame_table(
     stats: dict[str, int] | None = None,
 ) -> pd.DataFrame:
     tf = load_tf(reader, cfg)
-    rows = []
+    rows, cams = [], []
     for fr in iter_rgbd_frames(reader, cfg.topics, cfg.frames, stats):
-        d = fr.depth
+        d = fr.depth[::2, ::2]  # the median of every 2nd pixel: a summary, 4x cheaper
         finite = d[np.isfinite(d)]
         k = fr.info.k if fr.info is not None else np.full((3, 3), np.nan)
-        row = {
+        rows.append({
             "stamp_ns": fr.stamp_ns,
             "depth_stamp_ns": fr.depth_stamp_ns,
             "dt_ms": (fr.depth_stamp_ns - fr.stamp_ns) / 1e6,
@@ -66,23 +92,17 @@ def frame_table(
             "depth_valid_ratio": fr.valid_ratio,
             "depth_median_m": float(np.median(finite)) if finite.size else np.nan,
             "fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2],
-        }  # fmt: skip
-        pose = np.full(7, np.nan)
-        status = "no tf"
-        if tf is not None:
-            cam = cfg.frames.camera_frame or fr.frame_id
-            try:
-                m = tf.lookup(cfg.frames.odom_frame, cam, fr.stamp_ns)
-                pose = np.concatenate([m[:3, 3], matrix_to_quat(m[:3, :3])])
-                status = "ok"
-            except TFLookupError as exc:
-                status = str(exc)
-        row.update(dict(zip(COLUMNS[13:20], pose.tolist(), strict=True)))
-        row["tf_status"] = status
-        rows.append(row)
+        })  # fmt: skip
+        cams.append(cfg.frames.camera_frame or fr.frame_id)
         if on_frame:
             on_frame()
     df = pd.DataFrame(rows, columns=COLUMNS)
+    if tf is not None and len(rows):
+        poses, status = camera_poses(tf, cfg.frames.odom_frame, cams, [r["stamp_ns"] for r in rows])
+    else:
+        poses, status = np.full((len(rows), 7), np.nan), ["no tf"] * len(rows)
+    df[COLUMNS[13:20]] = poses
+    df["tf_status"] = status
     return df.astype(
         {"stamp_ns": "int64", "depth_stamp_ns": "int64", "width": "int64", "height": "int64"}
     )

@@ -48,6 +48,7 @@ class TFBuffer:
         self._dynamic: dict[str, _Edge] = {}
         self._static: dict[str, tuple[str, np.ndarray]] = {}
         self.warnings: list[str] = []
+        self._frames: set[str] | None = None  # cache of every frame name
 
     # -- filling -------------------------------------------------------------------------------
     def add(self, tr: Transform, static: bool = False) -> None:
@@ -56,10 +57,13 @@ class TFBuffer:
             return
         if static:
             self._static[child] = (parent, matrix_from_pose(tr.translation, tr.rotation))
+            self._frames = None
             return
         edge = self._dynamic.get(child)
         if edge is None:
             edge = self._dynamic[child] = _Edge(parent, [], [], [])
+            self._frames = None
+
         elif edge.parent != parent:
             msg = f"frame {child} changed parent from {edge.parent} to {parent}; kept {edge.parent}"
             if msg not in self.warnings:
@@ -89,9 +93,13 @@ class TFBuffer:
     # -- queries -------------------------------------------------------------------------------
     @property
     def frames(self) -> set[str]:
-        out = set(self._dynamic) | set(self._static)
-        out |= {e.parent for e in self._dynamic.values()} | {p for p, _ in self._static.values()}
-        return out
+        if self._frames is None:
+            out = set(self._dynamic) | set(self._static)
+            out |= {e.parent for e in self._dynamic.values()} | {
+                p for p, _ in self._static.values()
+            }
+            self._frames = out
+        return self._frames
 
     def _parent(self, frame: str) -> str | None:
         if frame in self._static:
