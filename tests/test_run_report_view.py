@@ -65,9 +65,11 @@ def test_recording_reads_back_with_rerun(processed):
         "/world/model/axis",
         "/world/robot/palm",
         "/world/handles",
-        "/camera/rgb/boxes",
     ):
         assert rows[entity] > 0, entity
+    dets = pd.read_parquet(out / "detections.parquet")
+    assert rows["/camera/rgb/boxes"] == dets.stamp_ns.nunique()
+
 
 
 def test_view_command_writes_a_recording(processed, cli, tmp_path):
