@@ -25,13 +25,27 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 def simulate(out: Path, n: int, duration: float, fps: float) -> list[Path]:
     from doorlog.sim.simulate import SimOptions, simulate
 
-    scenarios = ["cabinet-left", "drawer", "cabinet-right", "refrigerator", "room-door", "human-demo", "cabinet-left", "drawer"]
+    scenarios = [
+        "cabinet-left",
+        "drawer",
+        "cabinet-right",
+        "refrigerator",
+        "room-door",
+        "human-demo",
+        "cabinet-left",
+        "drawer",
+    ]
     paths = []
     for i in range(n):
         p = out / f"log{i:02d}.mcap"
         t0 = time.perf_counter()
-        simulate(SimOptions(scenarios[i % len(scenarios)], seed=i, duration=duration, fps=fps), out=p)
-        print(f"  simulated {p.name} ({scenarios[i % len(scenarios)]}) in {time.perf_counter() - t0:.1f} s", flush=True)
+        simulate(
+            SimOptions(scenarios[i % len(scenarios)], seed=i, duration=duration, fps=fps), out=p
+        )
+        print(
+            f"  simulated {p.name} ({scenarios[i % len(scenarios)]}) in {time.perf_counter() - t0:.1f} s",
+            flush=True,
+        )
         paths.append(p)
     return paths
 
@@ -51,6 +65,9 @@ def main() -> None:
     ap.add_argument("--fps", type=float, default=15.0)
     ap.add_argument("--logs", type=int, default=8)
     ap.add_argument("--skip-batch", action="store_true")
+    ap.add_argument(
+        "--detect-stride", type=int, default=1, help="detect on every n-th frame (1: all)"
+    )
     args = ap.parse_args()
     import torch
 
@@ -62,26 +79,44 @@ def main() -> None:
     try:
         logs_dir = work / "logs"
         logs_dir.mkdir()
-        print(f"simulating {1 if args.skip_batch else args.logs} session(s) of {args.duration:.0f} s at {args.fps:.0f} fps (not timed)")
+        print(
+            f"simulating {1 if args.skip_batch else args.logs} session(s) of {args.duration:.0f} s at {args.fps:.0f} fps (not timed)"
+        )
         logs = simulate(logs_dir, 1 if args.skip_batch else args.logs, args.duration, args.fps)
-        pipe = load_pipeline("default")
+        overrides = {"detect": {"stride": args.detect_stride}}
+        pipe = load_pipeline("default", overrides)
+        print(f"detection on every {args.detect_stride}. frame")
         t0 = time.perf_counter()
         res = run_pipeline(pipe, logs[0], work / "single")
         wall = time.perf_counter() - t0
-        print(f"single run: {wall:.1f} s for a {args.duration:.0f} s session (target < 60 s; faster than real time: {wall < args.duration})")
+        print(
+            f"single run: {wall:.1f} s for a {args.duration:.0f} s session (target < 60 s; faster than real time: {wall < args.duration})"
+        )
         for r in res.records:
             print(f"  {r.stage:<14} {r.status:<7} {r.seconds:6.2f} s {r.reason}")
         if args.skip_batch:
             return
         times = {}
-        for name, executor, workers in [("local x1", "local", 1), ("local x2", "local", 2), ("ray x2", "ray", 2)]:
+        for name, executor, workers in [
+            ("local x1", "local", 1),
+            ("local x2", "local", 2),
+            ("ray x2", "ray", 2),
+        ]:
             out = work / f"batch-{executor}-{workers}"
             t0 = time.perf_counter()
-            summary = run_batch([logs_dir], out, executor=executor, workers=workers)
+            summary = run_batch(
+                [logs_dir], out, overrides=overrides, executor=executor, workers=workers
+            )
+
             times[name] = time.perf_counter() - t0
             ok = int((summary[summary.stage == "(log)"].status == "ok").sum())
-            print(f"batch {name}: {times[name]:.1f} s for {len(logs)} logs ({len(logs) / times[name] * 60:.1f} logs/min, {ok} ok)", flush=True)
-        print(f"speed-up 2 local workers vs 1: {times['local x1'] / times['local x2']:.2f}x (target >= 1.6x)")
+            print(
+                f"batch {name}: {times[name]:.1f} s for {len(logs)} logs ({len(logs) / times[name] * 60:.1f} logs/min, {ok} ok)",
+                flush=True,
+            )
+        print(
+            f"speed-up 2 local workers vs 1: {times['local x1'] / times['local x2']:.2f}x (target >= 1.6x)"
+        )
         ref = tables(work / "batch-local-1")
         for other in ("batch-local-2", "batch-ray-2"):
             got = tables(work / other)

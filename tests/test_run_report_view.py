@@ -71,7 +71,6 @@ def test_recording_reads_back_with_rerun(processed):
     assert rows["/camera/rgb/boxes"] == dets.stamp_ns.nunique()
 
 
-
 def test_view_command_writes_a_recording(processed, cli, tmp_path):
     _, out, _ = processed
     code, stdout, err = cli("view", out, "--save", tmp_path / "x.rrd", "--every", "3")

@@ -79,7 +79,6 @@ def build_recording(
             with open_log(log) as reader:
                 pinhole = False
                 for i, fr in enumerate(iter_rgbd_frames(reader)):
-
                     if i % image_every:
                         continue
                     _time(rec, fr.stamp_ns)
