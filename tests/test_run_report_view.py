@@ -87,10 +87,16 @@ def test_batch_over_all_scenarios_same_on_both_executors(sim_log, tmp_path):
         src = sim_log(s, 2)
         for f in src.parent.glob(src.name.replace(".mcap", "") + "*"):
             shutil.copy(f, corpus / f.name)
+    from doorlog.detect.infer import default_weights
+
+    weights = tmp_path / "weights.pt"  # pinned: the same model for both executors
+    shutil.copy(default_weights(), weights)
     tables = {}
     for executor in ("local", "ray"):
         out = tmp_path / executor
-        summary = run_batch([corpus], out, executor=executor, workers=2)
+        overrides = {"detect": {"weights": str(weights)}}
+        summary = run_batch([corpus], out, overrides=overrides, executor=executor, workers=2)
+
         per_log = summary[summary.stage == "(log)"]
         assert len(per_log) == len(SCENARIOS)
         assert not summary.reason.astype(str).str.contains("internal error").any()

@@ -10,13 +10,9 @@ import numpy as np
 import pandas as pd
 
 from doorlog.report.scores import score_folder
+from doorlog.report.tables import read_table
 from doorlog.report.view import model_polyline
 from doorlog.util.atomic import atomic_path
-
-
-def _read(folder: Path, name: str) -> pd.DataFrame | None:
-    p = folder / name
-    return pd.read_parquet(p) if p.is_file() else None
 
 
 def _fmt(v) -> str:
@@ -35,15 +31,15 @@ def markdown_table(df: pd.DataFrame) -> str:
 
 def door_table(folder: Path) -> pd.DataFrame:
     """One row per handle track seen (``ik.parquet``); the opened door carries model and unlatch."""
-    ik = _read(folder, "ik.parquet")
+    ik = read_table(folder, "ik.parquet")
     art = (
         json.loads((folder / "articulation.json").read_text())
         if (folder / "articulation.json").is_file()
         else {}
     )
-    unl = _read(folder, "unlatch.parquet")
-    rep = _read(folder, "replan_summary.parquet")
-    traj = _read(folder, "trajectory.parquet")
+    unl = read_table(folder, "unlatch.parquet")
+    rep = read_table(folder, "replan_summary.parquet")
+    traj = read_table(folder, "trajectory.parquet")
     rows = []
     opened = None
     if traj is not None and len(traj) and ik is not None and len(ik):
@@ -88,13 +84,13 @@ def plots(folder: Path) -> list[str]:
     out = folder / "plots"
     out.mkdir(exist_ok=True)
     made = []
-    traj = _read(folder, "trajectory.parquet")
+    traj = read_table(folder, "trajectory.parquet")
     art = (
         json.loads((folder / "articulation.json").read_text())
         if (folder / "articulation.json").is_file()
         else {}
     )
-    grasps = _read(folder, "grasps.parquet")
+    grasps = read_table(folder, "grasps.parquet")
     if traj is not None and len(traj):
         fig, ax = plt.subplots(figsize=(5, 5))
         if grasps is not None and len(grasps):
@@ -115,7 +111,7 @@ def plots(folder: Path) -> list[str]:
         fig.savefig(out / "trajectory.png", dpi=110)
         plt.close(fig)
         made.append("plots/trajectory.png")
-    series = _read(folder, "articulation_series.parquet")
+    series = read_table(folder, "articulation_series.parquet")
     if series is not None and len(series):
         fig, ax = plt.subplots(figsize=(6, 3))
         for m in ("rigid", "prismatic", "revolute"):
@@ -129,8 +125,8 @@ def plots(folder: Path) -> list[str]:
         fig.savefig(out / "posterior.png", dpi=110)
         plt.close(fig)
         made.append("plots/posterior.png")
-    wrench = _read(folder, "wrench.parquet")
-    phases = _read(folder, "phases.parquet")
+    wrench = read_table(folder, "wrench.parquet")
+    phases = read_table(folder, "phases.parquet")
     if wrench is not None and len(wrench):
         t0 = wrench.stamp_ns.iloc[0]
         t = (wrench.stamp_ns - t0) / 1e9

@@ -8,12 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from doorlog.report.tables import read_table
+
 CLASSES = ("door", "handle", "cabinet_door", "refrigerator_door")
-
-
-def _read(folder: Path, name: str) -> pd.DataFrame | None:
-    p = folder / name
-    return pd.read_parquet(p) if p.is_file() else None
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -146,25 +143,25 @@ def score_folder(folder: Path, log: Path | None) -> dict:
     events, truth_traj = pd.read_parquet(tp["events"]), pd.read_parquet(tp["trajectory"])
     door = doors[doors.is_target].iloc[0]
     scores: dict = {"target_door": door.door_id, "door_class": door.cls}
-    dets = _read(folder, "detections.parquet")
+    dets = read_table(folder, "detections.parquet")
     if dets is not None:
         scores["detection"] = detection_scores(dets, boxes)
-    grasps = _read(folder, "grasps.parquet")
+    grasps = read_table(folder, "grasps.parquet")
     if grasps is not None:
         scores["grasp"] = grasp_scores(grasps, boxes)
-    ik = _read(folder, "ik.parquet")
+    ik = read_table(folder, "ik.parquet")
     if ik is not None and len(ik):
         scores["ik"] = {"tracks": int(len(ik)), "reachable": int(ik.reachable.sum())}
-    unl = _read(folder, "unlatch.parquet")
+    unl = read_table(folder, "unlatch.parquet")
     if unl is not None and door.is_target and truth_traj.actor.iloc[0] == "robot":
         scores["unlatch"] = unlatch_scores(unl.iloc[0], events, door)
-    traj = _read(folder, "trajectory.parquet")
+    traj = read_table(folder, "trajectory.parquet")
     if traj is not None:
         scores["trajectory"] = trajectory_scores(traj, truth_traj)
     art = folder / "articulation.json"
     if art.is_file():
         scores["articulation"] = articulation_scores(json.loads(art.read_text()), door)
-    rep = _read(folder, "replan_summary.parquet")
+    rep = read_table(folder, "replan_summary.parquet")
     if rep is not None and len(rep):
         r = rep.iloc[0]
         scores["replan"] = {

@@ -14,17 +14,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from doorlog.errors import DoorlogError
+from doorlog.report.tables import read_table
 from doorlog.util.atomic import atomic_path
 
 TIMELINE = "log_time"
-
-
-def _read(folder: Path, name: str) -> pd.DataFrame | None:
-    p = folder / name
-    return pd.read_parquet(p) if p.is_file() else None
 
 
 def _time(rec, t_ns: int) -> None:
@@ -68,8 +63,8 @@ def build_recording(
     with atomic_path(save) as tmp:
         rec.save(str(tmp))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        frames = _read(folder, "frames.parquet")
-        dets = _read(folder, "detections.parquet")
+        frames = read_table(folder, "frames.parquet")
+        dets = read_table(folder, "detections.parquet")
         if log is None and (folder / "info.json").is_file():
             p = Path(json.loads((folder / "info.json").read_text())["path"])
             log = p if p.exists() else None
@@ -117,7 +112,7 @@ def build_recording(
                 rec.log("camera/rgb/boxes", rr.Boxes2D(array=g[["x1", "y1", "x2", "y2"]].to_numpy(), array_format=rr.Box2DFormat.XYXY,
                                                        labels=[f"{c} {s:.2f}" for c, s in zip(g["class"], g.score, strict=True)]))  # fmt: skip
                 logged("camera/rgb/boxes")
-        grasps = _read(folder, "grasps.parquet")
+        grasps = read_table(folder, "grasps.parquet")
         if grasps is not None and len(grasps):
             ok = grasps[grasps.status == "ok"]
             for t, g in ok.groupby("stamp_ns"):
@@ -142,7 +137,7 @@ def build_recording(
                     ),
                 )
                 logged("world/handles")
-        traj = _read(folder, "trajectory.parquet")
+        traj = read_table(folder, "trajectory.parquet")
         if traj is not None and len(traj):
             rec.log(
                 "world/trajectory",
@@ -182,14 +177,14 @@ def build_recording(
                     static=True,
                 )
                 logged("world/model/axis")
-        series = _read(folder, "articulation_series.parquet")
+        series = read_table(folder, "articulation_series.parquet")
         if series is not None:
             for r in series.itertuples():
                 rec.set_time("observations", sequence=int(r.n))
                 for m in ("rigid", "prismatic", "revolute"):
                     rec.log(f"plots/posterior/{m}", rr.Scalars(float(getattr(r, f"p_{m}"))))
                 logged("plots/posterior", 3)
-        wrench = _read(folder, "wrench.parquet")
+        wrench = read_table(folder, "wrench.parquet")
         if wrench is not None:
             for r in wrench.itertuples():
                 _time(rec, r.stamp_ns)
