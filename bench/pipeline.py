@@ -50,11 +50,17 @@ def simulate(out: Path, n: int, duration: float, fps: float) -> list[Path]:
     return paths
 
 
+TIMING_COLUMNS = ("ik_ms", "planning_s", "planned_planning_s", "seconds")
+
+
 def tables(out: Path) -> dict[str, pd.DataFrame]:
+    """Every gathered table, sorted, without the columns that measure time."""
     res = {}
     for d in sorted((out / "datasets").iterdir()):
         df = pd.read_parquet(d)
+        df = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
         df["log_id"] = df["log_id"].astype(str)
+
         res[d.name] = df.sort_values(list(df.columns[:2]) + ["log_id"]).reset_index(drop=True)
     return res
 
@@ -83,7 +89,14 @@ def main() -> None:
             f"simulating {1 if args.skip_batch else args.logs} session(s) of {args.duration:.0f} s at {args.fps:.0f} fps (not timed)"
         )
         logs = simulate(logs_dir, 1 if args.skip_batch else args.logs, args.duration, args.fps)
-        overrides = {"detect": {"stride": args.detect_stride}}
+        from doorlog.detect.infer import default_weights
+
+        weights = (
+            work / "weights.pt"
+        )  # the same model for every run, even if the shipped one changes
+        shutil.copy(default_weights(), weights)
+        overrides = {"detect": {"stride": args.detect_stride, "weights": str(weights)}}
+
         pipe = load_pipeline("default", overrides)
         print(f"detection on every {args.detect_stride}. frame")
         t0 = time.perf_counter()
