@@ -39,10 +39,12 @@ def detect_log(
     if stride < 1:
         raise DoorlogError("detect stride must be >= 1")
     if detector is None:
-        from doorlog.detect.infer import Predictor
+        from doorlog.detect.export import predictor_for
 
-        pred = Predictor.from_weights(weights, conf=conf)
+        # onnxruntime when installed (several times faster on a CPU), else torch
+        pred = predictor_for(weights, "auto", conf=conf)
         detector, class_names = pred, list(pred.class_names)
+
     names = class_names or []
     rows: list[tuple] = []
 
