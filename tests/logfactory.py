@@ -271,3 +271,30 @@ def write_ros1_mcap(path: Path, **kw) -> Expect:
 
 def mcap_in(folder: Path) -> Path:
     return next(folder.glob("*.mcap"))
+
+
+def rewrite_mcap(src: Path, dst: Path, edit=None, chunk_size: int = 1 << 20, permute=None) -> None:
+    """Copy an MCAP message by message with the plain mcap writer.
+
+    ``edit(topic, log_time, data)`` returns the list of ``(log_time, data)`` to write instead (empty
+    drops the message); ``permute(items)`` may reorder the ``(channel, log_time, data)`` list.
+    """
+    from mcap.reader import make_reader
+
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        r = make_reader(f)
+        summ = r.get_summary()
+        w = McapWriter(g, chunk_size=chunk_size)
+        w.start(profile="ros2")
+        sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in summ.schemas.items()}
+        cid = {
+            i: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id])
+            for i, c in summ.channels.items()
+        }
+        items = []
+        for _, ch, m in r.iter_messages(log_time_order=True):
+            for t, data in edit(ch.topic, m.log_time, m.data) if edit else [(m.log_time, m.data)]:
+                items.append((cid[ch.id], t, data))
+        for c, t, data in permute(items) if permute else items:
+            w.add_message(c, t, data, t)
+        w.finish()

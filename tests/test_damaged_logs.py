@@ -3,11 +3,10 @@ failure in the summary; never an internal error; every Parquet written is readab
 
 from __future__ import annotations
 
+import logfactory as lf
 import numpy as np
 import pandas as pd
 import pytest
-from mcap.reader import make_reader
-from mcap.writer import Writer
 
 from doorlog.io import msgs
 from doorlog.io.writer import TYPESTORE
@@ -17,25 +16,7 @@ DEPTH = "/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw"
 
 
 def rewrite(src, dst, edit):
-    """Copy an MCAP message by message; ``edit(topic, log_time, data)`` returns a list of
-    (log_time, data) to write instead (empty drops the message)."""
-    with open(src, "rb") as f, open(dst, "wb") as g:
-        r = make_reader(f)
-        summ = r.get_summary()
-        w = Writer(g, chunk_size=200_000)
-        w.start(profile="ros2")
-        sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in summ.schemas.items()}
-        cid = {
-            i: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id])
-            for i, c in summ.channels.items()
-        }
-        out = []
-        for _, ch, m in r.iter_messages(log_time_order=True):
-            for t, data in edit(ch.topic, m.log_time, m.data):
-                out.append((cid[ch.id], t, data))
-        for c, t, data in out:  # written in the edited order (may be out of order)
-            w.add_message(c, t, data, t)
-        w.finish()
+    lf.rewrite_mcap(src, dst, edit, chunk_size=200_000)
 
 
 @pytest.fixture(scope="module")
@@ -76,27 +57,12 @@ def corpus(sim_log, tmp_path_factory):
     def dup_shuffle(tp, t, b):
         return [(t, b), (t, b)] if rng.random() < 0.2 else [(t, b)]
 
-    tmp = d / "dup.tmp.mcap"
-    rewrite(src, tmp, dup_shuffle)
-    # out of order: swap neighbouring messages in the file
-    with open(tmp, "rb") as f:
-        r = make_reader(f)
-        summ = r.get_summary()
-        items = [(ch.id, m.log_time, m.data) for _, ch, m in r.iter_messages(log_time_order=True)]
-    for i in range(0, len(items) - 1, 7):
-        items[i], items[i + 1] = items[i + 1], items[i]
-    with open(d / "dup_out_of_order.mcap", "wb") as g:
-        w = Writer(g)
-        w.start(profile="ros2")
-        sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in summ.schemas.items()}
-        cid = {
-            i: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id])
-            for i, c in summ.channels.items()
-        }
-        for c, t, data in items:
-            w.add_message(cid[c], t, data, t)
-        w.finish()
-    tmp.unlink()
+    def swap_neighbours(items):  # out of order in the file: every 7th pair swapped
+        for i in range(0, len(items) - 1, 7):
+            items[i], items[i + 1] = items[i + 1], items[i]
+        return items
+
+    lf.rewrite_mcap(src, d / "dup_out_of_order.mcap", dup_shuffle, permute=swap_neighbours)
     return d
 
 

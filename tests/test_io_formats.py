@@ -14,7 +14,6 @@ from mcap.reader import make_reader
 from mcap.records import Chunk
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import breakup_chunk
-from mcap.writer import Writer
 from rosbags.rosbag2 import StoragePlugin
 
 from doorlog.io import open_log
@@ -99,19 +98,7 @@ def _full_and_truncated(tmp_path):
     exp = lf.write_ros2_bag(tmp_path / "bag")
     src = lf.mcap_in(tmp_path / "bag")
     full = tmp_path / "full.mcap"
-    with src.open("rb") as f, full.open("wb") as g:
-        reader = make_reader(f)
-        summ = reader.get_summary()
-        w = Writer(g, chunk_size=20_000)
-        w.start(profile="ros2")
-        sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in summ.schemas.items()}
-        cid = {
-            i: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id])
-            for i, c in summ.channels.items()
-        }
-        for _, ch, m in reader.iter_messages(log_time_order=True):
-            w.add_message(cid[ch.id], m.log_time, m.data, m.publish_time)
-        w.finish()
+    lf.rewrite_mcap(src, full, chunk_size=20_000)
     with full.open("rb") as f:
         reader = make_reader(f)
         chunks = sorted(reader.get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
