@@ -67,7 +67,10 @@ def test_recording_reads_back_with_rerun(processed):
         "/world/handles",
     ):
         assert rows[entity] > 0, entity
+    for entity in ("/world/roi", "/world/plane", "/world/grasp_frames/0"):
+        assert rows[entity] > 0, entity
     dets = pd.read_parquet(out / "detections.parquet")
+
     assert rows["/camera/rgb/boxes"] == dets.stamp_ns.nunique()
 
 

@@ -2,8 +2,10 @@
 
 Entities: ``camera/rgb`` (images) with ``camera/rgb/boxes`` (detections), ``camera/depth``;
 ``world/camera`` (pose) and ``world/camera/image`` (pinhole), ``world/robot/palm`` (hand pose by FK);
-``world/handles`` (centroids) and ``world/normals`` (door normals) and ``world/grasps`` (gripper
-goals) per frame; ``world/trajectory`` (the handle's path), ``world/model`` (the fitted line, or arc
+``world/handles`` (centroids), ``world/normals`` (door normals), ``world/grasps`` (gripper goals)
+and ``world/grasp_frames/<handle_id>`` (their frames) per frame; ``world/roi`` and ``world/plane``
+(each door box's ROI points and plane inliers, every ``roi_every``-th frame);
+ ``world/trajectory`` (the handle's path), ``world/model`` (the fitted line, or arc
 and axis); ``plots/wrench/{fx,fy,fz,tx,ty,tz}``; ``plots/posterior/{rigid,prismatic,revolute}``
 over the ``observations`` timeline.
 """
@@ -14,6 +16,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from doorlog.errors import DoorlogError
 from doorlog.report.tables import read_table
@@ -45,8 +48,41 @@ def model_polyline(model: str, params: dict, n: int = 64) -> tuple[np.ndarray, n
     return np.zeros((0, 3)), None
 
 
+def _log_roi(rec, fr, doors: pd.DataFrame, poses: dict[int, np.ndarray]) -> int:
+    """The ROI points of the frame's door boxes (grey) and their plane inliers (green), in odom."""
+    import rerun as rr
+
+    from doorlog.geometry.cloud import organized_cloud
+
+    rows = doors[doors.stamp_ns == fr.stamp_ns]
+    pose = poses.get(fr.stamp_ns)
+    if not len(rows) or pose is None:
+        return 0
+    cloud = organized_cloud(fr.depth, fr.info.k)
+    roi, plane = [], []
+    for r in rows.itertuples():
+        y0, y1 = max(int(r.y1), 0), min(int(r.y2) + 1, cloud.shape[0])
+        x0, x1 = max(int(r.x1), 0), min(int(r.x2) + 1, cloud.shape[1])
+        p = cloud[y0:y1:4, x0:x1:4].reshape(-1, 3)
+        p = p[np.isfinite(p).all(axis=1)]
+        n = np.array([r.normal_cam_x, r.normal_cam_y, r.normal_cam_z])
+        c = np.array([r.centroid_cam_x, r.centroid_cam_y, r.centroid_cam_z])
+        on = np.abs((p - c) @ n) < 0.015
+        roi.append(p[~on])
+        plane.append(p[on])
+    to_odom = lambda q: q @ pose[:3, :3].T + pose[:3, 3]  # noqa: E731
+    rec.log(
+        "world/roi", rr.Points3D(to_odom(np.concatenate(roi)), radii=0.004, colors=[150, 150, 150])
+    )
+    rec.log(
+        "world/plane",
+        rr.Points3D(to_odom(np.concatenate(plane)), radii=0.004, colors=[60, 200, 60]),
+    )
+    return sum(len(a) for a in roi) + sum(len(a) for a in plane)
+
+
 def build_recording(
-    folder: Path, save: Path, log: Path | None = None, image_every: int = 1
+    folder: Path, save: Path, log: Path | None = None, image_every: int = 1, roi_every: int = 10
 ) -> dict[str, int]:
     """Write ``save`` (.rrd) from the outputs in ``folder`` (and the log's images); entity counts."""
     import rerun as rr
@@ -64,6 +100,20 @@ def build_recording(
         rec.save(str(tmp))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         frames = read_table(folder, "frames.parquet")
+        feats = read_table(folder, "features.parquet")
+        doors = None
+        if feats is not None and len(feats) and "normal_cam_x" in feats.columns:
+            doors = feats[(feats["class"] != "handle") & (feats.status == "ok")]
+        poses: dict[int, np.ndarray] = {}
+        if frames is not None:
+            from doorlog.util.geometry import matrix_from_pose
+
+            for r in frames[frames.cam_x.notna()].itertuples():
+                poses[int(r.stamp_ns)] = matrix_from_pose(
+                    np.array([r.cam_x, r.cam_y, r.cam_z]),
+                    np.array([r.cam_qx, r.cam_qy, r.cam_qz, r.cam_qw]),
+                )
+
         dets = read_table(folder, "detections.parquet")
         if log is None and (folder / "info.json").is_file():
             p = Path(json.loads((folder / "info.json").read_text())["path"])
@@ -83,6 +133,11 @@ def build_recording(
                     )
                     logged("camera/rgb")
                     logged("camera/depth")
+                    if doors is not None and i % roi_every == 0 and fr.info is not None:
+                        n_pts = _log_roi(rec, fr, doors, poses)
+                        if n_pts:
+                            logged("world/roi")
+
                     if fr.info is not None and not pinhole:
                         # the camera model, once: the frustum under the moving camera pose
                         rec.log(
@@ -137,6 +192,13 @@ def build_recording(
                     ),
                 )
                 logged("world/handles")
+                for r in g.itertuples():  # the gripper goal of each handle track, as a frame
+                    entity = f"world/grasp_frames/{int(r.handle_id)}"
+                    if entity not in counts:
+                        rec.log(entity, rr.TransformAxes3D(0.08), static=True)
+                    rec.log(entity, rr.Transform3D(translation=[r.grasp_x, r.grasp_y, r.grasp_z],
+                                                   quaternion=[r.grasp_qx, r.grasp_qy, r.grasp_qz, r.grasp_qw]))  # fmt: skip
+                    logged(entity)
         traj = read_table(folder, "trajectory.parquet")
         if traj is not None and len(traj):
             rec.log(
