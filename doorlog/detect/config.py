@@ -7,8 +7,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from doorlog.detect.classes import CLASS_NAMES
 from doorlog.errors import ConfigError
 
@@ -95,11 +93,6 @@ def load_config(path: str | Path | None = None) -> DetectorConfig:
     """Read a detector YAML (the layout of ``configs/detector.yaml``); ``None`` gives the defaults."""
     if path is None:
         return DetectorConfig()
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = yaml.safe_load(f) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"cannot read detector config {path}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ConfigError(f"detector config {path} must be a mapping")
-    return DetectorConfig.from_dict(data)
+    from doorlog.config import load_yaml
+
+    return DetectorConfig.from_dict(load_yaml(path))
