@@ -110,7 +110,59 @@ def test_resume_continues_epochs(trained, tmp_path, cli):
     assert ck["epoch"] == 2 and len(ck["history"]) == 2
 
 
+def test_init_fine_tunes_from_weights_with_fresh_schedule(trained, tmp_path, cli):
+    root, data, cfg = trained
+    parent = torch.load(root / "w.pt", weights_only=True)
+    args = ["train", "--data", data, "--config", cfg, "--no-progress", "--max-steps", "1"]
+    code, _, err = cli(
+        *args,
+        "--out",
+        tmp_path / "ft.pt",
+        "--work-dir",
+        tmp_path / "ftwork",
+        "--init",
+        root / "w.pt",
+        "--img-size",
+        "96",
+        "--lr",
+        "1e-12",
+    )
+    assert code == 0, err
+    ck = torch.load(tmp_path / "ft.pt", weights_only=True)
+    # a fresh run: epoch 1 of its own schedule, the parent's curve kept beside it
+    assert ck["epoch"] == 1 and len(ck["history"]) == 1
+    assert ck["parent"]["file"] == "w.pt" and ck["parent"]["epochs"] == parent["epoch"]
+    assert ck["parent"]["history"] == parent["history"]
+    assert ck["config"]["train"]["img_size"] == 96 and ck["config"]["infer"]["img_size"] == 96
+    # with a vanishing learning rate the conv weights are the parent's (BN statistics move)
+    convs = [k for k, v in ck["model"].items() if k.endswith("weight") and v.ndim == 4]
+    assert convs and all(torch.equal(ck["model"][k], parent["model"][k]) for k in convs)
+    # the model card's curve: the parent's epochs, then this stage's, numbered on
+    from doorlog.detect.report import curve_rows, plot_learning_curve, write_curve_csv
+
+    rows = curve_rows(ck)
+    n0 = len(parent["history"])
+    assert [r["epoch"] for r in rows] == list(range(1, n0 + 2))
+    assert [r["stage"] for r in rows] == [1] * n0 + [2]
+    assert rows[-1]["img_size"] == 96 and rows[-1]["stage_epoch"] == 1
+    assert rows[-1]["val_mAP"] == ck["history"][0]["val_mAP"]
+    write_curve_csv(rows, tmp_path / "curve.csv")
+    plot_learning_curve(rows, tmp_path / "curve.png")
+    assert len((tmp_path / "curve.csv").read_text().splitlines()) == n0 + 2
+    assert (tmp_path / "curve.png").read_bytes()[:4] == b"\x89PNG"
+
+
+    # --init and --resume exclude each other; --lr must be positive
+    code, _, err = cli(
+        *args, "--out", tmp_path / "x.pt", "--init", root / "w.pt", "--resume", root / "w.pt"
+    )
+    assert code == 2 and "exclude each other" in err
+    code, _, err = cli(*args, "--out", tmp_path / "x.pt", "--lr", "0")
+    assert code == 2 and "--lr must be positive" in err
+
+
 def test_split_is_deterministic_and_disjoint(trained):
+
     _, data, _ = trained
     from doorlog.detect.data import YoloDataset
 

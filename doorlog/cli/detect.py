@@ -38,6 +38,12 @@ def train_cmd(
     resume: Path | None = typer.Option(
         None, "--resume", help="Continue from a full (last.pt) or compact checkpoint."
     ),
+    init: Path | None = typer.Option(
+        None,
+        "--init",
+        help="Fine-tune: start from these weights with a fresh optimiser and schedule.",
+    ),
+    lr: float | None = typer.Option(None, "--lr", help="Peak learning rate (default: config)."),
     threads: int | None = typer.Option(
         None, "--threads", help="torch CPU threads (default from config: 1)."
     ),
@@ -74,6 +80,10 @@ def train_cmd(
         tc.batch_size = batch_size
     if threads is not None:
         tc.threads = threads
+    if lr is not None:
+        if not lr > 0:
+            raise DoorlogError("--lr must be positive")
+        tc.lr = lr
     res = train(
         cfg,
         list(data),
@@ -83,7 +93,9 @@ def train_cmd(
         max_steps,
         progress=not no_progress,
         time_limit_s=time_limit * 60 if time_limit is not None else None,
+        init=init,
     )
+
     typer.echo(f"best val mAP {res.best_map:.4f} at epoch {res.best_epoch}; weights: {out}")
 
 

@@ -161,13 +161,16 @@ def train(
     progress: bool = True,
     on_best: Callable[[Path, dict[str, Any]], None] | None = None,
     time_limit_s: float | None = None,
+    init: str | Path | None = None,
 ) -> TrainResult:
     """Train on the train part of the YOLO folders ``data``, validating on their val part.
 
     Writes ``work_dir/last.pt`` (full, resumable) every epoch, ``out`` (compact fp16 EMA weights,
     config, class names, metrics) whenever the validation mAP improves, and
     ``work_dir/history.csv`` (the learning curve). ``max_steps`` stops after that many optimiser
-    steps (smoke tests). ``resume`` accepts a full or a compact checkpoint.
+    steps (smoke tests). ``resume`` accepts a full or a compact checkpoint. ``init`` starts from
+    the (EMA) weights of a checkpoint with a fresh optimiser and schedule (fine-tuning, e.g. at
+    another image size or on more data); the parent's learning curve is kept as ``parent``.
     """
     tc = cfg.train
     out = Path(out)
@@ -178,20 +181,10 @@ def train(
     torch.manual_seed(tc.seed)
     nc = len(cfg.class_names)
 
-    ckpt = None
-    if resume is not None:
-        ckpt = load_checkpoint(resume)
-        names = list(ckpt["config"]["class_names"])
-        if names != list(cfg.class_names):
-            raise DoorlogError(
-                f"checkpoint {resume} was trained for classes {names}, not {list(cfg.class_names)}"
-            )
-        if ckpt["config"]["model"] != cfg.model.__dict__ and ckpt["config"]["model"] != dict(
-            vars(cfg.model)
-        ):
-            raise DoorlogError(
-                f"checkpoint {resume} has another model config: {ckpt['config']['model']}"
-            )
+    if resume is not None and init is not None:
+        raise DoorlogError("--resume and --init exclude each other")
+    ckpt = _load_compatible(resume, cfg) if resume is not None else None
+    parent = _load_compatible(init, cfg) if init is not None else None
 
     train_ds = YoloDataset.load(data, nc, "train", tc.val_fraction)
     val_ds = YoloDataset.load(data, nc, "val", tc.val_fraction)
@@ -232,6 +225,29 @@ def train(
         best_epoch = int(ckpt.get("best_epoch", start_epoch))
         history = [dict(h) for h in ckpt.get("history", [])]
         log.info("resumed from %s at epoch %d (best mAP %.4f)", resume, start_epoch, best_map)
+    lineage: dict[str, Any] = dict(ckpt.get("parent", {})) if ckpt is not None else {}
+    if parent is not None:
+        sd = parent.get("ema") or parent["model"]
+        sd = {k: v.float() if v.is_floating_point() else v for k, v in sd.items()}
+        model.load_state_dict(sd)
+        ema.module.load_state_dict(sd)
+        lineage = {
+            "file": Path(init).name,
+            "epochs": int(parent["epoch"]),
+            "img_size": int(parent["config"]["train"]["img_size"]),
+            "best_map": float(parent.get("best_map", -1.0)),
+            "history": [dict(h) for h in parent.get("history", [])],
+        }
+        if parent.get("parent"):
+            lineage["parent"] = parent["parent"]
+
+        log.info(
+            "initialised from %s (%d epochs at %d px, mAP %.4f)",
+            init,
+            lineage["epochs"],
+            lineage["img_size"],
+            lineage["best_map"],
+        )
 
     crit = DetectionLoss(nc, model.strides, tc)
     bs = tc.batch_size
@@ -345,6 +361,9 @@ def train(
             "best_epoch": best_epoch,
             "history": history,
         }
+        if lineage:
+            base["parent"] = lineage
+
         full = dict(
             base,
             kind="full",
@@ -383,6 +402,19 @@ def train(
                 tc.epochs = new
                 total_steps = tc.epochs * steps_per_epoch
     return TrainResult(best_map, best_epoch, epoch + 1, history)
+
+
+def _load_compatible(path: str | Path, cfg: DetectorConfig) -> dict[str, Any]:
+    """A checkpoint whose class list and network shape equal ``cfg``'s (else a clear error)."""
+    ckpt = load_checkpoint(path)
+    names = list(ckpt["config"]["class_names"])
+    if names != list(cfg.class_names):
+        raise DoorlogError(
+            f"checkpoint {path} was trained for classes {names}, not {list(cfg.class_names)}"
+        )
+    if ckpt["config"]["model"] != dict(vars(cfg.model)):
+        raise DoorlogError(f"checkpoint {path} has another model config: {ckpt['config']['model']}")
+    return ckpt
 
 
 def write_history(history: list[dict[str, float]], path: str | Path) -> None:

@@ -85,7 +85,6 @@ def ingest(ctx: StageContext) -> None:
     inputs=(LOG, "frames.parquet"),
     outputs=("detections.parquet",),
     modules=("doorlog.detect.infer", "doorlog.detect.logs", "doorlog.detect.export"),
-
     key_files=lambda p: [Path(p["weights"]) if p.get("weights") else _default_weights()],
 )
 def detect(ctx: StageContext) -> None:
