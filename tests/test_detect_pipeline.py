@@ -151,7 +151,6 @@ def test_init_fine_tunes_from_weights_with_fresh_schedule(trained, tmp_path, cli
     assert len((tmp_path / "curve.csv").read_text().splitlines()) == n0 + 2
     assert (tmp_path / "curve.png").read_bytes()[:4] == b"\x89PNG"
 
-
     # --init and --resume exclude each other; --lr must be positive
     code, _, err = cli(
         *args, "--out", tmp_path / "x.pt", "--init", root / "w.pt", "--resume", root / "w.pt"
