@@ -314,7 +314,41 @@ def test_detect_on_log_writes_parquet(trained, tmp_path, cli):
     assert not list((tmp_path / "o").glob("*.txt"))
 
 
+def test_onnx_cache_is_safe_for_parallel_workers(trained, tmp_path):
+    """Batch workers export the same checkpoint at once: one valid file, no temporaries left."""
+    import os
+    import subprocess
+    import sys
+
+    import onnx
+
+    root, _, _ = trained
+    code = (
+        "import sys; from doorlog.detect.export import cached_onnx; "
+        "print(cached_onnx(sys.argv[1], 64))"
+    )
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "shared_cache"))
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(root / "w.pt")],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(3)
+    ]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [o[1][-500:] for o in outs]
+    paths = {o[0].strip() for o in outs}
+    assert len(paths) == 1
+    folder = tmp_path / "shared_cache" / "doorlog"
+    assert [p.name for p in folder.iterdir()] == [os.path.basename(paths.pop())]
+    onnx.checker.check_model(str(next(folder.iterdir())))
+
+
 def test_onnx_export_matches_torch(trained, tmp_path, cli):
+
     pytest.importorskip("onnx")
     pytest.importorskip("onnxruntime")
     from doorlog.detect.export import OnnxBackend
