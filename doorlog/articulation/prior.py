@@ -31,7 +31,7 @@ from scipy.spatial.transform import Rotation
 from doorlog.articulation import models as m
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.mlesac import em_loglik
-from doorlog.articulation.select import Selection, bic, clean_points, fit_all
+from doorlog.articulation.select import Selection, bic, clean_points, fit_all, prefix_fits
 from doorlog.errors import DoorlogError
 from doorlog.util.atomic import write_parquet
 
@@ -349,16 +349,7 @@ def incremental_with_prior(
     pts = np.asarray(points, float)
     post = {k: [] for k in m.MODEL_NAMES}
     best, merged, radius, axis = [], [], [], []
-    init = None
-    for i, n in enumerate(ns):
-        own = fit_all(
-            pts[:n],
-            cfg,
-            rng=rng,
-            init=init,
-            iterations=cfg.iterations if i == 0 else cfg.incremental_iterations,
-        )
-        init = {k: f.row for k, f in own.fits.items() if f.row is not None}
+    for n, own in zip(ns, prefix_fits(pts, ns, cfg, rng), strict=True):
         if store is not None:
             res = store.evaluate(pts[:n], door_class, own=own, rng=rng)
             sel, was_merged = res.selection, res.merged

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -184,8 +184,17 @@ def incremental(
     if ns is None:
         ns = default_steps(len(pts), cfg.incremental_min_n)
     rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+    sels = list(prefix_fits(pts, ns, cfg, rng))
+    post = {k: np.array([s.posterior[k] for s in sels]) for k in MODEL_NAMES}
+    return IncrementalResult(np.asarray(ns), post, [s.best for s in sels], sels)
+
+
+def prefix_fits(
+    pts: np.ndarray, ns: Sequence[int], cfg: ArticulationConfig, rng: np.random.Generator
+) -> Iterator[Selection]:
+    """:func:`fit_all` on each prefix ``pts[:n]``, warm-started from the previous prefix's
+    models with ``cfg.incremental_iterations`` fresh hypotheses after the first."""
     init: dict[str, np.ndarray] | None = None
-    sels: list[Selection] = []
     for i, n in enumerate(ns):
         sel = fit_all(
             pts[:n],
@@ -195,9 +204,7 @@ def incremental(
             iterations=cfg.iterations if i == 0 else cfg.incremental_iterations,
         )
         init = {k: f.row for k, f in sel.fits.items() if f.row is not None}
-        sels.append(sel)
-    post = {k: np.array([s.posterior[k] for s in sels]) for k in MODEL_NAMES}
-    return IncrementalResult(np.asarray(ns), post, [s.best for s in sels], sels)
+        yield sel
 
 
 def default_steps(n: int, start: int = 5, count: int = 20) -> list[int]:

@@ -48,15 +48,10 @@ def read_history(path: str | Path) -> list[dict[str, Any]]:
 
 
 def write_curve_csv(rows: list[dict[str, Any]], path: str | Path) -> None:
-    """Learning curve CSV, one row per epoch."""
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    """Learning curve CSV, one row per epoch (the layout of ``history.csv``)."""
+    from doorlog.detect.train import write_history
+
+    write_history(rows, path)
 
 
 def plot_learning_curve(rows: list[dict[str, Any]], png: str | Path) -> None:
