@@ -1,8 +1,9 @@
 """Reports of a training run: the learning curve (CSV + PNG) and the validation evaluation of a
 checkpoint through the same path as ``doorlog detect`` + ``doorlog evaluate`` (PR curves, JSON).
 
-    python -m doorlog.detect.report [--history WORK/history.csv] [--weights W.pt] [--data DIR]
-        [--val-fraction 0.15] --out reports/detector
+    python -m doorlog.detect.report [--history WORK/history.csv | --curve WORK/last.pt]
+        [--weights W.pt] [--data DIR] [--val-fraction 0.15] --out reports/detector
+
 
 Without ``--history`` the curve is the one stored in the checkpoint, stages of a fine-tuned
 model (``doorlog train --init``) included, one after the other.
@@ -112,7 +113,13 @@ def evaluate_on_val(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description="learning curve and validation report of a run")
-    ap.add_argument("--history", type=Path, default=None, help="default: the checkpoint's curve")
+    ap.add_argument("--history", type=Path, default=None, help="a history.csv to plot")
+    ap.add_argument(
+        "--curve",
+        type=Path,
+        default=None,
+        help="checkpoint whose stored curve to plot, e.g. WORK/last.pt (default: --weights)",
+    )
     ap.add_argument("--data", type=Path, default=None)
     ap.add_argument("--weights", type=Path, default=None)
     ap.add_argument("--val-fraction", type=float, default=0.15)
@@ -124,7 +131,7 @@ def main() -> None:
     else:
         from doorlog.detect.infer import default_weights, load_checkpoint
 
-        rows = curve_rows(load_checkpoint(a.weights or default_weights()))
+        rows = curve_rows(load_checkpoint(a.curve or a.weights or default_weights()))
     write_curve_csv(rows, a.out / "learning_curve.csv")
     plot_learning_curve(rows, a.out / "learning_curve.png")
     if a.data is not None:
