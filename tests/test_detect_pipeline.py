@@ -420,3 +420,21 @@ def test_tta_adds_flipped_candidates(trained):
     back = np.array([img.shape[1] - x2, y1, img.shape[1] - x1, y2])
     front = plain.boxes[int(np.argmax(plain.scores))]
     assert min(np.abs(both.boxes[0] - back).max(), np.abs(both.boxes[0] - front).max()) < 1e-3
+
+
+def test_boxes_in_the_letterbox_padding_are_dropped():
+    """A 64x32 image letterboxed to 64 has 16 px of padding above: a box there is no detection."""
+    from doorlog.detect.infer import postprocess
+    from doorlog.detect.model import make_anchors
+
+    pts = make_anchors(64, 64, [8, 16, 32])[0].numpy()
+    raw = np.zeros((1, len(pts), 4 + 4), np.float32)
+    raw[..., 4:] = -20.0  # every score ~0
+    top = int(np.argmin(np.abs(pts[:, 0] - 20) + np.abs(pts[:, 1] - 4)))  # (20, 4): padding
+    mid = int(np.argmin(np.abs(pts[:, 0] - 36) + np.abs(pts[:, 1] - 28)))  # (36, 28): image
+    raw[0, [top, mid], :4] = 3.0
+    raw[0, [top, mid], 5] = 5.0  # class 1, score 0.993
+    (det,) = postprocess(raw, 64, [8, 16, 32], [(1.0, 0, 16)], [(32, 64)])
+    assert det.classes.tolist() == [1]
+    x0, y0 = pts[mid] - [0, 16]
+    np.testing.assert_allclose(det.boxes[0], [x0 - 3, y0 - 3, x0 + 3, y0 + 3], atol=1e-5)

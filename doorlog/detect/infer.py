@@ -133,7 +133,11 @@ def postprocess(
         boxes = (boxes - np.array([px, py, px, py], np.float32)) / r
         boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
         boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
+        # a box wholly in the letterbox padding has no area left in the image: not a detection
+        inside = (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
+        boxes, s, c = boxes[inside], s[inside], c[inside]
         out.append(Detections(boxes.astype(np.float32), s.astype(np.float32), c.astype(np.int64)))
+
     return out
 
 
