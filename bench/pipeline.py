@@ -60,7 +60,6 @@ def tables(out: Path) -> dict[str, pd.DataFrame]:
         df = pd.read_parquet(d)
         df = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
         df["log_id"] = df["log_id"].astype(str)
-
         res[d.name] = df.sort_values(list(df.columns[:2]) + ["log_id"]).reset_index(drop=True)
     return res
 
@@ -91,9 +90,8 @@ def main() -> None:
         logs = simulate(logs_dir, 1 if args.skip_batch else args.logs, args.duration, args.fps)
         from doorlog.detect.infer import default_weights
 
-        weights = (
-            work / "weights.pt"
-        )  # the same model for every run, even if the shipped one changes
+        # the same model for every run, even if the shipped one changes
+        weights = work / "weights.pt"
         shutil.copy(default_weights(), weights)
         overrides = {"detect": {"stride": args.detect_stride, "weights": str(weights)}}
 
@@ -120,7 +118,6 @@ def main() -> None:
             summary = run_batch(
                 [logs_dir], out, overrides=overrides, executor=executor, workers=workers
             )
-
             times[name] = time.perf_counter() - t0
             ok = int((summary[summary.stage == "(log)"].status == "ok").sum())
             print(

@@ -95,7 +95,6 @@ def train_cmd(
         time_limit_s=time_limit * 60 if time_limit is not None else None,
         init=init,
     )
-
     typer.echo(f"best val mAP {res.best_map:.4f} at epoch {res.best_epoch}; weights: {out}")
 
 

@@ -51,6 +51,11 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return ckpt
 
 
+def float_state(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A stored (fp16) state dict as float32 tensors; integer buffers unchanged."""
+    return {k: v.float() if v.is_floating_point() else v for k, v in sd.items()}
+
+
 def model_from_checkpoint(
     ckpt: dict[str, Any], key: str = "model"
 ) -> tuple[Detector, DetectorConfig]:
@@ -59,7 +64,7 @@ def model_from_checkpoint(
     model = Detector(len(cfg.class_names), ModelConfig(**ckpt["config"]["model"]))
     sd = ckpt.get(key) or ckpt["model"]
     try:
-        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in sd.items()})
+        model.load_state_dict(float_state(sd))
     except RuntimeError as exc:
         raise DoorlogError(f"checkpoint weights do not match its model config: {exc}") from exc
     model.eval()
@@ -137,7 +142,6 @@ def postprocess(
         inside = (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
         boxes, s, c = boxes[inside], s[inside], c[inside]
         out.append(Detections(boxes.astype(np.float32), s.astype(np.float32), c.astype(np.int64)))
-
     return out
 
 

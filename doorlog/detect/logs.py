@@ -44,7 +44,6 @@ def detect_log(
         # onnxruntime when installed (several times faster on a CPU), else torch
         pred = predictor_for(weights, "auto", conf=conf)
         detector, class_names = pred, list(pred.class_names)
-
     names = class_names or []
     rows: list[tuple] = []
 

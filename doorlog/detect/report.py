@@ -4,7 +4,6 @@ checkpoint through the same path as ``doorlog detect`` + ``doorlog evaluate`` (P
     python -m doorlog.detect.report [--history WORK/history.csv | --curve WORK/last.pt]
         [--weights W.pt] [--data DIR] [--val-fraction 0.15] --out reports/detector
 
-
 Without ``--history`` the curve is the one stored in the checkpoint, stages of a fine-tuned
 model (``doorlog train --init``) included, one after the other.
 """

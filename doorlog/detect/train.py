@@ -24,7 +24,7 @@ from torch import nn
 from doorlog.detect.config import DetectorConfig, ModelConfig
 from doorlog.detect.data import TrainAugmenter, YoloDataset, read_image
 from doorlog.detect.evaluate import EvalResult, ImageBoxes, evaluate
-from doorlog.detect.infer import CHECKPOINT_FORMAT, Predictor, load_checkpoint
+from doorlog.detect.infer import CHECKPOINT_FORMAT, Predictor, float_state, load_checkpoint
 from doorlog.detect.loss import DetectionLoss
 from doorlog.detect.model import Detector
 from doorlog.errors import DoorlogError
@@ -211,12 +211,8 @@ def train(
     opt = make_optimizer(model, tc)
     start_epoch, best_map, best_epoch, history = 0, -1.0, -1, []
     if ckpt is not None:
-        sd = {k: v.float() if v.is_floating_point() else v for k, v in ckpt["model"].items()}
-        model.load_state_dict(sd)
-        ema_sd = ckpt.get("ema") or ckpt["model"]
-        ema.module.load_state_dict(
-            {k: v.float() if v.is_floating_point() else v for k, v in ema_sd.items()}
-        )
+        model.load_state_dict(float_state(ckpt["model"]))
+        ema.module.load_state_dict(float_state(ckpt.get("ema") or ckpt["model"]))
         ema.updates = int(ckpt.get("updates", 0)) or 10**6
         if "optimizer" in ckpt:
             opt.load_state_dict(ckpt["optimizer"])
@@ -227,8 +223,7 @@ def train(
         log.info("resumed from %s at epoch %d (best mAP %.4f)", resume, start_epoch, best_map)
     lineage: dict[str, Any] = dict(ckpt.get("parent", {})) if ckpt is not None else {}
     if parent is not None:
-        sd = parent.get("ema") or parent["model"]
-        sd = {k: v.float() if v.is_floating_point() else v for k, v in sd.items()}
+        sd = float_state(parent.get("ema") or parent["model"])
         model.load_state_dict(sd)
         ema.module.load_state_dict(sd)
         lineage = {
@@ -240,7 +235,6 @@ def train(
         }
         if parent.get("parent"):
             lineage["parent"] = parent["parent"]
-
         log.info(
             "initialised from %s (%d epochs at %d px, mAP %.4f)",
             init,
@@ -363,7 +357,6 @@ def train(
         }
         if lineage:
             base["parent"] = lineage
-
         full = dict(
             base,
             kind="full",

@@ -2,9 +2,9 @@
 
 Columns (documented in ``docs/logs.md``): ``stamp_ns`` (RGB header stamp), ``depth_stamp_ns``,
 ``dt_ms`` (depth minus RGB stamp), ``frame_id``, ``width``, ``height``, ``depth_encoding``,
-``depth_valid_ratio`` (finite depth pixels / all), ``depth_median_m`` (of every 2nd pixel), ``fx fy cx cy`` (NaN
-without camera info), ``cam_x cam_y cam_z cam_qx cam_qy cam_qz cam_qw`` (camera pose in odom, NaN
-when TF cannot say), ``tf_status`` (``ok`` or why the lookup failed).
+``depth_valid_ratio`` (finite depth pixels / all), ``depth_median_m`` (of every 2nd pixel),
+``fx fy cx cy`` (NaN without camera info), ``cam_x cam_y cam_z cam_qx cam_qy cam_qz cam_qw``
+(camera pose in odom, NaN when TF cannot say), ``tf_status`` (``ok`` or why the lookup failed).
 """
 
 from __future__ import annotations

@@ -63,7 +63,6 @@ class TFBuffer:
         if edge is None:
             edge = self._dynamic[child] = _Edge(parent, [], [], [])
             self._frames = None
-
         elif edge.parent != parent:
             msg = f"frame {child} changed parent from {edge.parent} to {parent}; kept {edge.parent}"
             if msg not in self.warnings:

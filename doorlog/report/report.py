@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from doorlog.report.scores import score_folder
-from doorlog.report.tables import read_table
+from doorlog.report.tables import read_json, read_table
 from doorlog.report.view import model_polyline
 from doorlog.util.atomic import atomic_path
 
@@ -32,11 +32,7 @@ def markdown_table(df: pd.DataFrame) -> str:
 def door_table(folder: Path) -> pd.DataFrame:
     """One row per handle track seen (``ik.parquet``); the opened door carries model and unlatch."""
     ik = read_table(folder, "ik.parquet")
-    art = (
-        json.loads((folder / "articulation.json").read_text())
-        if (folder / "articulation.json").is_file()
-        else {}
-    )
+    art = read_json(folder, "articulation.json")
     unl = read_table(folder, "unlatch.parquet")
     rep = read_table(folder, "replan_summary.parquet")
     traj = read_table(folder, "trajectory.parquet")
@@ -85,11 +81,7 @@ def plots(folder: Path) -> list[str]:
     out.mkdir(exist_ok=True)
     made = []
     traj = read_table(folder, "trajectory.parquet")
-    art = (
-        json.loads((folder / "articulation.json").read_text())
-        if (folder / "articulation.json").is_file()
-        else {}
-    )
+    art = read_json(folder, "articulation.json")
     grasps = read_table(folder, "grasps.parquet")
     if traj is not None and len(traj):
         fig, ax = plt.subplots(figsize=(5, 5))
@@ -174,9 +166,7 @@ def _scores_md(scores: dict) -> list[str]:
 
 def write_report(folder: Path, log: Path | None) -> dict:
     folder = Path(folder)
-    info = (
-        json.loads((folder / "info.json").read_text()) if (folder / "info.json").is_file() else {}
-    )
+    info = read_json(folder, "info.json")
     scores = score_folder(folder, Path(log) if log else None)
     doors = door_table(folder)
     made = plots(folder)

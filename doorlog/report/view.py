@@ -12,14 +12,13 @@ over the ``observations`` timeline.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from doorlog.errors import DoorlogError
-from doorlog.report.tables import read_table
+from doorlog.report.tables import read_json, read_table
 from doorlog.util.atomic import atomic_path
 
 TIMELINE = "log_time"
@@ -115,8 +114,8 @@ def build_recording(
                 )
 
         dets = read_table(folder, "detections.parquet")
-        if log is None and (folder / "info.json").is_file():
-            p = Path(json.loads((folder / "info.json").read_text())["path"])
+        if log is None and "path" in (info := read_json(folder, "info.json")):
+            p = Path(info["path"])
             log = p if p.exists() else None
         if log is not None:
             from doorlog.io import iter_rgbd_frames, open_log
@@ -137,7 +136,6 @@ def build_recording(
                         n_pts = _log_roi(rec, fr, doors, poses)
                         if n_pts:
                             logged("world/roi")
-
                     if fr.info is not None and not pinhole:
                         # the camera model, once: the frustum under the moving camera pose
                         rec.log(
@@ -218,11 +216,9 @@ def build_recording(
                         ),
                     )
                     logged("world/robot/palm")
-        art = folder / "articulation.json"
-        if art.is_file():
-            a = json.loads(art.read_text())
+        a = read_json(folder, "articulation.json")
+        if a:
             pts, axis = model_polyline(a.get("model", "none"), a.get("params", {}))
-
             if len(pts):
                 rec.log(
                     "world/model",
