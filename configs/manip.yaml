@@ -21,6 +21,9 @@ human:
   voxel_m: 0.02
   cluster_m: 0.06
   min_points: 5
+  min_displacement_m: 0.05
+  noise_factor: 3.0
+  median_frames: 5
 egomotion:
   stride: 2
   min_range_m: 0.3

@@ -123,16 +123,52 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
     raise ConfigError(f"{where}: unsupported value {value!r}")
 
 
+def bounded(
+    default: Any,
+    *,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    choices: tuple[Any, ...] | None = None,
+) -> Any:
+    """A dataclass field with a default and the values :func:`from_dict` accepts for it."""
+    limits = {
+        k: v for k, v in (("ge", ge), ("gt", gt), ("le", le), ("choices", choices)) if v is not None
+    }
+    return field(default=default, metadata={"limits": limits})
+
+
+def _check_limits(value: Any, limits: dict[str, Any], where: str) -> None:
+    if value is None:
+        return
+    if "choices" in limits and value not in limits["choices"]:
+        known = ", ".join(str(c) for c in limits["choices"])
+        raise ConfigError(f"{where}: {value!r} is not one of {known}")
+    bad = (
+        ("ge" in limits and value < limits["ge"] and f">= {limits['ge']}")
+        or ("gt" in limits and value <= limits["gt"] and f"> {limits['gt']}")
+        or ("le" in limits and value > limits["le"] and f"<= {limits['le']}")
+    )
+    if bad:
+        raise ConfigError(f"{where}: {value!r} is out of range (must be {bad})")
+
+
 def from_dict(cls: type[C], data: dict[str, Any], where: str = "config") -> C:
-    """Build dataclass ``cls`` from ``data`` over its defaults; unknown keys are errors."""
+    """Build dataclass ``cls`` from ``data`` over its defaults; unknown keys, wrong types and
+    values outside a field's limits (:func:`bounded`) are a :class:`ConfigError`."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = set(data) - names
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = set(data) - set(fields)
     if unknown:
         raise ConfigError(
-            f"{where}: unknown key(s) {', '.join(sorted(unknown))} (known: {', '.join(sorted(names))})"
+            f"{where}: unknown key(s) {', '.join(sorted(map(str, unknown)))} (known: {', '.join(sorted(fields))})"
         )
-    kwargs = {k: _coerce(hints[k], v, f"{where}.{k}") for k, v in data.items()}
+    kwargs = {}
+    for k, v in data.items():
+        kwargs[k] = _coerce(hints[k], v, f"{where}.{k}")
+        _check_limits(kwargs[k], fields[k].metadata.get("limits", {}), f"{where}.{k}")
     return cls(**kwargs)
 
 

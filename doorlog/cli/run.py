@@ -44,18 +44,26 @@ def run(
 ) -> None:
     """Run a pipeline over LOG: every stage cached and resumable, results as Parquet in OUT."""
     from doorlog.config import load_yaml
+    from doorlog.errors import DoorlogError
     from doorlog.pipeline import load_pipeline, run_pipeline
+    from doorlog.pipeline.lock import folder_lock
 
-    pipe = load_pipeline(pipeline, load_yaml(config))
-    out.mkdir(parents=True, exist_ok=True)
-    log_path = log if log is not None else _simulate_default(out)
+    pipe = load_pipeline(pipeline, load_yaml(config))  # the whole config is checked first
+    if out.exists() and not out.is_dir():
+        raise DoorlogError(f"--out {out}: exists and is not a folder")
+    if log is not None and not log.exists():
+        raise DoorlogError(f"{log}: no such file or directory")
 
     def show(rec) -> None:
         extra = f" ({rec.reason})" if rec.reason else ""
         typer.echo(f"  {rec.stage:<14} {rec.status:<7} {rec.seconds:6.2f} s{extra}", err=True)
 
-    typer.echo(f"pipeline {pipe.name}: {' -> '.join(pipe.names)}", err=True)
-    result = run_pipeline(pipe, log_path, out, force=force, from_stage=from_stage, on_stage=show)
+    with folder_lock(out):
+        log_path = log if log is not None else _simulate_default(out)
+        typer.echo(f"pipeline {pipe.name}: {' -> '.join(pipe.names)}", err=True)
+        result = run_pipeline(
+            pipe, log_path, out, force=force, from_stage=from_stage, on_stage=show
+        )
     typer.echo(f"outputs in {out}")
     for name, what in (
         ("report.md", "report"),

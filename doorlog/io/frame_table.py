@@ -26,6 +26,7 @@ COLUMNS = [
     "depth_valid_ratio", "depth_median_m", "fx", "fy", "cx", "cy",
     "cam_x", "cam_y", "cam_z", "cam_qx", "cam_qy", "cam_qz", "cam_qw", "tf_status",
 ]  # fmt: skip
+DEPTH_VALID_MIN = 0.5  # below this mean fraction of valid depth pixels the table warns
 
 
 def load_tf(reader: LogReader, cfg: LogConfig) -> TFBuffer | None:
@@ -69,6 +70,31 @@ def camera_poses(
     return poses, status
 
 
+def depth_validity_warning(
+    reader: LogReader, valid_ratios: list[float], stats: dict[str, int] | None = None
+) -> None:
+    """Warn (once, through ``reader.warn``) when over half of the frames have no valid depth
+    pixel at all (all NaN, zero or outside the configured range), or else when over half of all
+    depth pixels are invalid. ``stats["depth_empty"]`` receives the number of frames without
+    valid depth."""
+    n = len(valid_ratios)
+    if not n:
+        return
+    v = np.asarray(valid_ratios, dtype=float)
+    empty = int((v == 0).sum())
+    if stats is not None:
+        stats["depth_empty"] = empty
+    if empty > n / 2:
+        reader.warn(
+            f"depth has no valid pixels in {empty} of {n} frames (all NaN, zero or out of range)"
+        )
+    elif v.mean() < DEPTH_VALID_MIN:
+        reader.warn(
+            f"depth is mostly invalid: {v.mean():.0%} of depth pixels valid over {n} frames"
+            " (NaN, zero or out of range)"
+        )
+
+
 def frame_table(
     reader: LogReader,
     cfg: LogConfig,
@@ -96,6 +122,7 @@ def frame_table(
         cams.append(cfg.frames.camera_frame or fr.frame_id)
         if on_frame:
             on_frame()
+    depth_validity_warning(reader, [r["depth_valid_ratio"] for r in rows], stats)
     df = pd.DataFrame(rows, columns=COLUMNS)
     if tf is not None and len(rows):
         poses, status = camera_poses(tf, cfg.frames.odom_frame, cams, [r["stamp_ns"] for r in rows])

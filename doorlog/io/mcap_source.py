@@ -2,7 +2,8 @@
 
 With an intact summary the indexed reader streams chunk by chunk in log-time order. Without one
 (a recording killed mid-write) the file is walked record by record as far as it is intact, including
-the complete messages at the start of a chunk cut in the middle, with a warning.
+the complete messages at the start of a chunk cut in the middle, with a warning; an unchunked file
+is walked the same way. :class:`~doorlog.io.reader.LogReader` drops exact duplicates of either.
 """
 
 from __future__ import annotations
@@ -179,20 +180,25 @@ class McapReader(LogReader):
                 ready.add(topic)
             yield key, item
 
-    def raw_messages(
+    def _raw_messages(
         self, topics: Sequence[str] | None = None
     ) -> Iterator[tuple[str, int, str, bytes]]:
+        """In log-time order: the indexed reader merges the chunks by their time ranges and sorts
+        each chunk's messages, so disorder within and across chunks is undone; without chunk indexes
+        (no summary, or an unchunked file) the records are walked in file order and restored to
+        log-time order with the bounded :func:`~doorlog.io.reader.reorder` window (mcap's own
+        reader would sort the whole log in memory there)."""
         wanted = set(topics) if topics is not None else None
         for info in self._channels.values():
             if wanted is None or info.topic in wanted:
                 check_encoding(info.topic, info.encoding)
-        if self._summary is None:
+        if self._summary is None or not self._summary.chunk_indexes:
             for _, item in reorder(self._walk_checked(wanted)):
                 yield item
             return
         with self.path.open("rb") as f:
             it = make_reader(f).iter_messages(
-                topics=list(wanted) if wanted else None, log_time_order=True
+                topics=list(wanted) if wanted is not None else None, log_time_order=True
             )
             while True:
                 try:

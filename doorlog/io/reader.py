@@ -3,13 +3,20 @@
 ``open_log(path)`` detects the format and returns a :class:`LogReader`. ``messages(topics)``
 streams decoded :class:`~doorlog.io.records.Message` in log-time order without loading the whole
 log; ``summary()`` gives format, time span and per-topic type and count.
+
+Every format's stream goes through :meth:`LogReader.raw_messages`, which drops exact duplicates
+(same topic, log time and payload bytes, as a recorder that wrote a message twice leaves them) and
+reports them in the reader's warnings; ``summary()`` counts the messages stored in the file,
+duplicates included.
 """
 
 from __future__ import annotations
 
+import hashlib
 import heapq
 import itertools
 import logging
+from collections import OrderedDict
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +33,10 @@ ROSBAG1_MAGIC = b"#ROSBAG V2.0"
 KNOWN_ENCODINGS = ("cdr", "ros1")
 REORDER_WINDOW = 2000  # messages held back to restore log-time order when reading without index
 REORDER_BYTES = 64 << 20  # ... and at most this much message payload
+DEDUP_STAMPS = 8  # distinct log times whose messages are remembered to recognise duplicates
+DEDUP_BYTES = 64 << 20  # payload kept for that; beyond it only digests are kept
+_DUP_MARK = "duplicate messages"
+_LATE_MARK = "messages out of log-time order"
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,11 +99,28 @@ class LogReader:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.warnings: list[str] = []
+        self._duplicates: dict[str, int] = {}  # topic -> duplicates dropped (most seen in a pass)
+        self._late = 0  # messages still out of log-time order after reordering (most in a pass)
 
     def warn(self, text: str) -> None:
         if text not in self.warnings:
             self.warnings.append(text)
             log.warning("%s: %s", self.path.name, text)
+
+    def _update_warning(self, marker: str, text: str) -> None:
+        """Replace the warning containing ``marker`` by ``text`` (a count that grew)."""
+        for i, w in enumerate(self.warnings):
+            if marker in w:
+                if w != text:
+                    self.warnings[i] = text
+                    log.warning("%s: %s", self.path.name, text)
+                return
+        self.warn(text)
+
+    @property
+    def duplicates_dropped(self) -> int:
+        """Exact duplicate messages dropped so far (of the topics read)."""
+        return sum(self._duplicates.values())
 
     def summary(self) -> LogSummary:
         raise NotImplementedError
@@ -113,7 +141,54 @@ class LogReader:
     def raw_messages(
         self, topics: Sequence[str] | None = None
     ) -> Iterator[tuple[str, int, str, bytes]]:
-        """``(topic, log_time_ns, msgtype, raw bytes)`` in log-time order."""
+        """``(topic, log_time_ns, msgtype, raw bytes)`` in log-time order, without exact duplicates.
+
+        A message with the topic, log time and payload bytes of one already yielded is dropped and
+        counted: the count is one warning, ``dropped N duplicate messages (...)``, updated as more
+        topics are read. A message that is still out of order (it was further out of place in the
+        file than the unindexed reader's reorder window) is yielded late and counted in a warning.
+        """
+        seen = DuplicateFilter()
+        dups: dict[str, int] = {}
+        late = 0
+        last = None
+        try:
+            for item in self._raw_messages(topics):
+                topic, t_ns, _, raw = item
+                if seen.seen(topic, t_ns, raw):
+                    dups[topic] = dups.get(topic, 0) + 1
+                    continue
+                if last is not None and t_ns < last:
+                    late += 1
+                else:
+                    last = t_ns
+                yield item
+        finally:
+            self._report_pass(dups, late)
+
+    def _report_pass(self, dups: dict[str, int], late: int) -> None:
+        grew = False
+        for topic, n in dups.items():
+            if n > self._duplicates.get(topic, 0):
+                self._duplicates[topic] = n
+                grew = True
+        if grew:
+            self._update_warning(
+                _DUP_MARK,
+                f"dropped {self.duplicates_dropped} {_DUP_MARK} (same topic, stamp and payload)",
+            )
+        if late > self._late:
+            self._late = late
+            self._update_warning(
+                _LATE_MARK,
+                f"yielded {late} {_LATE_MARK} (further out of place in the file than the reorder "
+                "window)",
+            )
+
+    def _raw_messages(
+        self, topics: Sequence[str] | None = None
+    ) -> Iterator[tuple[str, int, str, bytes]]:
+        """The format's ``(topic, log_time_ns, msgtype, raw bytes)`` in log-time order."""
         raise NotImplementedError
 
     def decode(self, topic: str, msgtype: str, raw: bytes) -> Any:
@@ -200,6 +275,64 @@ def reorder(
     while heap:
         k, _, it, _ = heapq.heappop(heap)
         yield k, it
+
+
+class DuplicateFilter:
+    """Recognises exact repeats (same topic, log time and payload) in a log-time ordered stream.
+
+    Only the messages of the last ``stamps`` distinct log times are remembered (duplicates share a
+    log time), their payloads up to about ``max_bytes`` and beyond that 16-byte digests, so memory
+    stays flat however long the log. Payloads are compared only with those of the same topic, log
+    time and length, so a stream without duplicates is never hashed.
+    """
+
+    def __init__(self, stamps: int = DEDUP_STAMPS, max_bytes: int = DEDUP_BYTES) -> None:
+        self._stamps = stamps
+        self._max_bytes = max_bytes
+        # log time -> (topic, payload length) -> payloads (bytes) or digests (tuples of one)
+        self._groups: OrderedDict[int, dict[tuple[str, int], list[Any]]] = OrderedDict()
+        self._sizes: dict[int, int] = {}
+        self._held = 0
+
+    def seen(self, topic: str, t_ns: int, raw: bytes) -> bool:
+        """True when this message repeats one passed before; otherwise remember it."""
+        group = self._groups.get(t_ns)
+        if group is None:
+            group = self._groups[t_ns] = {}
+            self._sizes[t_ns] = 0
+            while len(self._groups) > self._stamps:
+                self._evict()
+        else:
+            self._groups.move_to_end(t_ns)  # the group in use is never evicted
+        key = (topic, len(raw))
+        entries = group.get(key)
+        if entries is None:
+            entries = group[key] = []
+        digest = None
+        for e in entries:
+            if isinstance(e, tuple):
+                digest = digest or _digest(raw)
+                if e[0] == digest:
+                    return True
+            elif e == raw:
+                return True
+        while self._held + len(raw) > self._max_bytes and len(self._groups) > 1:
+            self._evict()
+        if self._held + len(raw) > self._max_bytes:
+            entries.append((digest or _digest(raw),))  # many messages at one log time
+        else:
+            entries.append(raw)
+            self._held += len(raw)
+            self._sizes[t_ns] += len(raw)
+        return False
+
+    def _evict(self) -> None:
+        t, _ = self._groups.popitem(last=False)
+        self._held -= self._sizes.pop(t)
+
+
+def _digest(raw: bytes) -> bytes:
+    return hashlib.blake2b(raw, digest_size=16).digest()
 
 
 def check_encoding(topic: str, encoding: str) -> None:

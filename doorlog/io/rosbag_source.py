@@ -48,13 +48,16 @@ class RosbagReader(LogReader):
             self.warn("log holds no messages")
         return LogSummary(str(self.path), self.format, start, end, topics, self.warnings)
 
-    def raw_messages(
+    def _raw_messages(
         self, topics: Sequence[str] | None = None
     ) -> Iterator[tuple[str, int, str, bytes]]:
+        """rosbags yields log-time order (it merges sorted indexes, chunks or an ``ORDER BY``)."""
         if topics is None:
             conns = list(self._reader.connections)
         else:
             conns = [c for t in topics for c in self._by_topic.get(t, [])]
+            if not conns:
+                return  # rosbags reads every connection when given none
         try:
             for conn, t_ns, raw in self._reader.messages(connections=conns):
                 yield conn.topic, int(t_ns), conn.msgtype, raw

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from doorlog.config import bounded
+
 
 @dataclass(frozen=True)
 class PhaseConfig:
@@ -38,6 +40,20 @@ class HumanDemoConfig:
     voxel_m: float = 0.02  # voxel grid over all handle centroids (constant density)
     cluster_m: float = 0.06  # Euclidean clustering distance
     min_points: int = 5
+    # A handle was seen moving (a human demonstration, not a robot session that never grasped)
+    # when its track, one position per frame smoothed by a running median over ``median_frames``
+    # frames (up to 2 consecutive outliers of 5 rejected), gets ~5 sigma of detection noise from
+    # where it was first seen (doorlog.manip.human.track_motion):
+    # - at least ``min_displacement_m``: 5 x the 1 cm observation noise the articulation fit
+    #   assumes (ArticulationConfig.sigma), 2.5 voxels. Still handles seen by a driving robot
+    #   wander by <= 2.5 cm after smoothing; an opening worth fitting moves a handle 10 cm or more;
+    # - and ``noise_factor`` x the track's own noise, the upper quartile of its frames' distances
+    #   from the smoothed track (~1.9 sigma for Gaussian jitter, so 3 x ~ 5.5 sigma). Pure
+    #   Gaussian or uniform jitter of 6 to 1000 frames gets past 3 x in at most 1 track in 10 000
+    #   (2.3 x at the 99.9th percentile); a coarse or flickering detection has to move further.
+    min_displacement_m: float = bounded(0.05, ge=0.0)
+    noise_factor: float = bounded(3.0, ge=0.0)
+    median_frames: int = bounded(5, ge=1)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,8 @@ from doorlog.manip.human import moving_handle
 from doorlog.manip.session import analyse_session
 from doorlog.util.atomic import atomic_path, write_parquet
 
+NOTHING_MOVED = "no grasp, nothing moved"  # trajectory status: no robot grasp, no handle moved
+
 
 @dataclass
 class StageOutput:
@@ -101,10 +103,14 @@ def trajectory_from(robot: pd.DataFrame, grasps: Path, cfg: ManipConfig, log: Pa
                     features: Path | None = None,
                     log_cfg: LogConfig | None = None) -> tuple[pd.DataFrame, dict, list[str]]:  # fmt: skip
     """The robot's held-handle trajectory if it grasped, else the human demo's moving handle:
-    in odom from the grasp stage, or (no TF in the log) in the first camera frame by KISS-ICP."""
+    in odom from the grasp stage, or (no TF in the log) in the first camera frame by KISS-ICP.
+
+    Without a robot grasp the session is a human demonstration only if a handle was seen moving
+    (:func:`doorlog.manip.human.moving_handle`); otherwise (e.g. a robot log that ends before the
+    hand closed) the trajectory is empty, with status ``NOTHING_MOVED`` and source ``none``."""
     if len(robot):
         return robot, {"source": "robot_fk", "status": "ok", "n_points": len(robot)}, []
-    # nobody held the handle with the robot's hand: a human demonstration
+    # nobody held the handle with the robot's hand: a human demonstration if a handle moved
     obs, source, frame = handle_observations(grasps), "human_demo", "odom"
     warnings: list[str] = []
     if not len(obs) and log is not None and features is not None:
@@ -116,10 +122,22 @@ def trajectory_from(robot: pd.DataFrame, grasps: Path, cfg: ManipConfig, log: Pa
                 f"no TF: handle positions in the first camera frame by KISS-ICP on {n} depth frames"
             )
     traj, summary = moving_handle(obs, cfg.human)
+    if not summary["moved"]:
+        summary = {"source": "none", "status": NOTHING_MOVED, "reason": summary.pop("status"),
+                   "frame": frame, **summary}  # fmt: skip
+        warnings.append(
+            f"no robot grasp and no handle seen moving ({summary['reason']}): not a human "
+            "demonstration, no handle trajectory"
+        )
+        return empty_trajectory("none"), summary, warnings
     summary.update(source=source, frame=frame)
-    if summary["status"] != "ok":
-        warnings.append(f"human demonstration: {summary['status']}")
     return traj.assign(source=source), summary, warnings
+
+
+def empty_trajectory(source: str = "none") -> pd.DataFrame:
+    """A ``trajectory.parquet`` without rows, with the columns (and types) of a human demo's."""
+    cols = {"stamp_ns": np.zeros(0, np.int64), "x": np.zeros(0), "y": np.zeros(0), "z": np.zeros(0)}
+    return pd.DataFrame(cols).assign(source=source)
 
 
 def write_trajectory(out: Path, traj: pd.DataFrame, summary: dict) -> list[Path]:

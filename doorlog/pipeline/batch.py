@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import shutil
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -28,11 +29,14 @@ from doorlog.util.atomic import write_parquet
 
 log = logging.getLogger(__name__)
 
-LOG_SUFFIXES = (".mcap", ".bag")
+LOG_SUFFIXES = (".mcap", ".bag")  # lower case; file names are matched case-insensitively
 
 
 def discover(inputs: Iterable[Path]) -> list[Path]:
-    """Log files and ROS 2 bag folders among ``inputs`` (directories searched recursively)."""
+    """Log files and ROS 2 bag folders among ``inputs`` (directories searched recursively).
+
+    In a directory, files ending in one of :data:`LOG_SUFFIXES` in any case (``.mcap``, ``.MCAP``,
+    ``.Bag``) are logs; files named explicitly are taken whatever their name."""
     found: list[Path] = []
     for inp in inputs:
         p = Path(inp)
@@ -46,7 +50,7 @@ def discover(inputs: Iterable[Path]) -> list[Path]:
             for f in sorted(p.rglob("*")):
                 if (
                     f.is_file()
-                    and f.suffix in LOG_SUFFIXES
+                    and f.suffix.lower() in LOG_SUFFIXES
                     and not any(b in f.parents for b in bags)
                 ):
                     if not f.name.startswith("."):
@@ -215,7 +219,9 @@ def _unified_schema(schemas: list) -> object:
 def gather(out: Path, ids: Sequence[str]) -> list[str]:
     """Every per-log Parquet output as ``datasets/<table>/log_id=<id>/part-0.parquet``, with one
     schema per table (empty tables are left out; all-null columns take the others' type), so a
-    table reads in one call with pandas, pyarrow or DuckDB."""
+    table reads in one call with pandas, pyarrow or DuckDB. The folder is rebuilt from these logs'
+    current outputs only (written beside, then swapped in), so a log that failed or left the batch
+    keeps no rows."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -225,7 +231,10 @@ def gather(out: Path, ids: Sequence[str]) -> list[str]:
             t = pq.read_table(f)
             if t.num_rows:
                 per_table.setdefault(f.stem, []).append((lid, t))
-    ds = out / "datasets"
+    final = out / "datasets"
+    ds = out / ".datasets.new"
+    shutil.rmtree(ds, ignore_errors=True)
+    ds.mkdir(parents=True)
     for table, parts in per_table.items():
         schema = _unified_schema([t.schema for _, t in parts])
         for lid, t in parts:
@@ -238,9 +247,13 @@ def gather(out: Path, ids: Sequence[str]) -> list[str]:
                     cols.append(pa.nulls(t.num_rows, field.type))
             dest = ds / table / f"log_id={lid}" / "part-0.parquet"
             dest.parent.mkdir(parents=True, exist_ok=True)
-            tmp = dest.with_name(".part-0.parquet.tmp")
-            pq.write_table(pa.Table.from_arrays(cols, schema=schema.remove_metadata()), tmp)
-            os.replace(tmp, dest)
+            pq.write_table(pa.Table.from_arrays(cols, schema=schema.remove_metadata()), dest)
+    old = out / ".datasets.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        os.replace(final, old)
+    os.replace(ds, final)
+    shutil.rmtree(old, ignore_errors=True)
     return sorted(per_table)
 
 
@@ -257,12 +270,24 @@ def run_batch(
 ) -> pd.DataFrame:
     """Run the pipeline on every log of ``inputs``; write and return the summary table."""
     from doorlog.pipeline.engine import load_pipeline
+    from doorlog.pipeline.lock import folder_lock
 
-    load_pipeline(pipeline, overrides)  # a bad pipeline or config fails once, up front
+    load_pipeline(pipeline, overrides)  # a bad pipeline or config fails once, before any log
     logs = discover(inputs)
     if not logs:
         raise DoorlogError("no logs found in the inputs (*.mcap, *.bag, ROS 2 bag folders)")
-    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, f"doorlog batch ({len(logs)} logs)"):
+        return _run_batch_locked(
+            logs, out, pipeline, overrides, executor, workers, address, force, on_done
+        )
+
+
+def _run_batch_locked(logs: list[Path], out: Path, pipeline: str, overrides: dict[str, Any] | None,
+                      executor: str, workers: int, address: str | None, force: bool,
+                      on_done: Callable[[], None] | None) -> pd.DataFrame:  # fmt: skip
+    from doorlog.pipeline.engine import clean_temporaries
+
+    clean_temporaries(out)
     jobs = [
         LogJob(str(p), log_id(p), str(out / "logs" / log_id(p)), pipeline, overrides or {}, force)
         for p in logs

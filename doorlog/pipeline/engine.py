@@ -1,45 +1,61 @@
 """Run a stage graph over one log with a per-stage cache.
 
-A stage is skipped when its cache record (``DIR/.doorlog/<stage>.json``) holds the same key and
-all its outputs exist. The key hashes the stage's code (doorlog version and the source of its
-modules), its parameters, and its inputs (the log's size, mtime and head/tail bytes; other inputs by
-content). Outputs are written atomically and the record last, so a run killed mid-stage redoes
-only that stage.
+The contract (see :mod:`doorlog.pipeline.registry`): every stage declares typed parameters, the
+files it reads and writes, and data files it depends on. :func:`load_pipeline` validates the whole
+configuration before anything runs. :func:`run_pipeline` then, holding the folder's lock:
+
+- removes temporary files left by a killed run, and every output of an earlier run on another log
+  (or another version of the log);
+- skips a stage when its record (``DIR/.doorlog/<stage>.json``) holds the same key and its outputs
+  are the very files it wrote (size and mtime). The key hashes the stage's code (the sources of its
+  import closure inside doorlog), its parameters, the pipeline's log configuration when the stage
+  reads the log, its data files and its inputs (the log by size, mtime and head/tail bytes; other
+  inputs by content);
+- otherwise removes the stage's record and outputs, runs it, and writes the record last, so a run
+  killed at any moment redoes exactly the unfinished stages;
+- removes the outputs of a failed stage and of the stages that needed them, so no result of an
+  earlier run is ever shown as this run's.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import hashlib
-import importlib
-import inspect
 import json
 import logging
+import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from doorlog import __version__
+from doorlog.config import LogConfig, from_dict
 from doorlog.errors import ConfigError, DoorlogError
+from doorlog.pipeline.codehash import code_digest
+from doorlog.pipeline.lock import STATE_DIR, folder_lock
 from doorlog.pipeline.registry import LOG, STAGES, StageContext, StageSpec
 from doorlog.util.atomic import atomic_path
 
 log = logging.getLogger(__name__)
-STATE_DIR = ".doorlog"
+MANIFEST = "run.json"
+EXTRA_OUTPUTS = ("plots",)  # written by stages besides their declared outputs (report plots)
 
 
 @dataclass(frozen=True)
 class PipelineStage:
     spec: StageSpec
-    params: dict[str, Any]
+    params: Any  # an instance of spec.params
 
 
 @dataclass(frozen=True)
 class Pipeline:
     name: str
     stages: tuple[PipelineStage, ...]
+    log_config: LogConfig = field(default_factory=LogConfig)
 
     @property
     def names(self) -> list[str]:
@@ -70,13 +86,31 @@ def pipelines_dir() -> Path:
 
 
 def _import_stages() -> None:
-    importlib.import_module("doorlog.pipeline.stages")
+    import doorlog.pipeline.stages  # noqa: F401 - registers the stages
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` laid over ``base``, nested mappings merged key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _mapping(value: Any, where: str) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(value).__name__}")
+    return value
 
 
 def load_pipeline(
     path_or_name: str | Path | None = None, overrides: dict[str, Any] | None = None
 ) -> Pipeline:
-    """A pipeline from a YAML file, or by name from ``pipelines/`` (default: ``default``)."""
+    """A pipeline from a YAML file, or by name from ``pipelines/`` (default: ``default``), with
+    ``overrides`` (a ``--config`` mapping: a section per stage, and ``log``) laid over its
+    parameters. Every parameter of every stage is validated here, before anything runs."""
     _import_stages()
     p = Path(path_or_name) if path_or_name else pipelines_dir() / "default.yaml"
     if not p.suffix and not p.exists():
@@ -90,39 +124,65 @@ def load_pipeline(
     entries = data.get("stages") if isinstance(data, dict) else None
     if not isinstance(entries, list) or not entries:
         raise ConfigError(f"{p}: expected a non-empty 'stages' list")
-    overrides = overrides or {}
-    unknown = set(overrides) - {e if isinstance(e, str) else e.get("name") for e in entries}
+    unknown_top = set(data) - {"name", "stages", "log"}
+    if unknown_top:
+        raise ConfigError(
+            f"{p}: unknown key(s) {', '.join(sorted(unknown_top))} (known: log, name, stages)"
+        )
+    overrides = _mapping(overrides, "config")
+    parsed: list[tuple[str, dict[str, Any]]] = []
+    for i, e in enumerate(entries):
+        if isinstance(e, str):
+            name, params = e, {}
+        elif isinstance(e, dict):
+            name, params = (
+                e.get("name"),
+                _mapping(e.get("params"), f"{p}: stage {e.get('name')} params"),
+            )
+        else:
+            raise ConfigError(f"{p}: stages[{i}] must be a name or a mapping with 'name'")
+        if name not in STAGES:
+            raise ConfigError(f"{p}: unknown stage {name!r} (known: {', '.join(sorted(STAGES))})")
+        parsed.append((name, _merge(params, _mapping(overrides.get(name), f"config: {name}"))))
+    unknown = set(overrides) - {n for n, _ in parsed} - {"log"}
     if unknown:
         raise ConfigError(
             f"config names stage(s) not in pipeline {p.stem}: {', '.join(sorted(unknown))}"
+            f" (stages: {', '.join(n for n, _ in parsed)}; or log)"
         )
+    # the log configuration is the pipeline's: top-level `log`, then `ingest: {log: ...}`
+    log_dict = _merge(
+        _mapping(data.get("log"), f"{p}: log"), _mapping(overrides.get("log"), "config: log")
+    )
+    for name, params in parsed:
+        if name == "ingest" and "log" in params:
+            log_dict = _merge(log_dict, _mapping(params["log"], "ingest.log"))
+    log_config = from_dict(LogConfig, log_dict, "log")
     stages = []
     produced = {LOG}
-    for e in entries:
-        name, params = (
-            (e, {}) if isinstance(e, str) else (e.get("name"), dict(e.get("params") or {}))
-        )
-        if name not in STAGES:
-            raise ConfigError(f"{p}: unknown stage {name!r} (known: {', '.join(sorted(STAGES))})")
+    for name, params in parsed:
         spec = STAGES[name]
+        if name == "ingest":
+            params = {**params, "log": dataclasses.asdict(log_config)}
         missing = [i for i in spec.inputs if i not in produced]
         if missing:
             raise ConfigError(
                 f"{p}: stage {name} needs {', '.join(missing)}, produced by no earlier stage"
             )
         produced.update(spec.outputs)
-        params.update(overrides.get(name) or {})
-        stages.append(PipelineStage(spec, params))
-    return Pipeline(str(data.get("name", p.stem)), tuple(stages))
+        stages.append(PipelineStage(spec, from_dict(spec.params, params, name)))
+    return Pipeline(str(data.get("name", p.stem)), tuple(stages), log_config)
 
 
-def _file_digest(path: Path, whole: bool) -> str:
+def file_digest(path: Path, whole: bool = True) -> str:
+    """Content hash of a file or folder; a large log (``whole=False``) by size, mtime and its
+    first and last MiB."""
     h = hashlib.sha256()
     if path.is_dir():
         for f in sorted(path.rglob("*")):
             if f.is_file():
-                h.update(f.name.encode())
-                h.update(_file_digest(f, whole).encode())
+                h.update(str(f.relative_to(path)).encode())
+                h.update(file_digest(f, whole).encode())
         return h.hexdigest()
     st = path.stat()
     h.update(f"{st.st_size}".encode())
@@ -130,7 +190,7 @@ def _file_digest(path: Path, whole: bool) -> str:
         if whole or st.st_size <= 4 << 20:
             for block in iter(lambda: f.read(1 << 20), b""):
                 h.update(block)
-        else:  # large logs: size, mtime and the first and last MiB
+        else:
             h.update(f"{st.st_mtime_ns}".encode())
             h.update(f.read(1 << 20))
             f.seek(-(1 << 20), 2)
@@ -138,29 +198,106 @@ def _file_digest(path: Path, whole: bool) -> str:
     return h.hexdigest()
 
 
-def _code_digest(spec: StageSpec) -> str:
-    h = hashlib.sha256(__version__.encode())
-    for mod in spec.modules:
-        try:
-            h.update(inspect.getsource(importlib.import_module(mod)).encode())
-        except (OSError, TypeError, ImportError):
-            h.update(mod.encode())
-    return h.hexdigest()
+def _digest_or_dash(path: Path | None, whole: bool = True) -> bytes:
+    return file_digest(path, whole).encode() if path is not None and path.exists() else b"-"
 
 
-def stage_key(spec: StageSpec, params: dict[str, Any], log_path: Path | None, out: Path) -> str:
+def _jsonable(obj: Any) -> Any:
+    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+
+
+def stage_key(
+    spec: StageSpec,
+    params: Any,
+    log_path: Path | None,
+    out: Path,
+    log_config: LogConfig | None = None,
+    log_digest: bytes | None = None,
+) -> str:
+    """The cache key of ``spec`` with ``params`` on ``log_path`` in ``out``."""
     h = hashlib.sha256()
-    h.update(_code_digest(spec).encode())
-    h.update(json.dumps(params, sort_keys=True, default=str).encode())
-    for f in spec.key_files(params) if spec.key_files else []:
-        h.update(_file_digest(Path(f), whole=True).encode() if Path(f).exists() else b"-")
-    for name in spec.inputs:
-        p = log_path if name == LOG else out / name
+    h.update(code_digest(spec.run, spec.modules)[0].encode())
+    h.update(json.dumps(_jsonable(params), sort_keys=True, default=str).encode())
+    if spec.reads_log:
+        h.update(json.dumps(_jsonable(log_config or LogConfig()), sort_keys=True).encode())
+    for f in spec.key_files(params, log_path) if spec.key_files else []:
+        h.update(str(Path(f).name).encode())
+        h.update(_digest_or_dash(Path(f)))
+    for name in (*spec.inputs, *spec.optional):
         h.update(name.encode())
-        h.update(
-            _file_digest(p, whole=name != LOG).encode() if p is not None and p.exists() else b"-"
-        )
+        if name == LOG:
+            h.update(log_digest if log_digest is not None else _digest_or_dash(log_path, False))
+        else:
+            h.update(_digest_or_dash(out / name))
     return h.hexdigest()
+
+
+def _stamp(p: Path) -> list[int]:
+    st = p.stat()
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _remove(out: Path, names: tuple[str, ...] | list[str]) -> None:
+    for n in names:
+        p = out / n
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+
+
+def clean_temporaries(out: Path) -> int:
+    """Remove temporary files (``.NAME.*.tmp``) a killed writer left in ``out``; their count."""
+    n = 0
+    for d in (out, out / STATE_DIR, out / "plots"):
+        for f in d.glob(".*.tmp") if d.is_dir() else []:
+            with contextlib.suppress(OSError):
+                f.unlink()
+                n += 1
+    return n
+
+
+def _all_outputs() -> list[str]:
+    return sorted({o for s in STAGES.values() for o in s.outputs} | set(EXTRA_OUTPUTS))
+
+
+def _retarget(out: Path, state: Path, log_path: Path | None, log_digest: bytes) -> bool:
+    """Forget every earlier result when ``out`` held a run on another log (or another version of
+    it); write this run's manifest. True when something was removed."""
+    manifest = state / MANIFEST
+    now = {"log": str(log_path.resolve()) if log_path else None, "log_digest": log_digest.decode()}
+    try:
+        before = json.loads(manifest.read_text())
+    except (OSError, ValueError):
+        before = None
+    changed = False
+    if before != now:
+        had = [o for o in _all_outputs() if (out / o).exists()] + [
+            r.name for r in state.glob("*.json")
+        ]
+        if before is not None or had:
+            changed = bool(had)
+            _remove(out, _all_outputs())
+            for r in state.glob("*.json"):
+                r.unlink(missing_ok=True)
+        with atomic_path(manifest) as tmp:
+            tmp.write_text(json.dumps(now))
+    return changed
+
+
+def _cached(rec_path: Path, key: str, out: Path, spec: StageSpec) -> dict | None:
+    try:
+        rec = json.loads(rec_path.read_text())
+    except (OSError, ValueError):
+        return None
+    if rec.get("key") != key:
+        return None
+    stamps = rec.get("outputs", {})
+    for o in spec.outputs:
+        p = out / o
+        if not p.exists() or stamps.get(o) != _stamp(p):
+            return None
+    return rec
 
 
 def run_pipeline(
@@ -169,55 +306,80 @@ def run_pipeline(
     out: Path,
     force: bool = False,
     from_stage: str | None = None,
-    on_stage: Any = None,
+    on_stage: Callable[[StageRecord], None] | None = None,
 ) -> RunResult:
     """Run ``pipeline`` on ``log_path`` into ``out``; failures stop dependent stages only."""
     if from_stage is not None and from_stage not in pipeline.names:
         raise DoorlogError(
             f"--from {from_stage}: not a stage of {pipeline.name} ({', '.join(pipeline.names)})"
         )
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise DoorlogError(f"--out {out}: exists and is not a folder")
+    if log_path is not None and not log_path.exists():
+        raise DoorlogError(f"{log_path}: no such file or directory")
+    with folder_lock(out, f"doorlog run {log_path}"):
+        return _run_locked(pipeline, log_path, out, force, from_stage, on_stage)
+
+
+def _run_locked(
+    pipeline: Pipeline,
+    log_path: Path | None,
+    out: Path,
+    force: bool,
+    from_stage: str | None,
+    on_stage: Callable[[StageRecord], None] | None,
+) -> RunResult:
     state = out / STATE_DIR
-    state.mkdir(exist_ok=True)
+    state.mkdir(parents=True, exist_ok=True)
+    n_tmp = clean_temporaries(out)
+    if n_tmp:
+        log.info("removed %d temporary file(s) of an interrupted run in %s", n_tmp, out)
+    log_digest = _digest_or_dash(log_path, False)
+    if _retarget(out, state, log_path, log_digest):
+        log.info("%s held results of another log: removed", out)
     records: list[StageRecord] = []
-    failed_outputs: set[str] = set()
+    unavailable: set[str] = set()  # outputs of failed or skipped stages
     rerun = force
+
+    def emit(rec: StageRecord) -> None:
+        records.append(rec)
+        if on_stage:
+            on_stage(rec)
+
     for ps in pipeline.stages:
         spec = ps.spec
         if from_stage == spec.name:
             rerun = True
         rec_path = state / f"{spec.name}.json"
-        blocked = [i for i in spec.inputs if i in failed_outputs]
+        blocked = [i for i in spec.inputs if i in unavailable]
         if blocked:
-            records.append(
+            rec_path.unlink(missing_ok=True)
+            _remove(out, spec.outputs)
+            unavailable.update(spec.outputs)
+            emit(
                 StageRecord(
                     spec.name, "skipped", reason=f"needs {', '.join(blocked)} (failed upstream)"
                 )
             )
-            failed_outputs.update(spec.outputs)
             continue
-        key = stage_key(spec, ps.params, log_path, out)
-        if not rerun and rec_path.is_file():
-            try:
-                rec = json.loads(rec_path.read_text())
-            except (OSError, ValueError):
-                rec = {}
-            if rec.get("key") == key and all((out / o).exists() for o in spec.outputs):
-                records.append(
-                    StageRecord(
-                        spec.name,
-                        "cached",
-                        rec.get("seconds", 0.0),
-                        warnings=rec.get("warnings", []),
-                    )
+        key = stage_key(spec, ps.params, log_path, out, pipeline.log_config, log_digest)
+        if not rerun and (rec := _cached(rec_path, key, out, spec)) is not None:
+            emit(
+                StageRecord(
+                    spec.name, "cached", rec.get("seconds", 0.0), warnings=rec.get("warnings", [])
                 )
-                if on_stage:
-                    on_stage(records[-1])
-                continue
-        ctx = StageContext(log_path, out, dict(ps.params))
+            )
+            continue
+        # from here on the old results are gone: a kill now leaves the stage to be redone
+        rec_path.unlink(missing_ok=True)
+        _remove(out, spec.outputs)
+        ctx = StageContext(log_path, out, ps.params, pipeline.log_config)
         t0 = time.perf_counter()
         try:
             spec.run(ctx)
+            missing = [o for o in spec.outputs if not (out / o).exists()]
+            if missing:
+                raise RuntimeError(f"stage {spec.name} did not write {', '.join(missing)}")
         except Exception as exc:  # noqa: BLE001 - one stage's failure must not stop the others
             dt = time.perf_counter() - t0
             if isinstance(exc, DoorlogError):
@@ -225,21 +387,15 @@ def run_pipeline(
             else:  # a bug, not bad input: say so, keep the traceback in the debug log
                 log.debug("stage %s crashed", spec.name, exc_info=True)
                 reason = f"internal error: {type(exc).__name__}: {exc}"
-            records.append(StageRecord(spec.name, "failed", dt, reason, ctx.warnings))
-            failed_outputs.update(spec.outputs)
-            rec_path.unlink(missing_ok=True)
+            _remove(out, spec.outputs)
+            unavailable.update(spec.outputs)
             log.error("stage %s failed: %s", spec.name, reason)
-
-            if on_stage:
-                on_stage(records[-1])
+            emit(StageRecord(spec.name, "failed", dt, reason, ctx.warnings))
             continue
         dt = time.perf_counter() - t0
-        missing = [o for o in spec.outputs if not (out / o).exists()]
-        if missing:
-            raise RuntimeError(f"stage {spec.name} did not write {', '.join(missing)}")
+        rec = {"key": key, "seconds": dt, "warnings": ctx.warnings,
+               "outputs": {o: _stamp(out / o) for o in spec.outputs}}  # fmt: skip
         with atomic_path(rec_path) as tmp:
-            tmp.write_text(json.dumps({"key": key, "seconds": dt, "warnings": ctx.warnings}))
-        records.append(StageRecord(spec.name, "done", dt, warnings=ctx.warnings))
-        if on_stage:
-            on_stage(records[-1])
+            tmp.write_text(json.dumps(rec))
+        emit(StageRecord(spec.name, "done", dt, warnings=ctx.warnings))
     return RunResult(out, records)

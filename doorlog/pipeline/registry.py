@@ -1,25 +1,43 @@
-"""The stage registry: each stage declares its inputs and outputs (files in the output folder)."""
+"""The stage registry: the contract every stage declares.
+
+A stage declares its typed parameters (a dataclass, validated with :func:`doorlog.config.from_dict`
+when the pipeline is loaded), the files it reads (``inputs``: required, produced by an earlier
+stage; ``optional``: read when present), the files it writes (``outputs``), data files outside the
+output folder whose content it depends on (``key_files``, e.g. detector weights or the log's
+ground truth) and whether it reads the log. Its code version is the import closure of its function
+(:mod:`doorlog.pipeline.codehash`).
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from doorlog.config import LogConfig
+
 log = logging.getLogger(__name__)
 
 LOG = "log"  # the input name of the log itself
 
 
+@dataclass(frozen=True)
+class NoParams:
+    """A stage without parameters."""
+
+
 @dataclass
 class StageContext:
-    """What a stage sees: the log, the output folder, its parameters, and where to warn."""
+    """What a stage sees: the log, the output folder, its typed parameters, the pipeline's log
+    configuration (topics, frame assembly) and where to warn."""
 
     log: Path | None
     out: Path
-    params: dict[str, Any]
+    params: Any = field(default_factory=NoParams)
+    log_config: LogConfig = field(default_factory=LogConfig)
     warnings: list[str] = field(default_factory=list)
 
     def path(self, name: str) -> Path:
@@ -36,10 +54,20 @@ class StageSpec:
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     run: Callable[[StageContext], None]
-    modules: tuple[str, ...]  # modules whose source counts as the stage's code version
+    params: type = NoParams
+    optional: tuple[str, ...] = ()
     doc: str = ""
-    # data files (e.g. model weights) whose content counts too, from the stage's parameters
-    key_files: Callable[[dict[str, Any]], list[Path]] | None = None
+    # data files whose content counts too (e.g. model weights), from the stage's parameters and log
+    key_files: Callable[[Any, Path | None], list[Path]] | None = None
+    # extra modules whose source counts, beyond the import closure of ``run``
+    modules: tuple[str, ...] = ()
+
+    @property
+    def reads_log(self) -> bool:
+        return LOG in self.inputs
+
+    def param_names(self) -> list[str]:
+        return [f.name for f in dataclasses.fields(self.params)]
 
 
 STAGES: dict[str, StageSpec] = {}
@@ -49,16 +77,16 @@ def stage(
     name: str,
     inputs: tuple[str, ...],
     outputs: tuple[str, ...],
+    params: type = NoParams,
+    optional: tuple[str, ...] = (),
+    key_files: Callable[[Any, Path | None], list[Path]] | None = None,
     modules: tuple[str, ...] = (),
-    key_files: Callable[[dict[str, Any]], list[Path]] | None = None,
 ) -> Callable[[Callable[[StageContext], None]], Callable[[StageContext], None]]:
     """Register ``fn`` as stage ``name``."""
 
     def deco(fn: Callable[[StageContext], None]) -> Callable[[StageContext], None]:
-        mods = (fn.__module__, *modules)
-        STAGES[name] = StageSpec(
-            name, inputs, outputs, fn, mods, (fn.__doc__ or "").strip(), key_files
-        )
+        STAGES[name] = StageSpec(name, inputs, outputs, fn, params, optional,
+                                 (fn.__doc__ or "").strip(), key_files, modules)  # fmt: skip
         return fn
 
     return deco

@@ -1,35 +1,70 @@
 """The stages doorlog pipelines are built from. Each wraps one stage package.
 
-Parameters (a stage's ``params`` in the pipeline YAML, or a ``--config`` section named after it):
-``ingest.log`` (LogConfig), ``detect.weights|stride|conf``, ``grasp.boxes`` (``auto``: the
-simulator's truth boxes when ``LOG.truth.parquet`` exists, else ``detections.parquet``;
-``truth``; ``detections``), ``grasp.config`` (GraspConfig), ``grasp.urdf``, ``unlatch.config`` /
-``trajectories.config`` / ``replan.config`` (ManipConfig), ``articulation.config``
-(ArticulationConfig).
+Each stage declares its parameters as a dataclass (``params:`` of the stage in the pipeline YAML,
+or a ``--config`` section named after it; unknown keys and bad values are rejected when the
+pipeline is loaded). The log configuration (topics, frame assembly: ``configs/hsr.yaml``) is the
+pipeline's, shared by every stage that reads the log: a top-level ``log:`` section, or
+``ingest: {log: ...}``.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from doorlog.config import LogConfig, from_dict
+from doorlog.articulation.config import ArticulationConfig
+from doorlog.config import LogConfig, bounded
 from doorlog.errors import DoorlogError
+from doorlog.geometry.config import GraspConfig
+from doorlog.manip.config import ManipConfig
 from doorlog.pipeline.registry import LOG, StageContext, stage
 from doorlog.util.atomic import atomic_path, write_parquet
 
 
-def _log_config(ctx: StageContext) -> LogConfig:
-    return from_dict(LogConfig, ctx.params.get("log", {}), "log")
+@dataclass(frozen=True)
+class IngestParams:
+    log: LogConfig = field(default_factory=LogConfig)  # the pipeline's log configuration
 
 
-def _manip_config(ctx: StageContext):
-    from doorlog.manip.config import ManipConfig
+@dataclass(frozen=True)
+class DetectParams:
+    weights: str | None = None  # a .pt checkpoint or .onnx; None: the shipped default model
+    stride: int = bounded(1, ge=1)  # every n-th RGB image
+    conf: float = bounded(0.25, ge=0.0, le=1.0)  # minimum score kept
 
-    return from_dict(ManipConfig, ctx.params.get("config", {}), "config")
+
+@dataclass(frozen=True)
+class GraspParams:
+    # detections: the detector's boxes; truth: the simulator's (ablations); auto: truth if present
+    boxes: str = bounded("auto", choices=("auto", "truth", "detections"))
+    config: GraspConfig = field(default_factory=GraspConfig)
+    urdf: str | None = None  # robot model for IK (None: doorlog's HSR model)
+
+
+@dataclass(frozen=True)
+class ManipParams:
+    config: ManipConfig = field(default_factory=ManipConfig)
+
+
+@dataclass(frozen=True)
+class ReplanParams:
+    config: ManipConfig = field(default_factory=ManipConfig)
+    urdf: str | None = None
+
+
+@dataclass(frozen=True)
+class ArticulationParams:
+    config: ArticulationConfig = field(default_factory=ArticulationConfig)
+
+
+@dataclass(frozen=True)
+class ViewParams:
+    every: int = bounded(1, ge=1)  # log every n-th camera image
 
 
 def _default_weights() -> Path:
@@ -38,8 +73,15 @@ def _default_weights() -> Path:
     return default_weights()
 
 
-def _write_json(path: Path, data: dict) -> None:
+def _truth_files(log: Path | None) -> list[Path]:
+    if log is None:
+        return []
+    from doorlog.sim.truth import truth_paths
 
+    return sorted(truth_paths(log).values())
+
+
+def _write_json(path: Path, data: dict) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data, indent=1, default=_json_default))
 
@@ -54,18 +96,13 @@ def _json_default(o):
     return str(o)
 
 
-@stage(
-    "ingest",
-    inputs=(LOG,),
-    outputs=("info.json", "frames.parquet"),
-    modules=("doorlog.io.frame_table",),
-)
+@stage("ingest", inputs=(LOG,), outputs=("info.json", "frames.parquet"), params=IngestParams)
 def ingest(ctx: StageContext) -> None:
     """Log summary (``info.json``) and the RGB-D frames table (``frames.parquet``)."""
     from doorlog.io import open_log
     from doorlog.io.frame_table import frame_table
 
-    cfg = _log_config(ctx)
+    cfg = ctx.log_config
     with open_log(ctx.log) as reader:
         summary = reader.summary()
         stats: dict[str, int] = {}
@@ -76,25 +113,22 @@ def ingest(ctx: StageContext) -> None:
             f"no RGB-D frames could be assembled: {stats.get('rgb', 0)} RGB and "
             f"{stats.get('depth', 0)} depth images in the log"
         )
-    _write_json(ctx.path("info.json"), summary.to_json())
+    info = summary.to_json()
+    info["path"] = str(Path(ctx.log).resolve())  # absolute: the folder is usable from anywhere
+    info["log_config"] = asdict(cfg)  # the topics and frame settings every stage used
+    _write_json(ctx.path("info.json"), info)
     write_parquet(df, ctx.path("frames.parquet"))
 
 
-@stage(
-    "detect",
-    inputs=(LOG, "frames.parquet"),
-    outputs=("detections.parquet",),
-    modules=("doorlog.detect.infer", "doorlog.detect.logs", "doorlog.detect.export"),
-    key_files=lambda p: [Path(p["weights"]) if p.get("weights") else _default_weights()],
-)
+@stage("detect", inputs=(LOG, "frames.parquet"), outputs=("detections.parquet",), params=DetectParams,
+       key_files=lambda p, log: [Path(p.weights) if p.weights else _default_weights()])  # fmt: skip
 def detect(ctx: StageContext) -> None:
     """The CNN detector on the log's RGB frames (every ``stride``-th): ``detections.parquet``."""
     from doorlog.detect.logs import detect_log
 
-    detect_log(
-        ctx.log, ctx.path("detections.parquet"), weights=ctx.params.get("weights"),
-        stride=int(ctx.params.get("stride", 1)), conf=float(ctx.params.get("conf", 0.25)),
-    )  # fmt: skip
+    p: DetectParams = ctx.params
+    detect_log(ctx.log, ctx.path("detections.parquet"), weights=p.weights, stride=p.stride,
+               conf=p.conf, topics=ctx.log_config.topics)  # fmt: skip
 
 
 def _box_source(ctx: StageContext):
@@ -105,53 +139,57 @@ def _box_source(ctx: StageContext):
         truth_path,
     )
 
-    mode = ctx.params.get("boxes", "auto")
+    mode = ctx.params.boxes
     truth = truth_path(ctx.log)
     if mode == "truth" or (mode == "auto" and truth.is_file()):
+        if not truth.is_file():
+            raise DoorlogError(f"grasp.boxes: truth, but the log has no {truth.name}")
         return table_source(load_truth_boxes(truth)), "truth"
-    if mode in ("auto", "detections"):
-        return table_source(load_detections(ctx.path("detections.parquet"))), "detections"
-    raise DoorlogError(f"grasp.boxes must be auto, truth or detections (got {mode!r})")
+    return table_source(load_detections(ctx.path("detections.parquet"))), "detections"
+
+
+def _grasp_files(p: GraspParams, log: Path | None) -> list[Path]:
+    files = [Path(p.urdf)] if p.urdf else []
+    return files + (_truth_files(log) if p.boxes != "detections" else [])
 
 
 @stage("grasp", inputs=(LOG, "detections.parquet"), outputs=("features.parquet", "grasps.parquet", "ik.parquet"),
-       modules=("doorlog.geometry.stage", "doorlog.geometry.features", "doorlog.geometry.ik"))  # fmt: skip
+       params=GraspParams, key_files=_grasp_files)  # fmt: skip
 def grasp(ctx: StageContext) -> None:
     """3-D door and handle features, grasp poses in odom, handle tracks and whole-body IK."""
-    from doorlog.geometry.config import GraspConfig
     from doorlog.geometry.stage import run_stage, write_outputs
 
     source, kind = _box_source(ctx)
     if kind == "truth":
         ctx.warn("grasp: boxes from the simulator's ground truth (LOG.truth.parquet)")
-    cfg = from_dict(GraspConfig, ctx.params.get("config", {}), "grasp.config")
-    res = run_stage(ctx.log, source, cfg, _log_config(ctx), ctx.params.get("urdf"))
+    p: GraspParams = ctx.params
+    res = run_stage(ctx.log, source, p.config, ctx.log_config, p.urdf)
     write_outputs(res, ctx.out)
 
 
 @stage("unlatch", inputs=(LOG,),
        outputs=("phases.parquet", "unlatch.parquet", "unlatch_attempts.parquet", "wrench.parquet", "robot_trajectory.parquet"),
-       modules=("doorlog.manip.session", "doorlog.manip.unlatch", "doorlog.manip.phases", "doorlog.manip.stage"))  # fmt: skip
+       params=ManipParams)  # fmt: skip
 def unlatch(ctx: StageContext) -> None:
     """Session phases, the unlatch analysis (mechanism, pull or push) and the robot's handle
     trajectory while held (one pass over the joint states and the wrench)."""
     from doorlog.manip.stage import run_unlatch
 
-    res = run_unlatch(ctx.log, ctx.out, _log_config(ctx), _manip_config(ctx))
+    res = run_unlatch(ctx.log, ctx.out, ctx.log_config, ctx.params.config)
     ctx.warnings.extend(res.warnings)
 
 
 @stage("trajectories", inputs=(LOG, "features.parquet", "grasps.parquet", "robot_trajectory.parquet"),
        outputs=("trajectory.parquet", "trajectory_summary.json"),
-       modules=("doorlog.manip.human", "doorlog.manip.stage", "doorlog.manip.egomotion"))  # fmt: skip
+       params=ManipParams)  # fmt: skip
 def trajectories(ctx: StageContext) -> None:
     """The handle's trajectory: the robot's hand while held (from the unlatch stage), or a human
     demo's moving handle (from the grasp stage's per-frame handle centroids)."""
     from doorlog.manip.stage import trajectory_from, write_trajectory
 
     robot = pd.read_parquet(ctx.path("robot_trajectory.parquet"))
-    traj, summary, warnings = trajectory_from(robot, ctx.path("grasps.parquet"), _manip_config(ctx), ctx.log,
-                                              ctx.path("features.parquet"), _log_config(ctx))  # fmt: skip
+    traj, summary, warnings = trajectory_from(robot, ctx.path("grasps.parquet"), ctx.params.config, ctx.log,
+                                              ctx.path("features.parquet"), ctx.log_config)  # fmt: skip
 
     for w in warnings:
         ctx.warn(w)
@@ -184,13 +222,13 @@ def opening_points(out: Path, min_step: float = 0.005) -> tuple[np.ndarray, pd.D
 
 
 @stage("articulation", inputs=("trajectory.parquet", "unlatch.parquet"), outputs=("articulation.json", "articulation_series.parquet"),
-       modules=("doorlog.articulation.select", "doorlog.articulation.mlesac"))  # fmt: skip
+       params=ArticulationParams)  # fmt: skip
 def articulation(ctx: StageContext) -> None:
     """Model selection on the opening (MLESAC + BIC), and the posterior as observations grow."""
-    from doorlog.articulation import ArticulationConfig, fit_all, incremental
+    from doorlog.articulation import fit_all, incremental
     from doorlog.articulation.select import default_steps
 
-    cfg = from_dict(ArticulationConfig, ctx.params.get("config", {}), "articulation.config")
+    cfg = ctx.params.config
     pts, _ = opening_points(ctx.out)
     cols = ["n", "best", "p_rigid", "p_prismatic", "p_revolute", "radius"]
     if len(pts) < 3:
@@ -219,34 +257,37 @@ def articulation(ctx: StageContext) -> None:
 
 
 @stage("replan", inputs=("trajectory.parquet", "unlatch.parquet"), outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
-       modules=("doorlog.manip.replan", "doorlog.manip.stage", "doorlog.tsr.doors", "doorlog.tsr.tsr"))  # fmt: skip
+       params=ReplanParams, key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [])  # fmt: skip
 def replan(ctx: StageContext) -> None:
     """TSR-constrained whole-body replanning of the opening; planned vs executed; compliance."""
     from doorlog.manip.stage import run_replan
 
-    res = run_replan(ctx.out, ctx.params.get("urdf"), _manip_config(ctx))
+    res = run_replan(ctx.out, ctx.params.urdf, ctx.params.config)
     ctx.warnings.extend(res.warnings)
     if res.summary.get("status") != "ok":
         ctx.warn(f"replan: {res.summary.get('status')}")
 
 
-@stage("report", inputs=("info.json", "frames.parquet", "articulation.json", "unlatch.parquet", "replan_summary.parquet"),
-       outputs=("report.md", "scores.json"), modules=("doorlog.report.report",))  # fmt: skip
+@stage("report", inputs=("info.json", "frames.parquet"),
+       optional=("detections.parquet", "grasps.parquet", "ik.parquet", "unlatch.parquet", "phases.parquet",
+                 "wrench.parquet", "trajectory.parquet", "articulation.json", "articulation_series.parquet",
+                 "replan_summary.parquet"),
+       outputs=("report.md", "scores.json"), key_files=lambda p, log: _truth_files(log))  # fmt: skip
 def report(ctx: StageContext) -> None:
     """``report.md`` with plots, and ``scores.json`` (every stage against ground truth if any)."""
     from doorlog.report.report import write_report
 
+    shutil.rmtree(ctx.path("plots"), ignore_errors=True)  # only this run's plots
     write_report(ctx.out, ctx.log)
 
 
-@stage(
-    "view",
-    inputs=("info.json", "frames.parquet", "report.md"),
-    outputs=("recording.rrd",),
-    modules=("doorlog.report.view",),
-)
+@stage("view", inputs=(LOG, "info.json", "frames.parquet"),
+       optional=("features.parquet", "detections.parquet", "grasps.parquet", "trajectory.parquet",
+                 "articulation.json", "articulation_series.parquet", "wrench.parquet"),
+       outputs=("recording.rrd",), params=ViewParams)  # fmt: skip
 def view(ctx: StageContext) -> None:
     """The rerun recording of the processed log (``recording.rrd``; open with ``rerun``)."""
     from doorlog.report.view import build_recording
 
-    build_recording(ctx.out, ctx.path("recording.rrd"), ctx.log, int(ctx.params.get("every", 1)))
+    build_recording(ctx.out, ctx.path("recording.rrd"), ctx.log, ctx.params.every,
+                    log_cfg=ctx.log_config, warn=ctx.warn)  # fmt: skip

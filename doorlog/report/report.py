@@ -71,6 +71,11 @@ def door_table(folder: Path) -> pd.DataFrame:
     return df
 
 
+def _save(fig, path: Path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+
+
 def plots(folder: Path) -> list[str]:
     import matplotlib
 
@@ -100,7 +105,7 @@ def plots(folder: Path) -> list[str]:
         ax.legend(fontsize=7)
         ax.set_title("handle trajectory and model (top view)")
         fig.tight_layout()
-        fig.savefig(out / "trajectory.png", dpi=110)
+        _save(fig, out / "trajectory.png")
         plt.close(fig)
         made.append("plots/trajectory.png")
     series = read_table(folder, "articulation_series.parquet")
@@ -114,7 +119,7 @@ def plots(folder: Path) -> list[str]:
         ax.legend()
         ax.set_title("model posterior as observations arrive")
         fig.tight_layout()
-        fig.savefig(out / "posterior.png", dpi=110)
+        _save(fig, out / "posterior.png")
         plt.close(fig)
         made.append("plots/posterior.png")
     wrench = read_table(folder, "wrench.parquet")
@@ -141,7 +146,7 @@ def plots(folder: Path) -> list[str]:
         a1.legend(fontsize=7)
         a2.legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(out / "wrench.png", dpi=110)
+        _save(fig, out / "wrench.png")
         plt.close(fig)
         made.append("plots/wrench.png")
     return made

@@ -12,16 +12,32 @@ over the ``observations`` timeline.
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from doorlog.config import LogConfig
 from doorlog.errors import DoorlogError
 from doorlog.report.tables import read_json, read_table
 from doorlog.util.atomic import atomic_path
 
 TIMELINE = "log_time"
+_log = logging.getLogger(__name__)
+
+
+def _log_config_of(folder: Path) -> LogConfig:
+    """The log configuration the run used (``info.json``), else the defaults."""
+    from doorlog.config import from_dict
+
+    saved = read_json(folder, "info.json").get("log_config")
+    return (
+        from_dict(LogConfig, saved, "info.json log_config")
+        if isinstance(saved, dict)
+        else LogConfig()
+    )
 
 
 def _time(rec, t_ns: int) -> None:
@@ -81,8 +97,9 @@ def _log_roi(rec, fr, doors: pd.DataFrame, poses: dict[int, np.ndarray]) -> int:
 
 
 def build_recording(
-    folder: Path, save: Path, log: Path | None = None, image_every: int = 1, roi_every: int = 10
-) -> dict[str, int]:
+    folder: Path, save: Path, log: Path | None = None, image_every: int = 1, roi_every: int = 10,
+    log_cfg: LogConfig | None = None, warn: Callable[[str], None] | None = None,
+) -> dict[str, int]:  # fmt: skip
     """Write ``save`` (.rrd) from the outputs in ``folder`` (and the log's images); entity counts."""
     import rerun as rr
 
@@ -116,13 +133,19 @@ def build_recording(
         dets = read_table(folder, "detections.parquet")
         if log is None and "path" in (info := read_json(folder, "info.json")):
             p = Path(info["path"])
-            log = p if p.exists() else None
+            if p.exists():
+                log = p
+            else:
+                (warn or _log.warning)(
+                    f"view: the log {p} is not there: images and depth left out (give it with --log)"
+                )
         if log is not None:
             from doorlog.io import iter_rgbd_frames, open_log
 
+            cfg = log_cfg or _log_config_of(folder)
             with open_log(log) as reader:
                 pinhole = False
-                for i, fr in enumerate(iter_rgbd_frames(reader)):
+                for i, fr in enumerate(iter_rgbd_frames(reader, cfg.topics, cfg.frames)):
                     if i % image_every:
                         continue
                     _time(rec, fr.stamp_ns)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -33,11 +35,26 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     tmp_path = temp_beside(final)
     try:
         yield tmp_path
+        _stall("before", final)
         os.replace(tmp_path, final)
+        _stall("after", final)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+STALL_ENV = "DOORLOG_TEST_STALL"
+
+
+def _stall(when: str, final: Path) -> None:
+    """Fault injection for the kill tests: with ``DOORLOG_TEST_STALL=before:NAME`` (or
+    ``after:NAME``) the process announces on stderr that it is about to rename (or has renamed)
+    the output ``NAME`` and waits there, so a test can kill it at that exact point."""
+    spec = os.environ.get(STALL_ENV)
+    if spec and spec == f"{when}:{final.name}":
+        print(f"doorlog-test-stall {when} {final}", file=sys.stderr, flush=True)
+        time.sleep(float(os.environ.get("DOORLOG_TEST_STALL_S", "120")))
 
 
 def write_parquet(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
