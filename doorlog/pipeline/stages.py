@@ -19,11 +19,16 @@ import pandas as pd
 
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.config import LogConfig, bounded
-from doorlog.errors import DoorlogError
+from doorlog.errors import ConfigError, DoorlogError
 from doorlog.geometry.config import GraspConfig
 from doorlog.manip.config import ManipConfig
 from doorlog.pipeline.registry import LOG, StageContext, stage
 from doorlog.util.atomic import atomic_path, write_parquet
+
+
+def _exists(path: str | None, where: str) -> None:
+    if path is not None and not Path(path).is_file():
+        raise ConfigError(f"{where}: {path}: no such file")
 
 
 @dataclass(frozen=True)
@@ -37,6 +42,9 @@ class DetectParams:
     stride: int = bounded(1, ge=1)  # every n-th RGB image
     conf: float = bounded(0.25, ge=0.0, le=1.0)  # minimum score kept
 
+    def __post_init__(self) -> None:
+        _exists(self.weights, "detect.weights")
+
 
 @dataclass(frozen=True)
 class GraspParams:
@@ -44,6 +52,9 @@ class GraspParams:
     boxes: str = bounded("auto", choices=("auto", "truth", "detections"))
     config: GraspConfig = field(default_factory=GraspConfig)
     urdf: str | None = None  # robot model for IK (None: doorlog's HSR model)
+
+    def __post_init__(self) -> None:
+        _exists(self.urdf, "grasp.urdf")
 
 
 @dataclass(frozen=True)
@@ -55,6 +66,9 @@ class ManipParams:
 class ReplanParams:
     config: ManipConfig = field(default_factory=ManipConfig)
     urdf: str | None = None
+
+    def __post_init__(self) -> None:
+        _exists(self.urdf, "replan.urdf")
 
 
 @dataclass(frozen=True)
