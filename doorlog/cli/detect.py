@@ -226,8 +226,18 @@ def detect_cmd(
         det.tta = True
     out.mkdir(parents=True, exist_ok=True)
     if _is_log(input):
-        n = _detect_log(input, out, det, names, batch)
-        typer.echo(f"{n} detections in {out / 'detections.parquet'}")
+        from doorlog.detect.logs import detect_log
+
+        # the pipeline's detect path; the detector already applied --conf (default 0.001)
+        df = detect_log(
+            input,
+            out / "detections.parquet",
+            conf=0.0 if conf is None else conf,
+            batch=batch,
+            detector=det,
+            class_names=list(names),
+        )
+        typer.echo(f"{len(df)} detections in {out / 'detections.parquet'}")
         return
     paths = [input] if input.is_file() else list_images(input)
     if not paths:
@@ -261,66 +271,6 @@ def detect_cmd(
         f"{written} prediction files in {out}"
         + (f" ({skipped} unreadable images skipped)" if skipped else "")
     )
-
-
-def _detect_log(path: Path, out: Path, det, names: list[str], batch: int) -> int:
-    """Detect on every RGB frame of a log; writes ``out/detections.parquet``."""
-    import numpy as np
-    import pandas as pd
-
-    from doorlog.config import TopicConfig
-    from doorlog.io import open_log, pick_topic
-    from doorlog.util.atomic import write_parquet
-
-    rows: list[tuple] = []
-
-    def flush(stamps: list[int], imgs: list[np.ndarray]) -> None:
-        for t, d in zip(stamps, det(imgs), strict=True):
-            for (x1, y1, x2, y2), s, c in zip(d.boxes, d.scores, d.classes, strict=True):
-                rows.append(
-                    (int(t), names[int(c)], float(s), float(x1), float(y1), float(x2), float(y2))
-                )
-
-    with open_log(path) as reader:
-        topic = pick_topic(reader, TopicConfig().rgb, "RGB image")
-        stamps: list[int] = []
-        imgs: list[np.ndarray] = []
-        for msg in reader.messages([topic]):
-            img = msg.data
-            data = img.data
-            if img.encoding == "bgr8":
-                bgr = data
-            elif img.encoding in ("rgb8", "rgba8", "bgra8"):
-                bgr = (
-                    np.ascontiguousarray(data[..., 2::-1])
-                    if img.encoding != "bgra8"
-                    else np.ascontiguousarray(data[..., :3])
-                )
-            elif img.encoding in ("mono8", "8UC1"):
-                bgr = np.repeat(data[..., None], 3, axis=2)
-            else:
-                raise DoorlogError(f"{path}: unsupported RGB encoding {img.encoding!r} on {topic}")
-            stamps.append(img.header.stamp_ns)
-            imgs.append(bgr)
-            if len(imgs) >= batch:
-                flush(stamps, imgs)
-                stamps, imgs = [], []
-        if imgs:
-            flush(stamps, imgs)
-    df = pd.DataFrame(rows, columns=["stamp_ns", "class", "score", "x1", "y1", "x2", "y2"])
-    df = df.astype(
-        {
-            "stamp_ns": "int64",
-            "class": "string",
-            "score": "float32",
-            "x1": "float32",
-            "y1": "float32",
-            "x2": "float32",
-            "y2": "float32",
-        }
-    )
-    write_parquet(df, out / "detections.parquet")
-    return len(df)
 
 
 def evaluate_cmd(

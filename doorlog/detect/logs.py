@@ -1,5 +1,8 @@
 """Detection on the RGB frames of a log: ``detections.parquet`` (``stamp_ns, class, score,
-x1, y1, x2, y2``, pixels, canonical class names)."""
+x1, y1, x2, y2``, pixels, canonical class names).
+
+The one detect-on-a-log path: the pipeline's ``detect`` stage and ``doorlog detect LOG`` both call
+:func:`detect_log`, so both write the same table with the same dtypes (:data:`DTYPES`)."""
 
 from __future__ import annotations
 
@@ -14,6 +17,16 @@ from doorlog.errors import DoorlogError
 from doorlog.util.atomic import write_parquet
 
 COLUMNS = ["stamp_ns", "class", "score", "x1", "y1", "x2", "y2"]
+# the dtypes of ``detections.parquet`` (docs/detector.md), also for a table without rows
+DTYPES = {
+    "stamp_ns": "int64",
+    "class": "object",
+    "score": "float32",
+    "x1": "float64",
+    "y1": "float64",
+    "x2": "float64",
+    "y2": "float64",
+}
 
 
 def _bgr(img) -> np.ndarray:
@@ -33,11 +46,20 @@ def detect_log(
     class_names: list[str] | None = None,
     topics: TopicConfig | None = None,
 ) -> pd.DataFrame:
-    """Run the detector (default: the shipped model) on every ``stride``-th RGB image of ``log``."""
+    """Run the detector (default: the shipped model) on every ``stride``-th RGB image of ``log``;
+    write the boxes with score >= ``conf`` to ``out`` (a parquet file) and return them.
+
+    ``detector`` (called on lists of BGR images, returning objects with ``boxes``, ``scores`` and
+    ``classes``) and ``class_names`` replace the model built from ``weights``/``conf``; ``batch``
+    is the number of images per call. The RGB topic is the first of ``topics.rgb`` in the log.
+    """
+    from doorlog.errors import DecodeError
     from doorlog.io import open_log, pick_topic
 
     if stride < 1:
         raise DoorlogError("detect stride must be >= 1")
+    if batch < 1:
+        raise DoorlogError("detect batch must be >= 1")
     if detector is None:
         from doorlog.detect.export import predictor_for
 
@@ -70,13 +92,17 @@ def detect_log(
         for i, msg in enumerate(reader.messages([topic])):
             if i % stride:
                 continue
+            try:
+                bgr = _bgr(msg.data)
+            except DecodeError as exc:
+                raise DecodeError(f"{log}: {topic}: {exc}") from exc
             stamps.append(msg.data.header.stamp_ns)
-            imgs.append(_bgr(msg.data))
+            imgs.append(bgr)
             if len(imgs) >= batch:
                 flush(stamps, imgs)
                 stamps, imgs = [], []
         if imgs:
             flush(stamps, imgs)
-    df = pd.DataFrame(rows, columns=COLUMNS).astype({"stamp_ns": "int64", "score": "float32"})
+    df = pd.DataFrame(rows, columns=COLUMNS).astype(DTYPES)
     write_parquet(df, out)
     return df

@@ -53,13 +53,27 @@ def depth_to_metres(img: Image, min_m: float = 0.0, max_m: float = np.inf) -> np
 
 
 def rgb_of(img: Image) -> np.ndarray:
-    if img.encoding == "rgb8":
-        return img.data
-    if img.encoding == "rgba8":
-        return np.ascontiguousarray(img.data[..., :3])
-    if img.encoding in ("mono8", "8UC1"):
-        return np.repeat(img.data[..., None], 3, axis=2)
-    raise DecodeError(f"unsupported colour encoding {img.encoding!r}")
+    """``(H, W, 3)`` uint8 RGB pixels of a colour (or grey) image record.
+
+    Handles every encoding :mod:`doorlog.io.decode` produces: ``rgb8``/``8UC3`` (as is),
+    ``rgba8`` (alpha dropped), ``mono8``/``8UC1`` (grey repeated), ``mono16``/``16UC1`` (top 8
+    bits) and decompressed JPEG/PNG (decoded to ``rgb8``/``mono8``). The decoder already turns
+    ``bgr8``/``bgra8`` into RGB order (and renames them), but records built elsewhere may still
+    carry them: their channels are reversed here.
+    """
+    enc, data = img.encoding, img.data
+    if enc in ("rgb8", "8UC3"):
+        return data
+    if enc == "rgba8":
+        return np.ascontiguousarray(data[..., :3])
+    if enc in ("bgr8", "bgra8"):
+        return np.ascontiguousarray(data[..., 2::-1])
+    if enc in ("mono8", "8UC1"):
+        return np.repeat(data[..., None], 3, axis=2)
+    if enc in ("mono16", "16UC1"):
+        grey = (data >> 8).astype(np.uint8)
+        return np.repeat(grey[..., None], 3, axis=2)
+    raise DecodeError(f"unsupported colour encoding {enc!r}")
 
 
 def pick_topic(

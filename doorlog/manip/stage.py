@@ -174,12 +174,25 @@ def _palm_matrices(traj: pd.DataFrame) -> np.ndarray:
     return m
 
 
+FITTED_MODELS = ("rigid", "prismatic", "revolute")  # fitted models (``none``: too few points)
+
+
+def _articulation(folder: Path) -> dict:
+    """The articulation stage's result (``articulation.json``)."""
+    path = folder / "articulation.json"
+    if not path.is_file():
+        raise DoorlogError(f"{path}: missing (run the articulation stage first: doorlog run)")
+    return json.loads(path.read_text())
+
+
 def run_replan(
     folder: Path, urdf: Path | None = None, cfg: ManipConfig | None = None
 ) -> StageOutput:
     """Replan the executed opening under the door's TSR: ``replan.parquet`` (joint path),
-    ``replan_summary.parquet`` (planned vs executed, compliance) and ``compliance.parquet``."""
-    from doorlog.articulation import fit_all
+    ``replan_summary.parquet`` (planned vs executed, compliance) and ``compliance.parquet``.
+
+    The door's model is the articulation stage's fit (``articulation.json``): one fit per door."""
+    from doorlog.articulation.models import model_from_params
     from doorlog.geometry.ik import WholeBodyIK
     from doorlog.manip import compliance
     from doorlog.manip.replan import door_tsr_from_model, plan_opening, score_executed
@@ -210,15 +223,22 @@ def run_replan(
         if len(opening) < 10:
             row["status"] = "the handle track ends before the door moved (gripper slip?)"
         else:
-            sel = fit_all(opening[["x", "y", "z"]].to_numpy())
-            model = sel.best
-            params = sel.model.params()
-            row.update(model=model, posterior=float(sel.posterior[model]))
-            if model == "rigid":
+            art = _articulation(folder)
+            model, params = str(art.get("model", "none")), art.get("params") or {}
+            if model in FITTED_MODELS:
+                fitted = model_from_params(model, params)
+                row.update(model=model, posterior=float(art["posterior"][model]))
+            if model not in FITTED_MODELS:
+                row["status"] = (
+                    f"no door model to replan on (articulation: {art.get('status', model)})"
+                )
+            elif model == "rigid":
                 row["status"] = "the door did not move"
             else:
-                lo, hi = params["q_range"]
-                amount = float(hi - lo)
+                # the whole executed opening, in the model's configuration (its q_range spans
+                # only the points the articulation stage fitted, one per 5 mm of motion)
+                qs = fitted.configuration(opening[["x", "y", "z"]].to_numpy())
+                amount = float(qs.max() - qs.min())
                 palms = _palm_matrices(opening)
                 # the TSR holds the hand as it grasped the closed door (before any lever turn)
                 at_grasp = traj[traj.stamp_ns >= grasp_ns] if grasp_ns is not None else traj
@@ -237,7 +257,6 @@ def run_replan(
                 )
                 # score the executed motion once the door moves (the lever may still be turning back
                 # when the palm starts to move)
-                qs = sel.model.configuration(opening[["x", "y", "z"]].to_numpy())
                 moving = np.abs(qs - qs[0]) > 0.02 * abs(amount)
                 row.update(score_executed(door, palms[moving], opening.stamp_ns.to_numpy()[moving]))
                 if {"force_x", "force_y", "force_z"} <= set(opening.columns):

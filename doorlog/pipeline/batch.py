@@ -272,19 +272,20 @@ def run_batch(
     from doorlog.pipeline.engine import load_pipeline
     from doorlog.pipeline.lock import folder_lock
 
-    load_pipeline(pipeline, overrides)  # a bad pipeline or config fails once, before any log
+    pipe = load_pipeline(pipeline, overrides)  # a bad pipeline or config fails once, before any log
+    art = next((s.params.config for s in pipe.stages if s.spec.name == "articulation"), None)
     logs = discover(inputs)
     if not logs:
         raise DoorlogError("no logs found in the inputs (*.mcap, *.bag, ROS 2 bag folders)")
     with folder_lock(out, f"doorlog batch ({len(logs)} logs)"):
         return _run_batch_locked(
-            logs, out, pipeline, overrides, executor, workers, address, force, on_done
+            logs, out, pipeline, overrides, executor, workers, address, force, on_done, art
         )
 
 
 def _run_batch_locked(logs: list[Path], out: Path, pipeline: str, overrides: dict[str, Any] | None,
                       executor: str, workers: int, address: str | None, force: bool,
-                      on_done: Callable[[], None] | None) -> pd.DataFrame:  # fmt: skip
+                      on_done: Callable[[], None] | None, art_cfg: Any = None) -> pd.DataFrame:  # fmt: skip
     from doorlog.pipeline.engine import clean_temporaries
 
     clean_temporaries(out)
@@ -307,7 +308,7 @@ def _run_batch_locked(logs: list[Path], out: Path, pipeline: str, overrides: dic
     gather(out, [j.log_id for j in jobs])
     from doorlog.pipeline.knowledge import update_knowledge
 
-    knowledge = update_knowledge(out, [j.log_id for j in jobs])
+    knowledge = update_knowledge(out, [j.log_id for j in jobs], art_cfg)
     write_batch_report(out, summary, knowledge)
     return summary
 

@@ -54,14 +54,18 @@ def _door_class(folder: Path, start: np.ndarray) -> str:
     return "door"
 
 
-def update_knowledge(out: Path, log_ids: list[str]) -> pd.DataFrame:
+def update_knowledge(out: Path, log_ids: list[str], cfg=None) -> pd.DataFrame:
+    """The map, the priors and the knowledge table of the logs ``log_ids`` of batch ``out``.
+
+    Each door's model is its articulation stage's (``articulation.json``); ``cfg`` (the
+    pipeline's ``ArticulationConfig``) drives the prefix series and the priors."""
     from doorlog.articulation import ArticulationConfig
     from doorlog.articulation.prior import PriorStore, incremental_with_prior, to_handle_frame
     from doorlog.articulation.select import default_steps
     from doorlog.articulation.semantic_map import SemanticMap
     from doorlog.pipeline.stages import opening_points
 
-    cfg = ArticulationConfig()
+    cfg = cfg or ArticulationConfig()
     smap, store = SemanticMap(cfg), PriorStore(cfg)
     items = []
     for lid in log_ids:
@@ -69,18 +73,18 @@ def update_knowledge(out: Path, log_ids: list[str]) -> pd.DataFrame:
         info, art = folder / "info.json", folder / "articulation.json"
         if not (info.is_file() and art.is_file() and (folder / "trajectory.parquet").is_file()):
             continue
-        if json.loads(art.read_text()).get("model") in (None, "none", "rigid"):
+        model = json.loads(art.read_text()).get("model")
+        if model in (None, "none", "rigid"):
             continue
-        items.append((json.loads(info.read_text())["start_ns"], lid, folder))
+        items.append((json.loads(info.read_text())["start_ns"], lid, folder, model))
     rows = []
-    for start_ns, lid, folder in sorted(items):
+    for start_ns, lid, folder, final in sorted(items):
         pts, _ = opening_points(folder)
         if len(pts) < 10:
             continue
         cls = _door_class(folder, pts[0])
         ns = default_steps(len(pts), cfg.incremental_min_n)
         alone = incremental_with_prior(pts, cls, None, ns, cfg)
-        final = alone.best[-1]
         stored = smap.lookup(pts[0], cls, max_distance=cfg.map_match_radius)
         if stored is not None:  # a revisit: the door's own stored trajectory is the prior
             own = PriorStore(cfg)

@@ -270,10 +270,11 @@ def articulation(ctx: StageContext) -> None:
     write_parquet(series, ctx.path("articulation_series.parquet"))
 
 
-@stage("replan", inputs=("trajectory.parquet", "unlatch.parquet"), outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
+@stage("replan", inputs=("trajectory.parquet", "unlatch.parquet", "articulation.json"), outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
        params=ReplanParams, key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [])  # fmt: skip
 def replan(ctx: StageContext) -> None:
-    """TSR-constrained whole-body replanning of the opening; planned vs executed; compliance."""
+    """TSR-constrained whole-body replanning of the opening on the articulation stage's model;
+    planned vs executed; compliance."""
     from doorlog.manip.stage import run_replan
 
     res = run_replan(ctx.out, ctx.params.urdf, ctx.params.config)

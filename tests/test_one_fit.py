@@ -1,0 +1,46 @@
+"""One fit per door: the replan stage plans on the articulation stage's model."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from doorlog.articulation.models import model_from_params
+from doorlog.pipeline import load_pipeline, run_pipeline
+
+ROBOT_SCENARIOS = ["drawer", "cabinet-left", "cabinet-right", "refrigerator", "room-door"]
+
+
+@pytest.mark.parametrize("scenario", ROBOT_SCENARIOS)
+def test_replan_uses_the_articulation_model(sim_log, tmp_path, scenario):
+    out = tmp_path / "out"
+    res = run_pipeline(load_pipeline("default"), sim_log(scenario), out)
+    assert res.ok, [(r.stage, r.reason) for r in res.records if r.status not in ("done", "cached")]
+    art = json.loads((out / "articulation.json").read_text())
+    rep = pd.read_parquet(out / "replan_summary.parquet").iloc[0]
+    assert art["model"] in ("prismatic", "revolute") and rep.status == "ok"
+    assert rep.model == art["model"]
+    assert rep.posterior == pytest.approx(art["posterior"][art["model"]], abs=0)
+    # the planned opening is the executed one measured with that very model
+    traj = pd.read_parquet(out / "trajectory.parquet")
+    open_ns = pd.read_parquet(out / "unlatch.parquet").open_ns.iloc[0]
+    pts = traj[traj.stamp_ns >= open_ns][["x", "y", "z"]].to_numpy()
+    q = model_from_params(art["model"], art["params"]).configuration(pts)
+    assert abs(rep.amount) == pytest.approx(float(np.ptp(q)), rel=1e-9)
+    assert rep.kind == art["model"]
+
+
+def test_replan_follows_the_articulation_config(sim_log, tmp_path):
+    """A user's articulation config changes the model, and replan follows it (not a refit)."""
+    out = tmp_path / "out"
+    log = sim_log("cabinet-left")
+    run_pipeline(load_pipeline("default"), log, out)
+    only_line = {"articulation": {"config": {"max_radius": 0.1}}}  # no hinge that close
+    res = run_pipeline(load_pipeline("default", only_line), log, out)
+    status = {r.stage: r.status for r in res.records}
+    assert status["articulation"] == status["replan"] == "done"
+    assert json.loads((out / "articulation.json").read_text())["model"] == "prismatic"
+    assert pd.read_parquet(out / "replan_summary.parquet").model.iloc[0] == "prismatic"
