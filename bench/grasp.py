@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from doorlog.config import LogConfig
+from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.geometry.config import GraspConfig
-from doorlog.geometry.detections import DOOR_CLASSES, Detection, load_truth_boxes, truth_path
+from doorlog.geometry.detections import Detection, load_truth_boxes, truth_path
 from doorlog.geometry.features import frame_features
 from doorlog.geometry.ik import WholeBodyIK
 from doorlog.geometry.stage import frame_rows, mark_self_occlusion, robot_points

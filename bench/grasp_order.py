@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.geometry.config import GraspConfig
-from doorlog.geometry.detections import DOOR_CLASSES, load_truth_boxes, table_source, truth_path
+from doorlog.geometry.detections import load_truth_boxes, table_source, truth_path
 from doorlog.geometry.stage import run_stage
 
 XYZ = ["handle_x", "handle_y", "handle_z"]

@@ -12,15 +12,10 @@ import pytest
 from logfactory import T0, write_ros2_bag
 
 from doorlog.config import FrameConfig, LogConfig
+from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.errors import ConfigError
 from doorlog.geometry.config import GraspConfig, load_grasp_config
-from doorlog.geometry.detections import (
-    DOOR_CLASSES,
-    load_detections,
-    load_truth_boxes,
-    table_source,
-    truth_path,
-)  # fmt: skip
+from doorlog.geometry.detections import load_detections, load_truth_boxes, table_source, truth_path
 from doorlog.geometry.stage import FEATURE_COLUMNS, GRASP_COLUMNS, IK_COLUMNS, run_stage
 
 REPO = Path(__file__).resolve().parents[1]

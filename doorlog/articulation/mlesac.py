@@ -99,25 +99,22 @@ def mlesac(
     iterations: int | None = None,
     orientations: np.ndarray | None = None,
 ) -> FitResult:
-    """Fit model ``name`` ("rigid", "prismatic", "revolute") to ``points`` (N, 3) by MLESAC.
+    """Fit the registered model ``name`` (``models.REGISTRY``) to ``points`` (N, 3) by MLESAC.
 
     ``init_row`` is one or more extra hypotheses (warm start: the previous fit of a growing
     trajectory, or the stored models of a merge); ``iterations`` overrides ``cfg.iterations``. With ``orientations`` (N, 4) the
     likelihood also scores the handle orientation (geometry is still sampled on positions).
     """
     n = len(points)
-    k = m.K[name]
-    need = m.MIN_SAMPLES[name]
-    res = FitResult(name, n, k, inliers=np.zeros(n, bool))
+    model_cls = m.model_class(name)
+    need = model_cls.min_samples
+    res = FitResult(name, n, model_cls.k, inliers=np.zeros(n, bool))
     if n < need:
         res.warning = f"{name}: {n} observation(s), fewer than the minimal sample of {need}"
         return res
     h = int(iterations or cfg.iterations)
     idx = rng.integers(0, n, size=(h, need))
-    if name == "revolute":
-        rows, valid = m.revolute_hypotheses(points, idx, cfg.max_radius)
-    else:
-        rows, valid = m.HYPOTHESES[name](points, idx)
+    rows, valid = model_cls.hypotheses(points, idx, cfg.max_radius)
     if init_row is not None:
         extra = np.atleast_2d(np.asarray(init_row, float))
         extra = extra[np.all(np.isfinite(extra), axis=1)]
@@ -129,7 +126,7 @@ def mlesac(
             f"{name}: no valid minimal sample (observations coincide or are collinear"
             + (
                 f", or every circle is larger than max_radius={cfg.max_radius} m"
-                if need == 3
+                if model_cls.limited_by_max_radius
                 else ""
             )
             + ")"
@@ -139,11 +136,10 @@ def mlesac(
     scored = points
     if n > cfg.score_points:
         scored = points[rng.choice(n, cfg.score_points, replace=False)]
-    errs = m.ERRORS[name](rows, scored)
+    errs = model_cls.row_errors(rows, scored)
     ll, _, _ = em_loglik(errs, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations)
     row = rows[int(np.argmax(ll))]
-    ll_best, gamma, z = _final(m.ERRORS[name](row[None], points)[0], cfg)
-    refine = m.REFINE[name]
+    ll_best, gamma, z = _final(model_cls.row_errors(row[None], points)[0], cfg)
     # Refine on an evenly spaced subset of a long trajectory; score on all of it.
     sub = (
         slice(None)
@@ -151,12 +147,12 @@ def mlesac(
         else np.linspace(0, n - 1, cfg.refine_points).astype(int)
     )
     for _ in range(cfg.refine_rounds):
-        cand = refine(points[sub], z[sub], row, max_radius=cfg.max_radius)
+        cand = model_cls.refine(points[sub], z[sub], row, max_radius=cfg.max_radius)
         if not np.all(np.isfinite(cand)):
             break
-        if name == "revolute" and not cand[6] < cfg.max_radius * (1 + 1e-9):
+        if not model_cls.within_limits(cand, cfg.max_radius):
             break
-        e_c = m.ERRORS[name](cand[None], points)[0]
+        e_c = model_cls.row_errors(cand[None], points)[0]
         ll_c, gamma_c, z_c = _final(e_c, cfg)
         if ll_c <= ll_best + 1e-9:
             break

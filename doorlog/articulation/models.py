@@ -1,24 +1,32 @@
 """Candidate articulation models on 3-D handle positions (orientations optional).
 
-Each model is a small dataclass with ``errors`` (distance of each observation to the model),
-``configuration`` (position along the line, angle on the arc), ``predict`` (positions, and
-orientations when known, at given configurations) and ``predict_next``. The vectorised
-functions ``*_hypotheses``/``*_errors`` work on stacked parameter rows, one row per hypothesis,
-so MLESAC scores many hypotheses at once; ``*_refine`` is the least-squares refinement.
+Every model is a dataclass implementing :class:`ArticulationModel`, the one model interface,
+and is registered by name in :data:`REGISTRY`; everything else (``MODEL_NAMES``, MLESAC,
+``build_model``, ``model_from_params``, the prior store, the viewer) is derived from it. The
+interface has two halves:
+
+* class level, on stacked parameter rows (one row per hypothesis, so MLESAC scores many at
+  once): ``hypotheses`` (from minimal samples of ``min_samples`` points), ``row_errors``,
+  ``refine`` (weighted least squares), ``within_limits``, and the constructors ``from_row``
+  (a row canonicalised on the observations) and ``from_params`` (the inverse of ``params``);
+  ``k`` is the number of parameters in the BIC, ``dof`` the configuration's dimension;
+* per model: ``to_row``, ``errors`` (distance of each observation to the model),
+  ``configuration`` (position along the line, angle on the arc), ``predict`` (positions at
+  given configurations), ``predict_orientation``, ``predict_next`` and ``params``.
 
 Parameter rows: rigid ``[p(3)]``; prismatic ``[a(3), e(3)]``; revolute ``[c(3), n(3), r]``.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-MODEL_NAMES: tuple[str, ...] = ("rigid", "prismatic", "revolute")
 _EPS = 1e-9
 
 
@@ -46,11 +54,127 @@ def _mean_rotation(rotations: Rotation, weights: np.ndarray | None = None) -> Ro
 
 
 # --------------------------------------------------------------------------------------------
+# The model interface
+
+
+class ArticulationModel(ABC):
+    """The interface every articulation model implements (see the module docstring)."""
+
+    name: ClassVar[str]
+    k: ClassVar[int]  # free parameters (BIC)
+    min_samples: ClassVar[int]  # points of a minimal sample (one hypothesis)
+    dof: ClassVar[int]  # dimension of the configuration q (0: it cannot move)
+    limited_by_max_radius: ClassVar[bool] = False  # hypotheses/refits bounded by max_radius
+    orientation: np.ndarray | None  # quaternion (x, y, z, w) at q = 0, when orientations are used
+
+    # -- vectorised, on parameter rows (H, p); points (N, 3) ---------------------------------
+    @staticmethod
+    @abstractmethod
+    def hypotheses(
+        points: np.ndarray, idx: np.ndarray, max_radius: float = np.inf
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Rows from the minimal samples ``idx`` (H, min_samples) and which are valid."""
+
+    @staticmethod
+    @abstractmethod
+    def row_errors(rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """(H, N) distances of the points to each row's model."""
+
+    @staticmethod
+    @abstractmethod
+    def refine(
+        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+    ) -> np.ndarray:
+        """Weighted least-squares refinement of ``row`` (weights: EM inlier probabilities)."""
+
+    @classmethod
+    def within_limits(cls, row: np.ndarray, max_radius: float) -> bool:
+        """Whether a refined row is admissible (only circles have a limit: ``max_radius``)."""
+        return True
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    @abstractmethod
+    def from_row(cls: type[_M], row: np.ndarray, points: np.ndarray, weights: np.ndarray) -> _M:
+        """The model of a parameter row, canonicalised on the observations (no orientation)."""
+
+    @classmethod
+    @abstractmethod
+    def from_params(cls: type[_M], params: dict[str, Any]) -> _M:
+        """Rebuild a model from :meth:`params` output."""
+
+    # -- one model -----------------------------------------------------------------------------
+    @abstractmethod
+    def to_row(self) -> np.ndarray:
+        """The packed parameter row."""
+
+    @abstractmethod
+    def configuration(self, points: np.ndarray) -> np.ndarray:
+        """The configuration q of each observation."""
+
+    @abstractmethod
+    def predict(self, q: np.ndarray) -> np.ndarray:
+        """Positions at configurations ``q``."""
+
+    @abstractmethod
+    def params(self) -> dict[str, Any]:
+        """JSON-friendly parameters."""
+
+    def errors(self, points: np.ndarray) -> np.ndarray:
+        """Distance of each observation to the model."""
+        return self.row_errors(self.to_row()[None], points)[0]
+
+    def predict_orientation(self, q: np.ndarray) -> np.ndarray | None:
+        """The constant orientation (quaternions), or ``None`` when unknown."""
+        if self.orientation is None:
+            return None
+        return np.repeat(self.orientation[None], len(np.atleast_1d(q)), axis=0)
+
+    def predict_next(self, points: np.ndarray, n_steps: int = 1) -> np.ndarray:
+        """Continue the motion with the mean step of the observed configurations."""
+        return self.predict(_next_configs(self.configuration(points), n_steps))
+
+    def _with_orientation(self, out: dict[str, Any]) -> dict[str, Any]:
+        if self.orientation is not None:
+            out["orientation"] = self.orientation.tolist()
+        return out
+
+
+_M = TypeVar("_M", bound=ArticulationModel)
+Model = ArticulationModel  # the type of a fitted model (kept for importers)
+
+REGISTRY: dict[str, type[ArticulationModel]] = {}
+"""Model name -> model class, in the order the models are compared (ties go to the first)."""
+
+
+def register(cls: type[_M]) -> type[_M]:
+    """Class decorator: add a model class to :data:`REGISTRY` under its ``name``."""
+    if cls.name in REGISTRY:
+        raise ValueError(f"articulation model {cls.name!r} registered twice")
+    REGISTRY[cls.name] = cls
+    return cls
+
+
+def model_class(name: str) -> type[ArticulationModel]:
+    """The registered class of model ``name``, or ``ValueError``."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown articulation model {name!r}") from None
+
+
+def _orientation_param(params: dict[str, Any]) -> np.ndarray | None:
+    ori = params.get("orientation")
+    return None if ori is None else np.asarray(ori, float)
+
+
+# --------------------------------------------------------------------------------------------
 # Model dataclasses
 
 
+@register
 @dataclass
-class RigidModel:
+class RigidModel(ArticulationModel):
     """A handle that does not move: a fixed position (k = 3)."""
 
     position: np.ndarray
@@ -58,10 +182,40 @@ class RigidModel:
     name: ClassVar[str] = "rigid"
     k: ClassVar[int] = 3
     min_samples: ClassVar[int] = 1
+    dof: ClassVar[int] = 0
 
-    def errors(self, points: np.ndarray) -> np.ndarray:
-        """Distance of each observation to the fixed position."""
-        return rigid_errors(self.position[None], points)[0]
+    @staticmethod
+    def hypotheses(
+        points: np.ndarray, idx: np.ndarray, max_radius: float = np.inf
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """See :func:`rigid_hypotheses`."""
+        return rigid_hypotheses(points, idx)
+
+    @staticmethod
+    def row_errors(rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """See :func:`rigid_errors`."""
+        return rigid_errors(rows, points)
+
+    @staticmethod
+    def refine(
+        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+    ) -> np.ndarray:
+        """See :func:`rigid_refine`."""
+        return rigid_refine(points, w, row)
+
+    @classmethod
+    def from_row(cls, row: np.ndarray, points: np.ndarray, weights: np.ndarray) -> RigidModel:
+        """The fixed position ``row[:3]``."""
+        return cls(np.asarray(row[:3], float))
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any]) -> RigidModel:
+        """Rebuild from ``params()``."""
+        return cls(np.asarray(params["position"], float), _orientation_param(params))
+
+    def to_row(self) -> np.ndarray:
+        """``[p]``."""
+        return self.position
 
     def configuration(self, points: np.ndarray) -> np.ndarray:
         """Always 0: a rigid link has no degree of freedom."""
@@ -71,26 +225,18 @@ class RigidModel:
         """The fixed position, once per configuration."""
         return np.repeat(self.position[None], len(np.atleast_1d(q)), axis=0)
 
-    def predict_orientation(self, q: np.ndarray) -> np.ndarray | None:
-        """The fixed orientation (quaternions), or ``None`` when unknown."""
-        if self.orientation is None:
-            return None
-        return np.repeat(self.orientation[None], len(np.atleast_1d(q)), axis=0)
-
     def predict_next(self, points: np.ndarray, n_steps: int = 1) -> np.ndarray:
         """The next ``n_steps`` positions: the same point."""
         return self.predict(np.zeros(n_steps))
 
     def params(self) -> dict[str, Any]:
         """JSON-friendly parameters."""
-        out: dict[str, Any] = {"position": self.position.tolist()}
-        if self.orientation is not None:
-            out["orientation"] = self.orientation.tolist()
-        return out
+        return self._with_orientation({"position": self.position.tolist()})
 
 
+@register
 @dataclass
-class PrismaticModel:
+class PrismaticModel(ArticulationModel):
     """Translation along a unit direction ``e`` from the origin ``a`` (k = 6)."""
 
     origin: np.ndarray
@@ -100,11 +246,51 @@ class PrismaticModel:
     name: ClassVar[str] = "prismatic"
     k: ClassVar[int] = 6
     min_samples: ClassVar[int] = 2
+    dof: ClassVar[int] = 1
 
-    def errors(self, points: np.ndarray) -> np.ndarray:
-        """Distance of each observation to the line."""
-        row = np.concatenate([self.origin, self.direction])[None]
-        return prismatic_errors(row, points)[0]
+    @staticmethod
+    def hypotheses(
+        points: np.ndarray, idx: np.ndarray, max_radius: float = np.inf
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """See :func:`prismatic_hypotheses`."""
+        return prismatic_hypotheses(points, idx)
+
+    @staticmethod
+    def row_errors(rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """See :func:`prismatic_errors`."""
+        return prismatic_errors(rows, points)
+
+    @staticmethod
+    def refine(
+        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+    ) -> np.ndarray:
+        """See :func:`prismatic_refine`."""
+        return prismatic_refine(points, w, row)
+
+    @classmethod
+    def from_row(cls, row: np.ndarray, points: np.ndarray, weights: np.ndarray) -> PrismaticModel:
+        """Origin at the first observation's projection, direction along the motion."""
+        a, e = np.asarray(row[:3], float), _unit(np.asarray(row[3:6], float))
+        t = (points - a) @ e
+        if len(t) > 1 and t[-1] < t[0]:
+            e, t = -e, -t
+        a = a + t[0] * e if len(t) else a
+        q = (points - a) @ e
+        return cls(a, e, _q_range(q, weights))
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any]) -> PrismaticModel:
+        """Rebuild from ``params()``."""
+        return cls(
+            np.asarray(params["origin"], float),
+            np.asarray(params["direction"], float),
+            tuple(params.get("q_range", (0.0, 0.0))),
+            _orientation_param(params),
+        )
+
+    def to_row(self) -> np.ndarray:
+        """``[a, e]``."""
+        return np.concatenate([self.origin, self.direction])
 
     def configuration(self, points: np.ndarray) -> np.ndarray:
         """Signed distance along the line from the origin [m]."""
@@ -114,30 +300,20 @@ class PrismaticModel:
         """Positions at configurations ``q`` [m]."""
         return self.origin + np.atleast_1d(q)[:, None] * self.direction
 
-    def predict_orientation(self, q: np.ndarray) -> np.ndarray | None:
-        """The constant orientation of a translating handle, or ``None``."""
-        if self.orientation is None:
-            return None
-        return np.repeat(self.orientation[None], len(np.atleast_1d(q)), axis=0)
-
-    def predict_next(self, points: np.ndarray, n_steps: int = 1) -> np.ndarray:
-        """Continue the motion with the mean step of the observed configurations."""
-        return self.predict(_next_configs(self.configuration(points), n_steps))
-
     def params(self) -> dict[str, Any]:
         """JSON-friendly parameters."""
-        out: dict[str, Any] = {
-            "origin": self.origin.tolist(),
-            "direction": self.direction.tolist(),
-            "q_range": list(self.q_range),
-        }
-        if self.orientation is not None:
-            out["orientation"] = self.orientation.tolist()
-        return out
+        return self._with_orientation(
+            {
+                "origin": self.origin.tolist(),
+                "direction": self.direction.tolist(),
+                "q_range": list(self.q_range),
+            }
+        )
 
 
+@register
 @dataclass
-class RevoluteModel:
+class RevoluteModel(ArticulationModel):
     """Rotation about the axis ``n`` through the centre ``c`` at radius ``r`` (k = 7).
 
     ``ref`` is the unit vector in the plane of motion at angle 0 (towards the first observed
@@ -155,11 +331,63 @@ class RevoluteModel:
     name: ClassVar[str] = "revolute"
     k: ClassVar[int] = 7
     min_samples: ClassVar[int] = 3
+    dof: ClassVar[int] = 1
+    limited_by_max_radius: ClassVar[bool] = True
 
-    def errors(self, points: np.ndarray) -> np.ndarray:
-        """Distance of each observation to the circle (out-of-plane and radial parts)."""
-        row = np.concatenate([self.center, self.axis, [self.radius]])[None]
-        return revolute_errors(row, points)[0]
+    @staticmethod
+    def hypotheses(
+        points: np.ndarray, idx: np.ndarray, max_radius: float = np.inf
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """See :func:`revolute_hypotheses`."""
+        return revolute_hypotheses(points, idx, max_radius)
+
+    @staticmethod
+    def row_errors(rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """See :func:`revolute_errors`."""
+        return revolute_errors(rows, points)
+
+    @staticmethod
+    def refine(
+        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+    ) -> np.ndarray:
+        """See :func:`revolute_refine`."""
+        return revolute_refine(points, w, row, max_radius=max_radius)
+
+    @classmethod
+    def within_limits(cls, row: np.ndarray, max_radius: float) -> bool:
+        """The radius is below ``max_radius`` (up to rounding)."""
+        return bool(row[6] < max_radius * (1 + 1e-9))
+
+    @classmethod
+    def from_row(cls, row: np.ndarray, points: np.ndarray, weights: np.ndarray) -> RevoluteModel:
+        """``ref`` towards the first observation, axis oriented so the angle grows."""
+        c, n, r = np.asarray(row[:3], float), _unit(np.asarray(row[3:6], float)), float(row[6])
+        v0 = points[0] - c
+        ref = v0 - (v0 @ n) * n
+        ref = _unit(ref) if np.linalg.norm(ref) > _EPS else _orthonormal(n)[0]
+        model = cls(c, n, r, ref)
+        q = model.configuration(points)
+        if len(q) > 1 and q[-1] < q[0]:
+            model = cls(c, -n, r, ref)
+            q = model.configuration(points)
+        model.q_range = _q_range(q, weights)
+        return model
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any]) -> RevoluteModel:
+        """Rebuild from ``params()`` (``ref`` defaults to a vector normal to the axis)."""
+        return cls(
+            np.asarray(params["center"], float),
+            np.asarray(params["axis"], float),
+            float(params["radius"]),
+            np.asarray(params.get("ref", _orthonormal(np.asarray(params["axis"], float))[0])),
+            tuple(params.get("q_range", (0.0, 0.0))),
+            _orientation_param(params),
+        )
+
+    def to_row(self) -> np.ndarray:
+        """``[c, n, r]``."""
+        return np.concatenate([self.center, self.axis, [self.radius]])
 
     def configuration(self, points: np.ndarray) -> np.ndarray:
         """Angle on the arc [rad], unwrapped along the observation order."""
@@ -181,55 +409,27 @@ class RevoluteModel:
         turn = Rotation.from_rotvec(np.atleast_1d(q)[:, None] * self.axis)
         return (turn * Rotation.from_quat(self.orientation)).as_quat()
 
-    def predict_next(self, points: np.ndarray, n_steps: int = 1) -> np.ndarray:
-        """Continue the rotation with the mean angular step of the observations."""
-        return self.predict(_next_configs(self.configuration(points), n_steps))
-
     def params(self) -> dict[str, Any]:
         """JSON-friendly parameters."""
-        out: dict[str, Any] = {
-            "center": self.center.tolist(),
-            "axis": self.axis.tolist(),
-            "radius": float(self.radius),
-            "ref": self.ref.tolist(),
-            "q_range": list(self.q_range),
-        }
-        if self.orientation is not None:
-            out["orientation"] = self.orientation.tolist()
-        return out
+        return self._with_orientation(
+            {
+                "center": self.center.tolist(),
+                "axis": self.axis.tolist(),
+                "radius": float(self.radius),
+                "ref": self.ref.tolist(),
+                "q_range": list(self.q_range),
+            }
+        )
 
 
-Model = RigidModel | PrismaticModel | RevoluteModel
-MODEL_CLASSES: dict[str, type] = {
-    "rigid": RigidModel,
-    "prismatic": PrismaticModel,
-    "revolute": RevoluteModel,
-}
+# Derived from the registry (kept for importers).
+MODEL_NAMES: tuple[str, ...] = tuple(REGISTRY)
+MODEL_CLASSES: dict[str, type[ArticulationModel]] = REGISTRY
 
 
 def model_from_params(name: str, params: dict[str, Any]) -> Model:
     """Rebuild a model from ``params()`` output (the semantic map and prior store use this)."""
-    ori = params.get("orientation")
-    ori_arr = None if ori is None else np.asarray(ori, float)
-    if name == "rigid":
-        return RigidModel(np.asarray(params["position"], float), ori_arr)
-    if name == "prismatic":
-        return PrismaticModel(
-            np.asarray(params["origin"], float),
-            np.asarray(params["direction"], float),
-            tuple(params.get("q_range", (0.0, 0.0))),
-            ori_arr,
-        )
-    if name == "revolute":
-        return RevoluteModel(
-            np.asarray(params["center"], float),
-            np.asarray(params["axis"], float),
-            float(params["radius"]),
-            np.asarray(params.get("ref", _orthonormal(np.asarray(params["axis"], float))[0])),
-            tuple(params.get("q_range", (0.0, 0.0))),
-            ori_arr,
-        )
-    raise ValueError(f"unknown articulation model {name!r}")
+    return model_class(name).from_params(params)
 
 
 def _next_configs(q: np.ndarray, n_steps: int) -> np.ndarray:
@@ -299,16 +499,6 @@ def revolute_errors(rows: np.ndarray, points: np.ndarray) -> np.ndarray:
     h = np.einsum("hnk,hk->hn", v, rows[:, 3:6])
     rho = np.sqrt(np.maximum(np.einsum("hnk,hnk->hn", v, v) - h * h, 0.0))
     return np.sqrt(h * h + (rho - rows[:, 6:7]) ** 2)
-
-
-HYPOTHESES = {
-    "rigid": rigid_hypotheses,
-    "prismatic": prismatic_hypotheses,
-    "revolute": revolute_hypotheses,
-}
-ERRORS = {"rigid": rigid_errors, "prismatic": prismatic_errors, "revolute": revolute_errors}
-MIN_SAMPLES = {"rigid": 1, "prismatic": 2, "revolute": 3}
-K = {"rigid": 3, "prismatic": 6, "revolute": 7}
 
 
 # --------------------------------------------------------------------------------------------
@@ -466,9 +656,6 @@ def _boundary_circle(
     return np.concatenate([center, n, [radius]])
 
 
-REFINE = {"rigid": rigid_refine, "prismatic": prismatic_refine, "revolute": revolute_refine}
-
-
 # --------------------------------------------------------------------------------------------
 # From a parameter row to a model dataclass in canonical form
 
@@ -488,29 +675,7 @@ def build_model(
     (revolute) handle orientation is estimated as a weighted rotation mean.
     """
     w = np.ones(len(points)) if weights is None else weights
-    if name == "rigid":
-        model: Model = RigidModel(np.asarray(row[:3], float))
-    elif name == "prismatic":
-        a, e = np.asarray(row[:3], float), _unit(np.asarray(row[3:6], float))
-        t = (points - a) @ e
-        if len(t) > 1 and t[-1] < t[0]:
-            e, t = -e, -t
-        a = a + t[0] * e if len(t) else a
-        q = (points - a) @ e
-        model = PrismaticModel(a, e, _q_range(q, w))
-    elif name == "revolute":
-        c, n, r = np.asarray(row[:3], float), _unit(np.asarray(row[3:6], float)), float(row[6])
-        v0 = points[0] - c
-        ref = v0 - (v0 @ n) * n
-        ref = _unit(ref) if np.linalg.norm(ref) > _EPS else _orthonormal(n)[0]
-        model = RevoluteModel(c, n, r, ref)
-        q = model.configuration(points)
-        if len(q) > 1 and q[-1] < q[0]:
-            model = RevoluteModel(c, -n, r, ref)
-            q = model.configuration(points)
-        model.q_range = _q_range(q, w)
-    else:
-        raise ValueError(f"unknown articulation model {name!r}")
+    model = model_class(name).from_row(np.asarray(row), points, w)
     if orientations is not None:
         model.orientation = estimate_orientation(model, points, orientations, w)
     return model

@@ -32,10 +32,10 @@ from doorlog.articulation import models as m
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.mlesac import em_loglik
 from doorlog.articulation.select import Selection, bic, clean_points, fit_all, prefix_fits
+from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.errors import DoorlogError
 from doorlog.util.atomic import write_parquet
 
-DOOR_CLASSES: tuple[str, ...] = ("door", "cabinet_door", "refrigerator_door")
 STORE_COLUMNS = (
     "entry_id",
     "door_class",
@@ -244,12 +244,12 @@ class PriorStore:
                     )
                     dist = np.linalg.norm(rows[:, :3] - new_model.center, axis=1)
                     keep &= dist <= cfg.merge_max_center_dist
-            errs = m.ERRORS[name](rows, scored)
+            errs = m.model_class(name).row_errors(rows, scored)
             ll, _, _ = em_loglik(errs, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations)
             ll = ll * (n_new / len(scored))
             lls = np.array([stored[i].loglik for i in idx])
             ns = np.array([stored[i].n for i in idx])
-            bic_bound = -2.0 * (lls + ll) + m.K[name] * np.log(ns + n_new)
+            bic_bound = -2.0 * (lls + ll) + m.model_class(name).k * np.log(ns + n_new)
             bics = np.array([stored[i].bic for i in idx])
             gain = own.best_bic + bics - bic_bound
             score[idx] = np.where(keep, gain, -np.inf)

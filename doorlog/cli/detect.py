@@ -198,9 +198,6 @@ def detect_cmd(
     Logs: ``OUT/detections.parquet`` with ``stamp_ns, class, score, x1, y1, x2, y2`` (pixels).
     """
 
-    from doorlog.detect.data import list_images, read_image
-    from doorlog.util.atomic import atomic_path
-
     if not input.exists():
         raise DoorlogError(f"{input}: no such file or directory")
     if conf is not None and not 0.0 <= conf <= 1.0:
@@ -239,6 +236,16 @@ def detect_cmd(
         )
         typer.echo(f"{len(df)} detections in {out / 'detections.parquet'}")
         return
+    _detect_images(input, out, det, batch)
+
+
+def _detect_images(input: Path, out: Path, det, batch: int) -> None:
+    """One ``NAME.txt`` per image of ``input`` (a file or a folder) in ``out``."""
+    from tqdm import tqdm
+
+    from doorlog.detect.data import list_images, read_image
+    from doorlog.util.atomic import atomic_path
+
     paths = [input] if input.is_file() else list_images(input)
     if not paths:
         raise DoorlogError(f"no images in {input}")
@@ -246,8 +253,6 @@ def detect_cmd(
     if len(set(stems)) != len(stems):
         raise DoorlogError(f"{input} holds images with the same name and different extensions")
     skipped = written = 0
-    from tqdm import tqdm
-
     bar = tqdm(total=len(paths), desc="detect", unit="img", disable=len(paths) < 20 or None)
     for i in range(0, len(paths), batch):
         chunk, imgs = [], []

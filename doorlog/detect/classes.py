@@ -1,10 +1,12 @@
-"""Canonical detector class names (METHOD.md) and their YOLO ids."""
+"""Canonical class names (METHOD.md), the one list every module uses, and their YOLO ids."""
 
 from __future__ import annotations
 
 from doorlog.errors import DoorlogError
 
 CLASS_NAMES: tuple[str, ...] = ("door", "handle", "cabinet_door", "refrigerator_door")
+HANDLE = "handle"
+DOOR_CLASSES: tuple[str, ...] = tuple(c for c in CLASS_NAMES if c != HANDLE)  # what opens
 
 
 def canonical_name(name: str) -> str:

@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from doorlog.detect.classes import CLASS_NAMES
 from doorlog.errors import DoorlogError
 
-CLASSES: tuple[str, ...] = ("door", "handle", "cabinet_door", "refrigerator_door")
-DOOR_CLASSES: frozenset[str] = frozenset({"door", "cabinet_door", "refrigerator_door"})
 DETECTION_COLUMNS: tuple[str, ...] = ("stamp_ns", "class", "score", "x1", "y1", "x2", "y2")
 
 
@@ -41,7 +40,7 @@ DetectionSource = Callable[[int, np.ndarray], list[Detection]]
 
 
 def _from_frame(df: pd.DataFrame, where: str) -> dict[int, list[Detection]]:
-    bad = sorted(set(df["class"]) - set(CLASSES))
+    bad = sorted(set(df["class"]) - set(CLASS_NAMES))
     if bad:
         raise DoorlogError(f"{where}: unknown class(es) {', '.join(map(str, bad))}")
     out: dict[int, list[Detection]] = {}
@@ -143,7 +142,7 @@ def detector_source(weights: str | Path | None, min_score: float = 0.25) -> Dete
         out = []
         for b, s, c in zip(det.boxes, det.scores, det.classes, strict=True):
             name = names[int(c)] if int(c) < len(names) else str(c)
-            if s >= min_score and name in CLASSES:
+            if s >= min_score and name in CLASS_NAMES:
                 out.append(Detection(stamp_ns, name, float(s), *map(float, b)))
         return out
 

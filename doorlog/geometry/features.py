@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.geometry.cloud import pixel_box, roi_points, stride_for
 from doorlog.geometry.config import GraspConfig
-from doorlog.geometry.detections import DOOR_CLASSES, Detection
+from doorlog.geometry.detections import Detection
 from doorlog.geometry.filters import statistical_outlier_mask, voxel_grid
 from doorlog.geometry.grasp import inward_normal_cam, orientation_from_box
 from doorlog.geometry.plane import PlaneFit, ransac_plane

@@ -22,7 +22,7 @@ from mcap.records import Channel, Chunk, Message, Schema
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from doorlog.errors import DecodeError, LogFormatError
-from doorlog.io.reader import (
+from doorlog.io.base import (
     MCAP_MAGIC,
     LogReader,
     LogSummary,

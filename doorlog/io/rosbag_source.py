@@ -9,7 +9,7 @@ from typing import Any
 from rosbags.highlevel import AnyReader
 
 from doorlog.errors import DecodeError, LogFormatError
-from doorlog.io.reader import LogReader, LogSummary, TopicSummary
+from doorlog.io.base import LogReader, LogSummary, TopicSummary
 from doorlog.io.records import Message  # noqa: F401 - re-exported for type users
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.util.atomic import write_parquet
 
 COLUMNS = ["log_id", "start_ns", "door_id", "door_class", "revisit", "prior", "model", "n_observations",
@@ -45,11 +46,7 @@ def _door_class(folder: Path, start: np.ndarray) -> str:
             d = np.linalg.norm(
                 t[["handle_x", "handle_y", "handle_z"]].to_numpy(float) - start, axis=1
             )
-            if d.min() < 0.2 and t.door_class.iloc[int(np.argmin(d))] in (
-                "door",
-                "cabinet_door",
-                "refrigerator_door",
-            ):
+            if d.min() < 0.2 and t.door_class.iloc[int(np.argmin(d))] in DOOR_CLASSES:
                 return str(t.door_class.iloc[int(np.argmin(d))])
     return "door"
 

@@ -8,9 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from doorlog.detect.classes import CLASS_NAMES
 from doorlog.report.tables import read_table
-
-CLASSES = ("door", "handle", "cabinet_door", "refrigerator_door")
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -25,7 +24,7 @@ def detection_scores(dets: pd.DataFrame, boxes: pd.DataFrame) -> dict:
 
     stamps = sorted(set(boxes.stamp_ns))
     gts, ds = [], []
-    cid = {c: i for i, c in enumerate(CLASSES)}
+    cid = {c: i for i, c in enumerate(CLASS_NAMES)}
     vis = boxes[boxes.visible_px > 0]
     for t in stamps:
         g = vis[vis.stamp_ns == t]
@@ -42,7 +41,7 @@ def detection_scores(dets: pd.DataFrame, boxes: pd.DataFrame) -> dict:
                 d.score.to_numpy(float),
             )
         )
-    res = evaluate(gts, ds, CLASSES, 0.5, coco=False)
+    res = evaluate(gts, ds, CLASS_NAMES, 0.5, coco=False)
     return {
         "mAP": res.mAP,
         "ap": {k: v.ap for k, v in res.classes.items()},

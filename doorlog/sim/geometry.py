@@ -7,7 +7,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from doorlog.sim.scene import Part
+from doorlog.sim.parts import Part
 
 
 @lru_cache(maxsize=512)
@@ -18,8 +18,9 @@ def _unit_mesh(shape: str, size: tuple[float, ...]) -> tuple[np.ndarray, np.ndar
         m = o3d.geometry.TriangleMesh.create_box(*size)
         m.translate(-np.asarray(size) / 2)
     elif shape == "cylinder":
-        m = o3d.geometry.TriangleMesh.create_cylinder(radius=size[0], height=size[1], resolution=16,
-                                                      split=1)  # fmt: skip
+        m = o3d.geometry.TriangleMesh.create_cylinder(
+            radius=size[0], height=size[1], resolution=16, split=1
+        )
     elif shape == "sphere":
         m = o3d.geometry.TriangleMesh.create_sphere(radius=size[0], resolution=8)
     else:

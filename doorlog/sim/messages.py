@@ -19,13 +19,21 @@ def rgb_pointcloud(xyz: np.ndarray, rgb: np.ndarray, stamp_ns: int, frame_id: st
     buf[..., :3] = xyz
     c = rgb.astype(np.uint32)
     buf[..., 3] = ((c[..., 0] << 16) | (c[..., 1] << 8) | c[..., 2]).view(np.float32)
-    fields = [msgs.PointField(name=n, offset=4 * i, datatype=7, count=1)
-              for i, n in enumerate(("x", "y", "z", "rgb"))]  # fmt: skip
+    fields = [
+        msgs.PointField(name=n, offset=4 * i, datatype=7, count=1)
+        for i, n in enumerate(("x", "y", "z", "rgb"))
+    ]
     return msgs.PointCloud2Msg(
-        header=msgs.header(stamp_ns, frame_id), height=h, width=w, fields=fields,
-        is_bigendian=False, point_step=16, row_step=16 * w,
-        data=buf.reshape(-1).view(np.uint8), is_dense=False,
-    )  # fmt: skip
+        header=msgs.header(stamp_ns, frame_id),
+        height=h,
+        width=w,
+        fields=fields,
+        is_bigendian=False,
+        point_step=16,
+        row_step=16 * w,
+        data=buf.reshape(-1).view(np.uint8),
+        is_dense=False,
+    )
 
 
 def compressed_depth(depth_mm: np.ndarray, stamp_ns: int, frame_id: str) -> Any:

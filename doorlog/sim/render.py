@@ -86,8 +86,10 @@ class Renderer:
         u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
         # pixel centres at (u + 0.5, v + 0.5) in the image-plane convention where (cx, cy) is the
         # principal point of pixel indices: direction of pixel (i, j) is ((i - cx)/fx, (j - cy)/fy)
-        d = np.stack([(u - 0.5 - camera.cx) / camera.fx, (v - 0.5 - camera.cy) / camera.fy,
-                      np.ones_like(u)], -1).reshape(-1, 3)  # fmt: skip
+        d = np.stack(
+            [(u - 0.5 - camera.cx) / camera.fx, (v - 0.5 - camera.cy) / camera.fy, np.ones_like(u)],
+            -1,
+        ).reshape(-1, 3)
         self._dz = (1.0 / np.linalg.norm(d, axis=1)).astype(np.float32)  # z of the unit ray
         self._dirs_t = np.ascontiguousarray((d * self._dz[:, None]).astype(np.float32).T)
         self._pools: dict[str, np.ndarray] = {}
@@ -101,8 +103,12 @@ class Renderer:
         self._lo_shape = (len(ys), len(xs))
         self._lo_idx = (ys[:, None] * w + xs[None, :]).reshape(-1)
         x, y = np.arange(w), np.arange(h)
-        self._lo_nb = (x // 2, np.minimum((x + 1) // 2, len(xs) - 1),
-                       y // 2, np.minimum((y + 1) // 2, len(ys) - 1))  # fmt: skip
+        self._lo_nb = (
+            x // 2,
+            np.minimum((x + 1) // 2, len(xs) - 1),
+            y // 2,
+            np.minimum((y + 1) // 2, len(ys) - 1),
+        )
         rr = ((u - camera.cx) / (w / 2)) ** 2 + ((v - camera.cy) / (h / 2)) ** 2
         self._vignette = (1.0 - rgb_noise.vignette * 0.5 * rr).astype(np.float32).reshape(1, -1)
 
@@ -133,8 +139,9 @@ class Renderer:
         items += [(p, lev if p.role == "lever" else panel, 2 * i + 1) for p in d.handle.parts]
         pack = self._pack(items)
         verts = pack[0]
-        panel_v = np.concatenate([v for v, (p, _, _) in zip(verts, pack[3], strict=True)
-                                  if p.role == "panel"])  # fmt: skip
+        panel_v = np.concatenate(
+            [v for v, (p, _, _) in zip(verts, pack[3], strict=True) if p.role == "panel"]
+        )
         handle_v = np.concatenate(verts[len(d.parts) :])
         entry = (pack, panel_v, handle_v)
         if len(self._door_cache) > 256:
@@ -160,8 +167,12 @@ class Renderer:
             part_of += [x + len(parts) for x in po]
             parts += pa
             nv += sum(len(x) for x in v)
-        return (np.concatenate(verts).astype(np.float32), np.concatenate(tris).astype(np.uint32),
-                np.concatenate(part_of), parts)  # fmt: skip
+        return (
+            np.concatenate(verts).astype(np.float32),
+            np.concatenate(tris).astype(np.uint32),
+            np.concatenate(part_of),
+            parts,
+        )
 
     # -- rendering ---------------------------------------------------------------------------
     def __getstate__(self):
@@ -177,8 +188,11 @@ class Renderer:
             # the pools come from a fixed seed so that a frame's noise depends only on its rng
             size = n + 65536
             g = np.random.default_rng(sum(map(ord, name)) * 7919)
-            pool = (g.standard_normal(size, dtype=np.float32) if name.startswith("n")
-                    else g.random(size, dtype=np.float32))  # fmt: skip
+            pool = (
+                g.standard_normal(size, dtype=np.float32)
+                if name.startswith("n")
+                else g.random(size, dtype=np.float32)
+            )
             self._pools[name] = pool
         o = int(rng.integers(0, len(pool) - n))
         return pool[o : o + n]
@@ -191,9 +205,12 @@ class Renderer:
         """
         import open3d as o3d
 
-        key = (cam_pose.tobytes(), tuple(sorted(state.door_q.items())),
-               tuple(sorted(state.lever.items())),
-               tuple((p.shape, p.size, pose.tobytes()) for p, pose in state.extra))  # fmt: skip
+        key = (
+            cam_pose.tobytes(),
+            tuple(sorted(state.door_q.items())),
+            tuple(sorted(state.lever.items())),
+            tuple((p.shape, p.size, pose.tobytes()) for p, pose in state.extra),
+        )
         if self._last is not None and self._last[0] == key:
             t_hit, hit, pidx, normals, dirs, parts = self._last[1]
             return t_hit, hit, pidx, normals.copy(), dirs, parts
@@ -410,11 +427,27 @@ class Renderer:
                 if npx:
                     rows = np.flatnonzero(mask.any(1))
                     cols = np.flatnonzero(mask.any(0))
-                    vb = (cx0 + int(cols[0]), cy0 + int(rows[0]), cx0 + int(cols[-1]) + 1,
-                          cy0 + int(rows[-1]) + 1)  # fmt: skip
+                    vb = (
+                        cx0 + int(cols[0]),
+                        cy0 + int(rows[0]),
+                        cx0 + int(cols[-1]) + 1,
+                        cy0 + int(rows[-1]) + 1,
+                    )
                 else:
                     vb = (0, 0, 0, 0)
                 oid, did, cls = self.objects[2 * i + k]
-                out.append(Box2D(oid, did, cls, float(max(x0, 0)), float(max(y0, 0)),
-                                 float(min(x1, w)), float(min(y1, h)), *vb, npx, truncated))  # fmt: skip
+                out.append(
+                    Box2D(
+                        oid,
+                        did,
+                        cls,
+                        float(max(x0, 0)),
+                        float(max(y0, 0)),
+                        float(min(x1, w)),
+                        float(min(y1, h)),
+                        *vb,
+                        npx,
+                        truncated,
+                    )
+                )
         return out

@@ -17,8 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from doorlog.detect.classes import CLASS_NAMES
 from doorlog.robot.hsr import axis_angle_matrix, make_tf, rpy_matrix
 from doorlog.sim.config import SceneConfig
+from doorlog.sim.geometry import parts_centroid
+from doorlog.sim.parts import Part  # re-exported: ``from doorlog.sim.scene import Part`` works
 
 SCENARIOS: tuple[str, ...] = (
     "drawer",
@@ -29,23 +32,7 @@ SCENARIOS: tuple[str, ...] = (
     "human-demo",
     "human-demo-moving",
 )
-CLASSES: tuple[str, ...] = ("door", "handle", "cabinet_door", "refrigerator_door")
-
-
-@dataclass
-class Part:
-    """A primitive: ``box`` (size = sx, sy, sz), ``cylinder`` (radius, length along local z) or
-    ``sphere`` (radius). ``pose`` places it in its body frame. ``role``: static, panel (door front,
-    in the door's box), body (moves with the door, not in its box), handle, grip (the handle part
-    that is grasped; defines the handle centroid), lever (grip that turns when unlatching)."""
-
-    shape: str
-    size: tuple[float, ...]
-    pose: np.ndarray
-    color: tuple[float, float, float]
-    material: str = "matte"  # matte | dark | specular
-    texture: str = "plain"  # plain | wood | tile | checker | fabric
-    role: str = "static"
+CLASSES: tuple[str, ...] = CLASS_NAMES  # the one class list (doorlog.detect.classes)
 
 
 @dataclass
@@ -109,8 +96,6 @@ class Door:
 
     def grip_centroid_local(self, lever: float = 0.0) -> np.ndarray:
         """Area-weighted centroid of the grip parts in the panel frame."""
-        from doorlog.sim.geometry import parts_centroid
-
         grips = [p for p in self.handle.parts if p.role in ("grip", "lever")]
         c = self.__dict__.get("_grip_c")
         if c is None:
@@ -172,8 +157,15 @@ class Scene:
 
 
 def _box(center, size, color, material="matte", texture="plain", role="static", rot=None) -> Part:
-    return Part("box", tuple(float(s) for s in size), make_tf(rot, center), tuple(color), material,
-                texture, role)  # fmt: skip
+    return Part(
+        "box",
+        tuple(float(s) for s in size),
+        make_tf(rot, center),
+        tuple(color),
+        material,
+        texture,
+        role,
+    )
 
 
 def _frame_rot(x_axis: np.ndarray) -> np.ndarray:
@@ -188,19 +180,59 @@ def _handle_parts(h: Handle, color, material) -> None:
     cyl_x = rpy_matrix(0.0, math.pi / 2, 0.0)  # local z -> x
     cyl_y = rpy_matrix(-math.pi / 2, 0.0, 0.0)  # local z -> y
     if h.type == "lever":
-        h.parts.append(Part("cylinder", (0.028, 0.012), make_tf(cyl_x, (0.006, y, z)), color, material,
-                            role="handle"))  # fmt: skip
-        h.parts.append(Part("cylinder", (0.009, so), make_tf(cyl_x, (so / 2, y, z)), color, material,
-                            role="lever"))  # fmt: skip
+        h.parts.append(
+            Part(
+                "cylinder",
+                (0.028, 0.012),
+                make_tf(cyl_x, (0.006, y, z)),
+                color,
+                material,
+                role="handle",
+            )
+        )
+        h.parts.append(
+            Part(
+                "cylinder",
+                (0.009, so),
+                make_tf(cyl_x, (so / 2, y, z)),
+                color,
+                material,
+                role="lever",
+            )
+        )
         sgn = -1.0 if h.length < 0 else 1.0
         ln = abs(h.length)
-        h.parts.append(Part("box", (0.02, ln, 0.018), make_tf(None, (so, y + sgn * ln / 2, z)),
-                            color, material, role="lever"))  # fmt: skip
+        h.parts.append(
+            Part(
+                "box",
+                (0.02, ln, 0.018),
+                make_tf(None, (so, y + sgn * ln / 2, z)),
+                color,
+                material,
+                role="lever",
+            )
+        )
     elif h.type == "knob":
-        h.parts.append(Part("cylinder", (0.03, 0.012), make_tf(cyl_x, (0.006, y, z)), color, material,
-                            role="handle"))  # fmt: skip
-        h.parts.append(Part("cylinder", (0.01, so - 0.02), make_tf(cyl_x, ((so - 0.02) / 2, y, z)),
-                            color, material, role="handle"))  # fmt: skip
+        h.parts.append(
+            Part(
+                "cylinder",
+                (0.03, 0.012),
+                make_tf(cyl_x, (0.006, y, z)),
+                color,
+                material,
+                role="handle",
+            )
+        )
+        h.parts.append(
+            Part(
+                "cylinder",
+                (0.01, so - 0.02),
+                make_tf(cyl_x, ((so - 0.02) / 2, y, z)),
+                color,
+                material,
+                role="handle",
+            )
+        )
         h.parts.append(
             Part("sphere", (0.03,), make_tf(None, (so, y, z)), color, material, role="grip")
         )
@@ -210,12 +242,16 @@ def _handle_parts(h: Handle, color, material) -> None:
             bar_rot, off = None, np.array([0.0, 0.0, 1.0])
         else:
             bar_rot, off = cyl_y, np.array([0.0, 1.0, 0.0])
-        h.parts.append(Part("cylinder", (0.011, ln), make_tf(bar_rot, (so, y, z)), color, material,
-                            role="grip"))  # fmt: skip
+        h.parts.append(
+            Part(
+                "cylinder", (0.011, ln), make_tf(bar_rot, (so, y, z)), color, material, role="grip"
+            )
+        )
         for s in (-1, 1):
             c = np.array([so / 2, y, z]) + s * (ln / 2 - 0.02) * off
-            h.parts.append(Part("cylinder", (0.007, so), make_tf(cyl_x, c), color, material,
-                                role="handle"))  # fmt: skip
+            h.parts.append(
+                Part("cylinder", (0.007, so), make_tf(cyl_x, c), color, material, role="handle")
+            )
 
 
 def _handle_style(rng: np.random.Generator, cfg: SceneConfig):
@@ -236,77 +272,147 @@ def _drawer_body(d: Door, depth: float, color) -> None:
     inner_w, inner_h = w - 0.04, hgt - 0.05
     x0 = -t - depth / 2
     for s in (-1, 1):
-        d.parts.append(_box((x0, s * (inner_w / 2 - 0.006), 0.025 + inner_h / 2),
-                            (depth, 0.012, inner_h), color, role="body"))  # fmt: skip
+        d.parts.append(
+            _box(
+                (x0, s * (inner_w / 2 - 0.006), 0.025 + inner_h / 2),
+                (depth, 0.012, inner_h),
+                color,
+                role="body",
+            )
+        )
     d.parts.append(_box((x0, 0.0, 0.03), (depth, inner_w, 0.012), color, role="body"))
-    d.parts.append(_box((-t - depth + 0.006, 0.0, 0.025 + inner_h / 2), (0.012, inner_w, inner_h),
-                        color, role="body"))  # fmt: skip
+    d.parts.append(
+        _box(
+            (-t - depth + 0.006, 0.0, 0.025 + inner_h / 2),
+            (0.012, inner_w, inner_h),
+            color,
+            role="body",
+        )
+    )
 
 
 def _choose(rng: np.random.Generator, options, fixed=None):
     return fixed if fixed is not None else options[int(rng.integers(len(options)))]
 
 
-def build_scene(
-    scene_seed: int, cfg: SceneConfig | None = None, target: str | None = None
-) -> Scene:
-    """Draw a room from ``scene_seed``. ``cfg.target_*`` overrides apply to door ``target``."""
-    cfg = cfg or SceneConfig()
-    rng = np.random.default_rng(np.random.SeedSequence([int(scene_seed), 7]))
-    static: list[Part] = []
-    doors: list[Door] = []
+Color = tuple[float, ...]
 
-    X0 = float(rng.uniform(2.5, 3.0))  # front wall inner face
-    YL = float(rng.uniform(1.9, 2.4))  # left wall inner face
-    YR = float(rng.uniform(2.2, 2.8))  # right wall inner face (at -YR)
-    H = 2.5
+
+@dataclass
+class _Room:
+    """The room's extents, palette and the room door opening cut out of the front wall."""
+
+    x0: float  # front wall inner face
+    yl: float  # left wall inner face
+    yr: float  # right wall inner face (at -yr)
+    height: float
+    wall_c: Color
+    floor_c: Color
+    wood_c: Color
+    white: Color
+    rd_w: float  # room door opening: width, centre y, height
+    rd_y: float
+    rd_h: float
+
+    @property
+    def gaps(self) -> tuple[float, float]:
+        """The y extent of the wall gap around the room door."""
+        return self.rd_y - self.rd_w / 2 - 0.01, self.rd_y + self.rd_w / 2 + 0.01
+
+
+@dataclass
+class _Cabinet:
+    """The cabinet unit on the front wall; the drawer column stands beside it."""
+
+    cab_w: float
+    cab_h: float
+    cab_d: float
+    plinth: float
+    ya: float  # y span of the unit (low y is viewer's left)
+    yb: float
+    bt: float  # board thickness
+    body_c: Color
+    front_x: float
+    rot_front: np.ndarray
+
+
+def _overrides(cfg: SceneConfig, target: str | None, door_id: str) -> dict:
+    """The ``cfg.target_*`` overrides when ``door_id`` is the target, else none."""
+    if door_id != target:
+        return {}
+    return {
+        "hinge": cfg.target_hinge,
+        "handle": cfg.target_handle,
+        "height": cfg.target_handle_height,
+        "opening": cfg.target_opening,
+        "push": cfg.target_push,
+    }
+
+
+def _draw_room(rng: np.random.Generator, cfg: SceneConfig) -> _Room:
+    """Draw the room's extents, colours and the room door opening."""
+    X0 = float(rng.uniform(2.5, 3.0))
+    YL = float(rng.uniform(1.9, 2.4))
+    YR = float(rng.uniform(2.2, 2.8))
     wall_c = tuple(rng.uniform(0.72, 0.9, 3))
     floor_c = tuple(rng.uniform(0.35, 0.55) * np.array([1.0, 0.85, 0.7]))
     wood_c = tuple(rng.uniform(0.45, 0.7) * np.array([1.0, 0.72, 0.48]))
     white = (0.9, 0.9, 0.88)
-
-    # floor and walls (the room door opening cut out of the front wall)
-    static.append(_box((0.5, 0.0, -0.05), (9.0, 8.0, 0.1), floor_c, texture="tile"))
-    wt = 0.12
     rd_w = float(rng.uniform(*cfg.room_door_width))
     rd_y = float(rng.uniform(-1.4, -0.9))
-    rd_h = 2.02
-    gap0, gap1 = rd_y - rd_w / 2 - 0.01, rd_y + rd_w / 2 + 0.01
+    return _Room(X0, YL, YR, 2.5, wall_c, floor_c, wood_c, white, rd_w, rd_y, 2.02)
+
+
+def _room_shell(room: _Room) -> list[Part]:
+    """Floor, walls (the room door opening cut out of the front wall), corridor, door casing."""
+    X0, YL, YR, H = room.x0, room.yl, room.yr, room.height
+    rd_y, rd_h, wall_c = room.rd_y, room.rd_h, room.wall_c
+    gap0, gap1 = room.gaps
+    wt = 0.12
+    grey = (0.6, 0.62, 0.66)
+    static = [_box((0.5, 0.0, -0.05), (9.0, 8.0, 0.1), room.floor_c, texture="tile")]
     static.append(_box((X0 + wt / 2, (gap0 - YR) / 2, H / 2), (wt, gap0 + YR, H), wall_c))
     static.append(_box((X0 + wt / 2, (gap1 + YL) / 2, H / 2), (wt, YL - gap1, H), wall_c))
-    static.append(_box((X0 + wt / 2, rd_y, (rd_h + H) / 2 + 0.005), (wt, gap1 - gap0, H - rd_h),
-                       wall_c))  # fmt: skip
+    static.append(
+        _box((X0 + wt / 2, rd_y, (rd_h + H) / 2 + 0.005), (wt, gap1 - gap0, H - rd_h), wall_c)
+    )
     static.append(_box((X0 - 3.5 + 0.0, YL + wt / 2, H / 2), (7.0 + 2 * wt, wt, H), wall_c))
     static.append(_box((X0 - 3.5, -YR - wt / 2, H / 2), (7.0 + 2 * wt, wt, H), wall_c))
-    static.append(_box((X0 + 2.2, rd_y, H / 2), (0.1, 3.0, H), (0.6, 0.62, 0.66)))  # corridor
-    static.append(_box((X0 + 1.1, rd_y - 1.2, H / 2), (2.2, 0.1, H), (0.6, 0.62, 0.66)))
+    static.append(_box((X0 + 2.2, rd_y, H / 2), (0.1, 3.0, H), grey))  # corridor
+    static.append(_box((X0 + 1.1, rd_y - 1.2, H / 2), (2.2, 0.1, H), grey))
     # door frame (casing) around the opening
-    fc = white
+    fc = room.white
     for y in (gap0 - 0.03, gap1 + 0.03):
         static.append(_box((X0 - 0.01, y, rd_h / 2), (0.03, 0.06, rd_h + 0.06), fc))
     static.append(_box((X0 - 0.01, rd_y, rd_h + 0.03), (0.03, gap1 - gap0 + 0.12, 0.06), fc))
-    # pictures on the walls (visual texture)
+    return static
+
+
+def _pictures(rng: np.random.Generator, room: _Room) -> list[Part]:
+    """Pictures on the front and left walls (visual texture)."""
+    X0, YL, YR = room.x0, room.yl, room.yr
+    static: list[Part] = []
     for _ in range(3):
         y = float(rng.uniform(-YR + 0.4, YL - 0.4))
-        if abs(y - rd_y) < rd_w / 2 + 0.5:
+        if abs(y - room.rd_y) < room.rd_w / 2 + 0.5:
             continue
         sz = rng.uniform(0.3, 0.7, 2)
-        static.append(_box((X0 - 0.01, y, float(rng.uniform(1.4, 1.8))), (0.02, sz[0], sz[1]),
-                           tuple(rng.uniform(0.1, 0.9, 3)), texture="checker"))  # fmt: skip
+        center = (X0 - 0.01, y, float(rng.uniform(1.4, 1.8)))
+        static.append(
+            _box(center, (0.02, sz[0], sz[1]), tuple(rng.uniform(0.1, 0.9, 3)), texture="checker")
+        )
     x = float(rng.uniform(0.0, 1.2))
     sz = rng.uniform(0.4, 0.8, 2)
-    static.append(_box((x, YL - 0.01, 1.6), (sz[0], 0.02, sz[1]), tuple(rng.uniform(0.1, 0.9, 3)),
-                       texture="checker"))  # fmt: skip
+    color = tuple(rng.uniform(0.1, 0.9, 3))
+    static.append(_box((x, YL - 0.01, 1.6), (sz[0], 0.02, sz[1]), color, texture="checker"))
+    return static
 
-    def overrides(door_id: str) -> dict:
-        return {} if door_id != target else {
-            "hinge": cfg.target_hinge, "handle": cfg.target_handle,
-            "height": cfg.target_handle_height, "opening": cfg.target_opening,
-            "push": cfg.target_push}  # fmt: skip
 
-    # ---- room door
-    ov = overrides("room_door")
-    frame = make_tf(_frame_rot(np.array([-1.0, 0.0, 0.0])), (X0, rd_y, 0.0))
+def _room_door(rng: np.random.Generator, cfg: SceneConfig, target: str | None, room: _Room) -> Door:
+    """The room door in the front wall's opening."""
+    ov = _overrides(cfg, target, "room_door")
+    rd_w = room.rd_w
+    frame = make_tf(_frame_rot(np.array([-1.0, 0.0, 0.0])), (room.x0, room.rd_y, 0.0))
     hinge = _choose(rng, ["left", "right"], ov.get("hinge"))
     push = bool(rng.random() < cfg.p_push) if ov.get("push") is None else bool(ov["push"])
     htype = _choose(rng, ["lever", "knob"], ov.get("handle"))
@@ -321,58 +427,100 @@ def build_scene(
     if ov.get("opening") is not None:
         opening = float(ov["opening"])
     dark, hc, hm = _handle_style(rng, cfg)
-    length = -free * 0.12 if htype == "lever" else 0.0  # lever points towards the hinge
-    h = Handle("room_door/handle", htype, "horizontal" if htype == "lever" else "vertical", hy, hz,
-               length, 0.065 if htype == "lever" else 0.06, dark)  # fmt: skip
+    lever = htype == "lever"
+    length = -free * 0.12 if lever else 0.0  # lever points towards the hinge
+    orientation = "horizontal" if lever else "vertical"
+    standoff = 0.065 if lever else 0.06
+    h = Handle("room_door/handle", htype, orientation, hy, hz, length, standoff, dark)
     _handle_parts(h, hc, hm)
-    unlatch_dir = (1 if free < 0 else -1) if htype == "lever" else 0
-    d = Door("room_door", "door", "revolute", frame, rd_w, rd_h - 0.01, 0.04, hinge, push, opening,
-             htype, unlatch_dir, h)  # fmt: skip
-    panel_c = white if rng.random() < 0.5 else wood_c
+    unlatch_dir = (1 if free < 0 else -1) if lever else 0
+    d = Door(
+        "room_door",
+        "door",
+        "revolute",
+        frame,
+        rd_w,
+        room.rd_h - 0.01,
+        0.04,
+        hinge,
+        push,
+        opening,
+        htype,
+        unlatch_dir,
+        h,
+    )
+    wood_c = room.wood_c
+    panel_c = room.white if rng.random() < 0.5 else wood_c
     _door_panel_parts(d, panel_c, "wood" if panel_c == wood_c else "plain")
-    doors.append(d)
+    return d
 
-    # ---- cabinet (two doors) and drawer column on the front wall
+
+def _draw_cabinet(rng: np.random.Generator, cfg: SceneConfig, room: _Room) -> _Cabinet:
+    """Draw the cabinet unit's size, place and colour."""
     cab_w = float(rng.uniform(*cfg.cabinet_door_width))
     cab_h = float(rng.uniform(0.7, 0.85))
     cab_d = float(rng.uniform(0.42, 0.52))
-    plinth = 0.08
     cab_y0 = float(rng.uniform(0.15, 0.45))  # left edge of the unit (low y is viewer's left)
-    body_c = wood_c if rng.random() < 0.6 else white
-    front_x = X0 - cab_d
-    rot_front = _frame_rot(np.array([-1.0, 0.0, 0.0]))
-    # y_D points to -y_world for fronts facing -x: viewer's left is +y_world... keep world spans:
+    body_c = room.wood_c if rng.random() < 0.6 else room.white
+    # y_D points to -y_world for fronts facing -x: viewer's left is +y world... keep world spans:
     ya, yb = cab_y0, cab_y0 + 2 * cab_w + 0.02
-    bt = 0.018
+    rot_front = _frame_rot(np.array([-1.0, 0.0, 0.0]))
+    return _Cabinet(cab_w, cab_h, cab_d, 0.08, ya, yb, 0.018, body_c, room.x0 - cab_d, rot_front)
+
+
+def _cabinet_carcass(rng: np.random.Generator, room: _Room, cab: _Cabinet) -> list[Part]:
+    """Plinth, boards, back and shelf of the cabinet, and objects on top of it."""
+    X0, cab_d, cab_h, plinth = room.x0, cab.cab_d, cab.cab_h, cab.plinth
+    ya, yb, bt, body_c = cab.ya, cab.yb, cab.bt, cab.body_c
+    xc, yc = X0 - cab_d / 2, (ya + yb) / 2
     zc = plinth + cab_h / 2
-    static.append(_box((X0 - cab_d / 2, (ya + yb) / 2, plinth / 2), (cab_d - 0.05, yb - ya, plinth),
-                       (0.15, 0.15, 0.15)))  # fmt: skip
-    static.append(_box((X0 - cab_d / 2, (ya + yb) / 2, plinth + cab_h - bt / 2),
-                       (cab_d, yb - ya + 2 * bt, bt), body_c, texture="wood"))  # fmt: skip
-    static.append(_box((X0 - cab_d / 2, (ya + yb) / 2, plinth + bt / 2), (cab_d, yb - ya, bt),
-                       body_c, texture="wood"))  # fmt: skip
+    static = [_box((xc, yc, plinth / 2), (cab_d - 0.05, yb - ya, plinth), (0.15, 0.15, 0.15))]
+    static.append(
+        _box(
+            (xc, yc, plinth + cab_h - bt / 2), (cab_d, yb - ya + 2 * bt, bt), body_c, texture="wood"
+        )
+    )
+    static.append(_box((xc, yc, plinth + bt / 2), (cab_d, yb - ya, bt), body_c, texture="wood"))
     for y in (ya - bt / 2, yb + bt / 2, (ya + yb) / 2):
-        static.append(_box((X0 - cab_d / 2, y, zc), (cab_d, bt, cab_h), body_c, texture="wood"))
-    static.append(_box((X0 - 0.01, (ya + yb) / 2, zc), (0.02, yb - ya, cab_h), body_c))
-    static.append(_box((X0 - cab_d / 2, (ya + yb) / 2, plinth + cab_h * 0.5), (cab_d - 0.04,
-                       yb - ya - 0.02, bt), body_c, texture="wood"))  # fmt: skip
+        static.append(_box((xc, y, zc), (cab_d, bt, cab_h), body_c, texture="wood"))
+    static.append(_box((X0 - 0.01, yc, zc), (0.02, yb - ya, cab_h), body_c))
+    shelf = (cab_d - 0.04, yb - ya - 0.02, bt)
+    static.append(_box((xc, yc, plinth + cab_h * 0.5), shelf, body_c, texture="wood"))
     # objects on top of the cabinet (3-D structure)
     for _ in range(int(rng.integers(1, 4))):
         s = rng.uniform(0.08, 0.25, 3)
-        static.append(_box((X0 - cab_d / 2 + rng.uniform(-0.1, 0.1), rng.uniform(ya + 0.15, yb - 0.15),
-                            plinth + cab_h + s[2] / 2), s, tuple(rng.uniform(0.1, 0.9, 3))))  # fmt: skip
+        center = (
+            xc + rng.uniform(-0.1, 0.1),
+            rng.uniform(ya + 0.15, yb - 0.15),
+            plinth + cab_h + s[2] / 2,
+        )
+        static.append(_box(center, s, tuple(rng.uniform(0.1, 0.9, 3))))
+    return static
+
+
+def _bar_or_knob(rng: np.random.Generator, ov: dict) -> str:
+    """A cabinet or drawer handle type (a ``lever`` override does not apply)."""
+    return _choose(
+        rng, ["bar", "bar", "knob"], ov.get("handle") if ov.get("handle") != "lever" else None
+    )
+
+
+def _cabinet_doors(
+    rng: np.random.Generator, cfg: SceneConfig, target: str | None, cab: _Cabinet
+) -> list[Door]:
+    """The cabinet's left- and right-hinged doors."""
+    cab_w, cab_h, plinth = cab.cab_w, cab.cab_h, cab.plinth
+    doors: list[Door] = []
     for side, y_center in (
-        ("cabinet_left", yb - cab_w / 2 - 0.005),
-        ("cabinet_right", ya + cab_w / 2 + 0.005),
+        ("cabinet_left", cab.yb - cab_w / 2 - 0.005),
+        ("cabinet_right", cab.ya + cab_w / 2 + 0.005),
     ):
         # seen from the robot (looking +x), viewer's left is +y world: the door at high y is
         # the left one with its hinge on the left, the other one is hinged on the right.
-        ov = overrides(side)
+        ov = _overrides(cfg, target, side)
         hinge = "left" if side == "cabinet_left" else "right"
-        frame = make_tf(rot_front, (front_x, y_center, plinth + 0.005))
-        htype = _choose(
-            rng, ["bar", "bar", "knob"], ov.get("handle") if ov.get("handle") != "lever" else None
-        )
+        frame = make_tf(cab.rot_front, (cab.front_x, y_center, plinth + 0.005))
+        htype = _bar_or_knob(rng, ov)
         free = 1.0 if hinge == "left" else -1.0
         hy = free * (cab_w / 2 - 0.045)
         hz = cab_h - 0.12 if ov.get("height") is None else ov["height"] - frame[2, 3]
@@ -391,32 +539,54 @@ def build_scene(
         opening = math.radians(rng.uniform(*cfg.cabinet_opening_deg))
         if ov.get("opening") is not None:
             opening = float(ov["opening"])
-        d = Door(side, "cabinet_door", "revolute", frame, cab_w - 0.004, cab_h - 0.01, 0.019, hinge,
-                 False, opening, "magnet", 0, h)  # fmt: skip
-        _door_panel_parts(d, body_c, "wood")
+        d = Door(
+            side,
+            "cabinet_door",
+            "revolute",
+            frame,
+            cab_w - 0.004,
+            cab_h - 0.01,
+            0.019,
+            hinge,
+            False,
+            opening,
+            "magnet",
+            0,
+            h,
+        )
+        _door_panel_parts(d, cab.body_c, "wood")
         doors.append(d)
-    # drawer column to the right of the cabinet (lower y)
+    return doors
+
+
+def _drawer_column(
+    rng: np.random.Generator, cfg: SceneConfig, target: str | None, room: _Room, cab: _Cabinet
+) -> tuple[list[Part], list[Door]]:
+    """The carcass and drawers of the drawer column to the right of the cabinet (lower y)."""
+    X0, cab_d, cab_h, plinth, body_c = room.x0, cab.cab_d, cab.cab_h, cab.plinth, cab.body_c
     dr_w = float(rng.uniform(0.38, 0.5))
     n_dr = 3
-    dya, dyb = ya - 2 * bt - dr_w, ya - 2 * bt
+    dya, dyb = cab.ya - 2 * cab.bt - dr_w, cab.ya - 2 * cab.bt
+    yc = (dya + dyb) / 2
+    carcass = _box(
+        (X0 - cab_d / 2 - 0.01, yc, plinth + cab_h / 2),
+        (cab_d - 0.02, dyb - dya, cab_h),
+        body_c,
+        texture="wood",
+    )
+    static = [carcass]
     static.append(
         _box(
-            (X0 - cab_d / 2 - 0.01, (dya + dyb) / 2, plinth + cab_h / 2),
-            (cab_d - 0.02, dyb - dya, cab_h),
-            body_c,
-            texture="wood",
+            (X0 - cab_d / 2, yc, plinth / 2), (cab_d - 0.05, dyb - dya, plinth), (0.15, 0.15, 0.15)
         )
-    )  # carcass
-    static.append(_box((X0 - cab_d / 2, (dya + dyb) / 2, plinth / 2), (cab_d - 0.05, dyb - dya, plinth),
-                       (0.15, 0.15, 0.15)))  # fmt: skip
+    )
     dh = cab_h / n_dr
+    doors: list[Door] = []
     for i in range(n_dr):
         did = f"drawer_{i}"
-        ov = overrides(did)
-        frame = make_tf(rot_front, (front_x - 0.02, (dya + dyb) / 2, plinth + i * dh + 0.003))
-        htype = _choose(
-            rng, ["bar", "bar", "knob"], ov.get("handle") if ov.get("handle") != "lever" else None
-        )
+        ov = _overrides(cfg, target, did)
+        frame = make_tf(cab.rot_front, (cab.front_x - 0.02, yc, plinth + i * dh + 0.003))
+        htype = _bar_or_knob(rng, ov)
         dark, hc, hm = _handle_style(rng, cfg)
         h = Handle(
             f"{did}/handle",
@@ -432,20 +602,39 @@ def build_scene(
         opening = float(rng.uniform(*cfg.drawer_opening))
         if ov.get("opening") is not None:
             opening = float(ov["opening"])
-        d = Door(did, "cabinet_door", "prismatic", frame, dr_w - 0.006, dh - 0.006, 0.019, None,
-                 False, opening, "none", 0, h)  # fmt: skip
+        d = Door(
+            did,
+            "cabinet_door",
+            "prismatic",
+            frame,
+            dr_w - 0.006,
+            dh - 0.006,
+            0.019,
+            None,
+            False,
+            opening,
+            "none",
+            0,
+            h,
+        )
         _door_panel_parts(d, body_c, "wood")
         _drawer_body(d, cab_d - 0.1, body_c)
         doors.append(d)
+    return static, doors
 
-    # ---- refrigerator on the left wall, facing -y
-    ov = overrides("refrigerator")
+
+def _refrigerator(
+    rng: np.random.Generator, cfg: SceneConfig, target: str | None, room: _Room
+) -> tuple[Part, Door]:
+    """The refrigerator on the left wall, facing -y: its body and its door."""
+    ov = _overrides(cfg, target, "refrigerator")
+    YL = room.yl
     f_w = float(rng.uniform(*cfg.fridge_width))
     f_d = 0.65
     f_h = float(rng.uniform(1.65, 1.85))
-    f_x = float(rng.uniform(0.9, X0 - f_w / 2 - 0.25))
-    f_c = white if rng.random() < 0.7 else (0.75, 0.76, 0.78)
-    static.append(_box((f_x, YL - f_d / 2, f_h / 2), (f_w, f_d - 0.05, f_h), f_c))
+    f_x = float(rng.uniform(0.9, room.x0 - f_w / 2 - 0.25))
+    f_c = room.white if rng.random() < 0.7 else (0.75, 0.76, 0.78)
+    body = _box((f_x, YL - f_d / 2, f_h / 2), (f_w, f_d - 0.05, f_h), f_c)
     frame = make_tf(_frame_rot(np.array([0.0, -1.0, 0.0])), (f_x, YL - f_d, 0.03))
     hinge = _choose(rng, ["left", "right"], ov.get("hinge"))
     free = 1.0 if hinge == "left" else -1.0
@@ -465,33 +654,77 @@ def build_scene(
     opening = math.radians(rng.uniform(*cfg.fridge_opening_deg))
     if ov.get("opening") is not None:
         opening = float(ov["opening"])
-    d = Door("refrigerator", "refrigerator_door", "revolute", frame, f_w - 0.01, f_h - 0.05, 0.05,
-             hinge, False, opening, "magnet", 0, h)  # fmt: skip
+    d = Door(
+        "refrigerator",
+        "refrigerator_door",
+        "revolute",
+        frame,
+        f_w - 0.01,
+        f_h - 0.05,
+        0.05,
+        hinge,
+        False,
+        opening,
+        "magnet",
+        0,
+        h,
+    )
     _door_panel_parts(d, f_c, "plain")
-    doors.append(d)
+    return body, d
 
-    # ---- other furniture on the right: table with objects, a shelf
+
+def _furniture(rng: np.random.Generator, room: _Room) -> list[Part]:
+    """Other furniture on the right: a table with objects, a shelf."""
+    YR, wood_c = room.yr, room.wood_c
     tx, ty = float(rng.uniform(0.8, 1.8)), -YR + float(rng.uniform(0.5, 0.8))
     top = (float(rng.uniform(0.7, 1.2)), float(rng.uniform(0.6, 0.8)))
     th = float(rng.uniform(0.7, 0.76))
-    static.append(_box((tx, ty, th - 0.015), (top[0], top[1], 0.03), wood_c, texture="wood"))
+    static = [_box((tx, ty, th - 0.015), (top[0], top[1], 0.03), wood_c, texture="wood")]
     for sx in (-1, 1):
         for sy in (-1, 1):
-            static.append(_box((tx + sx * (top[0] / 2 - 0.04), ty + sy * (top[1] / 2 - 0.04),
-                                (th - 0.03) / 2), (0.04, 0.04, th - 0.03), (0.2, 0.2, 0.2)))  # fmt: skip
+            leg = (tx + sx * (top[0] / 2 - 0.04), ty + sy * (top[1] / 2 - 0.04), (th - 0.03) / 2)
+            static.append(_box(leg, (0.04, 0.04, th - 0.03), (0.2, 0.2, 0.2)))
     for _ in range(int(rng.integers(2, 5))):
         s = rng.uniform(0.06, 0.22, 3)
-        static.append(_box((tx + rng.uniform(-0.3, 0.3) * top[0], ty + rng.uniform(-0.3, 0.3) * top[1],
-                            th + s[2] / 2), s, tuple(rng.uniform(0.05, 0.95, 3))))  # fmt: skip
+        center = (
+            tx + rng.uniform(-0.3, 0.3) * top[0],
+            ty + rng.uniform(-0.3, 0.3) * top[1],
+            th + s[2] / 2,
+        )
+        static.append(_box(center, s, tuple(rng.uniform(0.05, 0.95, 3))))
     sh_x = float(rng.uniform(-0.6, 0.2))
     for k in range(4):
-        static.append(_box((sh_x, -YR + 0.18, 0.3 + 0.45 * k), (0.8, 0.35, 0.025), wood_c,
-                           texture="wood"))  # fmt: skip
+        static.append(
+            _box((sh_x, -YR + 0.18, 0.3 + 0.45 * k), (0.8, 0.35, 0.025), wood_c, texture="wood")
+        )
     for s in (-1, 1):
         static.append(_box((sh_x + s * 0.41, -YR + 0.18, 0.85), (0.02, 0.35, 1.7), wood_c))
+    return static
 
+
+def build_scene(
+    scene_seed: int, cfg: SceneConfig | None = None, target: str | None = None
+) -> Scene:
+    """Draw a room from ``scene_seed``. ``cfg.target_*`` overrides apply to door ``target``."""
+    cfg = cfg or SceneConfig()
+    rng = np.random.default_rng(np.random.SeedSequence([int(scene_seed), 7]))
+    # the draws happen in this order: changing it changes every scene
+    room = _draw_room(rng, cfg)
+    static = _room_shell(room)
+    static += _pictures(rng, room)
+    doors = [_room_door(rng, cfg, target, room)]
+    cab = _draw_cabinet(rng, cfg, room)
+    static += _cabinet_carcass(rng, room, cab)
+    doors += _cabinet_doors(rng, cfg, target, cab)
+    drawer_static, drawers = _drawer_column(rng, cfg, target, room, cab)
+    static += drawer_static
+    doors += drawers
+    fridge_body, fridge = _refrigerator(rng, cfg, target, room)
+    static.append(fridge_body)
+    doors.append(fridge)
+    static += _furniture(rng, room)
     light = np.array([1.0, 0.2, 2.4]) + rng.uniform(-0.4, 0.4, 3) * np.array([1, 1, 0])
-    return Scene(int(scene_seed), static, doors, light, X0, YL)
+    return Scene(int(scene_seed), static, doors, light, room.x0, room.yl)
 
 
 TARGETS: dict[str, tuple[str, ...]] = {

@@ -23,10 +23,16 @@ from doorlog.robot.hsr import (
     BasePose,
     HSRModel,
 )
-from doorlog.sim.config import SimConfig
+from doorlog.sim.config import CameraConfig, SimConfig
 from doorlog.sim.render import Renderer, SceneState, intrinsics
-from doorlog.sim.scene import SCENARIOS, build_scene, pick_target
-from doorlog.sim.session import human_parts, human_session, robot_hand_parts, robot_session
+from doorlog.sim.scene import SCENARIOS, Door, Scene, build_scene, pick_target
+from doorlog.sim.session import (
+    Timeline,
+    human_parts,
+    human_session,
+    robot_hand_parts,
+    robot_session,
+)
 from doorlog.sim.truth import BOX_COLUMNS, box_rows, door_table, quat, truth_paths
 from doorlog.sim.wrench import sensor_wrench
 from doorlog.util.atomic import write_parquet
@@ -91,8 +97,15 @@ def resolve_config(cfg: SimConfig, opts: SimOptions) -> SimConfig:
         if w < 16 or h < 16:
             raise ConfigError(f"image size {w}x{h} is too small (>= 16x16)")
         sx, sy = w / cam.width, h / cam.height
-        cam = replace(cam, width=w, height=h, fx=cam.fx * sx, fy=cam.fy * sy,
-                      cx=(cam.cx + 0.5) * sx - 0.5, cy=(cam.cy + 0.5) * sy - 0.5)  # fmt: skip
+        cam = replace(
+            cam,
+            width=w,
+            height=h,
+            fx=cam.fx * sx,
+            fy=cam.fy * sy,
+            cx=(cam.cx + 0.5) * sx - 0.5,
+            cy=(cam.cy + 0.5) * sy - 0.5,
+        )
     if opts.fps is not None:
         if not 0 < opts.fps <= 60:
             raise ConfigError(f"--fps must be in (0, 60], got {opts.fps}")
@@ -111,16 +124,20 @@ def _tf_msg(parent: str, child: str, m: np.ndarray, stamp: int, q: np.ndarray | 
     return msgs.transform(parent, child, m[:3, 3], quat(m[:3, :3]) if q is None else q, stamp)
 
 
-def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathLike[str] = "",
-             progress: bool = False) -> SimResult:  # fmt: skip
-    """Simulate a session and write ``out`` (MCAP) and its truth tables atomically."""
-    from doorlog.io import msgs
-    from doorlog.io.writer import McapLogWriter
-    from doorlog.sim.messages import compressed_depth, rgb_pointcloud
+@dataclass
+class _Session:
+    """A simulated session: its scene, target door, timeline and what logging it needs."""
 
-    t_start = time.perf_counter()
-    cfg = resolve_config(cfg or SimConfig(), opts)
-    out = Path(out)
+    scene: Scene
+    door: Door
+    target: str
+    tl: Timeline
+    model: HSRModel
+    rng: np.random.Generator  # session rng, continued by the sensor models
+
+
+def _run_session(opts: SimOptions, cfg: SimConfig) -> _Session:
+    """Build the scene and script the robot's (or the person's) session."""
     scene_seed = opts.seed if opts.scene_seed is None else opts.scene_seed
     target = pick_target(opts.scenario, opts.seed)
     scene = build_scene(scene_seed, cfg.scene, target)
@@ -131,17 +148,31 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
         tl = human_session(scene, door, cfg, rng, moving=opts.scenario == "human-demo-moving")
     else:
         tl = robot_session(scene, door, cfg, rng, model)
+    return _Session(scene, door, target, tl, model, rng)
+
+
+@dataclass
+class _Sensors:
+    """Logged joints (with noise), joint velocities, link poses per tick and the wrench."""
+
+    logged: np.ndarray
+    vel: np.ndarray
+    poses: list[dict[str, np.ndarray]]
+    wrench: np.ndarray
+
+
+def _sensor_streams(ses: _Session, cfg: SimConfig) -> _Sensors:
+    """Joint noise, kinematics per tick (every link pose in odom, TF from the logged joints) and
+    the wrist wrench sensor."""
+    tl, model, rng = ses.tl, ses.model, ses.rng
     n = len(tl.t)
-    rate = cfg.session.control_rate
-    t0 = int(cfg.session.start_stamp_ns)
-    stamps = t0 + np.round(tl.t * 1e9).astype(np.int64)
     noise = cfg.session.joint_noise
     logged = tl.joints + (rng.normal(0, noise, tl.joints.shape) if noise > 0 else 0.0)
-    vel = np.gradient(tl.joints, 1.0 / rate, axis=0)
-
-    # kinematics per tick: every link pose in odom (TF from the logged joints)
-    poses = [model.poses(dict(zip(STATE_JOINTS, logged[k], strict=True)),
-                         BasePose(*tl.base[k])) for k in range(n)]  # fmt: skip
+    vel = np.gradient(tl.joints, 1.0 / cfg.session.control_rate, axis=0)
+    poses = [
+        model.poses(dict(zip(STATE_JOINTS, logged[k], strict=True)), BasePose(*tl.base[k]))
+        for k in range(n)
+    ]
     sensor_rot = np.stack([p[WRENCH_FRAME][:3, :3] for p in poses])
     sensor_pos = np.stack([p[WRENCH_FRAME][:3, 3] for p in poses])
     palm_pos = np.stack([p[PALM_FRAME][:3, 3] for p in poses])
@@ -149,6 +180,89 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
     wc = cfg.wrench
     bias = np.concatenate([rng.normal(0, wc.bias_force, 3), rng.normal(0, wc.bias_torque, 3)])
     wrench = sensor_wrench(tl.force, torque, sensor_rot, bias, wc, rng)
+    return _Sensors(logged, vel, poses, wrench)
+
+
+def _frame_jobs(
+    ses: _Session, poses: list[dict[str, np.ndarray]], frame_ticks: np.ndarray, seed: int
+) -> list[tuple]:
+    """Render jobs ``(frame index, scene state, camera pose, noise seed)`` per camera frame."""
+    tl, door = ses.tl, ses.door
+    hand_motor = STATE_JOINTS.index("hand_motor_joint")
+    jobs = []
+    for fi, k in enumerate(frame_ticks):
+        k = int(k)
+        pk = poses[k]
+        if tl.human is not None:
+            extra = human_parts(tl.human[k])
+        else:
+            extra = robot_hand_parts(
+                pk[PALM_FRAME], pk["wrist_roll_link"], float(tl.joints[k, hand_motor])
+            )
+        state = SceneState({door.id: float(tl.door_q[k])}, {door.id: float(tl.lever[k])}, extra)
+        jobs.append((fi, state, pk[CAMERA_FRAME], (int(seed), fi)))
+    return jobs
+
+
+def _write_odom(w, base: np.ndarray, k: int, s: int, q: np.ndarray, rate: float) -> None:
+    """Odometry at tick ``k``: pose and body-frame velocity from central differences."""
+    from doorlog.io import msgs
+
+    n = len(base)
+    x, y, yaw = base[k]
+    kn = min(k + 1, n - 1)
+    kp = max(k - 1, 0)
+    dxy = (base[kn] - base[kp]) * rate / max(kn - kp, 1)
+    dyaw = (dxy[2] + math.pi * rate) % (2 * math.pi * rate) - math.pi * rate
+    c, sn = math.cos(yaw), math.sin(yaw)
+    lin = (c * dxy[0] + sn * dxy[1], -sn * dxy[0] + c * dxy[1], 0.0)
+    odom = msgs.odometry((x, y, 0.0), q, s, linear=lin, angular=(0.0, 0.0, dyaw))
+    w.write(TOPIC_ODOM, "nav_msgs/msg/Odometry", odom, s)
+
+
+def _write_frame(
+    w, fr: _RenderedFrame, s: int, k_mat: np.ndarray, cam: CameraConfig, opts: SimOptions
+) -> None:
+    """A camera frame's messages: images, camera info and the optional streams."""
+    from doorlog.io import msgs
+    from doorlog.sim.messages import compressed_depth, rgb_pointcloud
+
+    rgb, depth = fr.rgb, fr.depth_mm
+    w.write(TOPIC_RGB, "sensor_msgs/msg/Image", msgs.image(rgb, s, CAMERA_FRAME, "rgb8"), s)
+    w.write(TOPIC_DEPTH, "sensor_msgs/msg/Image", msgs.image(depth, s, CAMERA_FRAME, "16UC1"), s)
+    info = msgs.camera_info(k_mat, cam.width, cam.height, s, CAMERA_FRAME)
+    w.write(TOPIC_INFO, "sensor_msgs/msg/CameraInfo", info, s)
+    if opts.compressed:
+        jpeg = msgs.compressed_image(rgb, s, CAMERA_FRAME)
+        w.write(TOPIC_RGB_COMPRESSED, "sensor_msgs/msg/CompressedImage", jpeg, s)
+        png = compressed_depth(depth, s, CAMERA_FRAME)
+        w.write(TOPIC_DEPTH_COMPRESSED, "sensor_msgs/msg/CompressedImage", png, s)
+    if opts.pointcloud:
+        cloud = rgb_pointcloud(depth_cloud(depth, k_mat), rgb, s, CAMERA_FRAME)
+        w.write(TOPIC_CLOUD, "sensor_msgs/msg/PointCloud2", cloud, s)
+
+
+def simulate(
+    opts: SimOptions,
+    cfg: SimConfig | None = None,
+    out: str | os.PathLike[str] = "",
+    progress: bool = False,
+) -> SimResult:
+    """Simulate a session and write ``out`` (MCAP) and its truth tables atomically."""
+    from doorlog.io import msgs
+    from doorlog.io.writer import McapLogWriter
+
+    t_start = time.perf_counter()
+    cfg = resolve_config(cfg or SimConfig(), opts)
+    out = Path(out)
+    ses = _run_session(opts, cfg)
+    scene, door, tl, model = ses.scene, ses.door, ses.tl, ses.model
+    n = len(tl.t)
+    rate = cfg.session.control_rate
+    t0 = int(cfg.session.start_stamp_ns)
+    stamps = t0 + np.round(tl.t * 1e9).astype(np.int64)
+    sens = _sensor_streams(ses, cfg)
+    poses = sens.poses
 
     cam = cfg.camera
     renderer = Renderer(scene, cam, cfg.depth_noise, cfg.rgb_noise)
@@ -165,17 +279,7 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
     base_q = tf_q[:, 0]
     edges_static = [(p, c) for p, c, _, _, mv in model._tf_edges if not mv]
 
-    jobs = []
-    for fi, k in enumerate(frame_ticks):
-        k = int(k)
-        pk = poses[k]
-        if tl.human is not None:
-            extra = human_parts(tl.human[k])
-        else:
-            extra = robot_hand_parts(pk[PALM_FRAME], pk["wrist_roll_link"],
-                                     float(tl.joints[k, STATE_JOINTS.index("hand_motor_joint")]))  # fmt: skip
-        state = SceneState({door.id: float(tl.door_q[k])}, {door.id: float(tl.lever[k])}, extra)
-        jobs.append((fi, state, pk[CAMERA_FRAME], (int(opts.seed), fi)))
+    jobs = _frame_jobs(ses, poses, frame_ticks, opts.seed)
     workers = opts.workers if opts.workers is not None else _default_workers(len(jobs))
     box_data: list[dict] = []
     render_s = 0.0
@@ -185,8 +289,7 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
 
         bar = tqdm(total=len(frame_ticks), unit="frame", desc=f"simulate {opts.scenario}")
     paths = truth_paths(out)
-    with _FrameSource(renderer, jobs, workers) as frames, \
-            McapLogWriter(out) as w:  # fmt: skip
+    with _FrameSource(renderer, jobs, workers) as frames, McapLogWriter(out) as w:
         w.write(TOPIC_DESCRIPTION, "std_msgs/msg/String", msgs.string(model.urdf), int(stamps[0]))
         if opts.tf:
             p0 = poses[0]
@@ -196,10 +299,10 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
             w.write(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", msgs.tf_message(st), int(stamps[0]))
         for k in range(n):
             s = int(stamps[k])
-            w.write(TOPIC_JOINTS, "sensor_msgs/msg/JointState",
-                    msgs.joint_state(STATE_JOINTS, logged[k], s, vel[k]), s)  # fmt: skip
-            w.write(TOPIC_WRENCH, "geometry_msgs/msg/WrenchStamped",
-                    msgs.wrench(wrench[k, :3], wrench[k, 3:], s, WRENCH_FRAME), s)  # fmt: skip
+            joint_msg = msgs.joint_state(STATE_JOINTS, sens.logged[k], s, sens.vel[k])
+            w.write(TOPIC_JOINTS, "sensor_msgs/msg/JointState", joint_msg, s)
+            wrench_msg = msgs.wrench(sens.wrench[k, :3], sens.wrench[k, 3:], s, WRENCH_FRAME)
+            w.write(TOPIC_WRENCH, "geometry_msgs/msg/WrenchStamped", wrench_msg, s)
             if opts.tf:
                 tfs = [
                     msgs.transform(p, c, tf_t[k, e], tf_q[k, e], s)
@@ -207,16 +310,7 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
                 ]
                 w.write(TOPIC_TF, "tf2_msgs/msg/TFMessage", msgs.tf_message(tfs), s)
             if k % odom_every == 0:
-                x, y, yaw = tl.base[k]
-                kn = min(k + 1, n - 1)
-                kp = max(k - 1, 0)
-                dxy = (tl.base[kn] - tl.base[kp]) * rate / max(kn - kp, 1)
-                dyaw = (dxy[2] + math.pi * rate) % (2 * math.pi * rate) - math.pi * rate
-                c, sn = math.cos(yaw), math.sin(yaw)
-                lin = (c * dxy[0] + sn * dxy[1], -sn * dxy[0] + c * dxy[1], 0.0)
-                w.write(TOPIC_ODOM, "nav_msgs/msg/Odometry",
-                        msgs.odometry((x, y, 0.0), base_q[k], s,
-                                      linear=lin, angular=(0.0, 0.0, dyaw)), s)  # fmt: skip
+                _write_odom(w, tl.base, k, s, base_q[k], rate)
             fi = frame_of.get(k)
             if fi is None:
                 continue
@@ -224,21 +318,7 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
             t_r = time.perf_counter()
             fr = next(frames)
             render_s += time.perf_counter() - t_r
-            w.write(
-                TOPIC_RGB, "sensor_msgs/msg/Image", msgs.image(fr.rgb, s, CAMERA_FRAME, "rgb8"), s
-            )
-            w.write(TOPIC_DEPTH, "sensor_msgs/msg/Image",
-                    msgs.image(fr.depth_mm, s, CAMERA_FRAME, "16UC1"), s)  # fmt: skip
-            w.write(TOPIC_INFO, "sensor_msgs/msg/CameraInfo",
-                    msgs.camera_info(k_mat, cam.width, cam.height, s, CAMERA_FRAME), s)  # fmt: skip
-            if opts.compressed:
-                w.write(TOPIC_RGB_COMPRESSED, "sensor_msgs/msg/CompressedImage",
-                        msgs.compressed_image(fr.rgb, s, CAMERA_FRAME), s)  # fmt: skip
-                w.write(TOPIC_DEPTH_COMPRESSED, "sensor_msgs/msg/CompressedImage",
-                        compressed_depth(fr.depth_mm, s, CAMERA_FRAME), s)  # fmt: skip
-            if opts.pointcloud:
-                w.write(TOPIC_CLOUD, "sensor_msgs/msg/PointCloud2",
-                        rgb_pointcloud(depth_cloud(fr.depth_mm, k_mat), fr.rgb, s, CAMERA_FRAME), s)  # fmt: skip
+            _write_frame(w, fr, s, k_mat, cam, opts)
             box_data += box_rows(fi, s, fr.boxes, scene, state.door_q, state.lever, cam_pose)
             if bar is not None:
                 bar.update(1)
@@ -248,7 +328,7 @@ def simulate(opts: SimOptions, cfg: SimConfig | None = None, out: str | os.PathL
     if bar is not None:
         bar.close()
     secs = time.perf_counter() - t_start
-    return SimResult(out, paths, len(frame_ticks), messages, secs, render_s, target)
+    return SimResult(out, paths, len(frame_ticks), messages, secs, render_s, ses.target)
 
 
 def _default_workers(n_frames: int) -> int:
@@ -381,18 +461,43 @@ def _write_truth(paths, scene, tl, door, stamps, poses, box_data) -> None:
     hq = quat(hfs[:, :3, :3])
     palm = np.stack([p[PALM_FRAME] for p in poses])
     pq = quat(palm[:, :3, :3])
-    traj = pd.DataFrame({
-        "tick": np.arange(n), "t": tl.t, "stamp_ns": stamps, "phase": tl.phase.astype(str),
-        "actor": tl.actor, "door_id": tl.door_id, "door_q": tl.door_q, "lever": tl.lever,
-        "handle_x": hfs[:, 0, 3], "handle_y": hfs[:, 1, 3], "handle_z": hfs[:, 2, 3],
-        "handle_qx": hq[:, 0], "handle_qy": hq[:, 1], "handle_qz": hq[:, 2], "handle_qw": hq[:, 3],
-        "palm_x": palm[:, 0, 3], "palm_y": palm[:, 1, 3], "palm_z": palm[:, 2, 3],
-        "palm_qx": pq[:, 0], "palm_qy": pq[:, 1], "palm_qz": pq[:, 2], "palm_qw": pq[:, 3],
-        "base_x": tl.base[:, 0], "base_y": tl.base[:, 1], "base_yaw": tl.base[:, 2],
-        "force_x": tl.force[:, 0], "force_y": tl.force[:, 1], "force_z": tl.force[:, 2],
-        "contact": (tl.human[:, 6] > 0) if tl.human is not None else np.isin(
-            tl.phase.astype(str), ["close", "unlatch", "probe", "open"]),
-    })  # fmt: skip
+    if tl.human is not None:
+        contact = tl.human[:, 6] > 0
+    else:
+        contact = np.isin(tl.phase.astype(str), ["close", "unlatch", "probe", "open"])
+    traj = pd.DataFrame(
+        {
+            "tick": np.arange(n),
+            "t": tl.t,
+            "stamp_ns": stamps,
+            "phase": tl.phase.astype(str),
+            "actor": tl.actor,
+            "door_id": tl.door_id,
+            "door_q": tl.door_q,
+            "lever": tl.lever,
+            "handle_x": hfs[:, 0, 3],
+            "handle_y": hfs[:, 1, 3],
+            "handle_z": hfs[:, 2, 3],
+            "handle_qx": hq[:, 0],
+            "handle_qy": hq[:, 1],
+            "handle_qz": hq[:, 2],
+            "handle_qw": hq[:, 3],
+            "palm_x": palm[:, 0, 3],
+            "palm_y": palm[:, 1, 3],
+            "palm_z": palm[:, 2, 3],
+            "palm_qx": pq[:, 0],
+            "palm_qy": pq[:, 1],
+            "palm_qz": pq[:, 2],
+            "palm_qw": pq[:, 3],
+            "base_x": tl.base[:, 0],
+            "base_y": tl.base[:, 1],
+            "base_yaw": tl.base[:, 2],
+            "force_x": tl.force[:, 0],
+            "force_y": tl.force[:, 1],
+            "force_z": tl.force[:, 2],
+            "contact": contact,
+        }
+    )
     events = pd.DataFrame(
         [
             {
@@ -402,7 +507,7 @@ def _write_truth(paths, scene, tl, door, stamps, poses, box_data) -> None:
                 "value": e["value"],
             }
             for e in tl.events
-        ],  # fmt: skip
+        ],
         columns=["tick", "stamp_ns", "event", "value"],
     )
     write_parquet(pd.DataFrame(box_data, columns=BOX_COLUMNS), paths["boxes"])

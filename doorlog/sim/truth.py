@@ -65,8 +65,15 @@ def door_table(scene: Scene, target: str, session_push: bool) -> pd.DataFrame:
     return df
 
 
-def box_rows(frame: int, stamp_ns: int, boxes: list[Box2D], scene: Scene, door_q: dict,
-             lever: dict, cam_pose: np.ndarray) -> list[dict]:  # fmt: skip
+def box_rows(
+    frame: int,
+    stamp_ns: int,
+    boxes: list[Box2D],
+    scene: Scene,
+    door_q: dict,
+    lever: dict,
+    cam_pose: np.ndarray,
+) -> list[dict]:
     cq = quat(cam_pose[:3, :3])
     out = []
     for b in boxes:
