@@ -61,7 +61,7 @@ def grasp(
         load_truth_boxes,
         table_source,
         truth_path,
-    )  # fmt: skip
+    )
     from doorlog.geometry.stage import run_stage, validate, write_outputs
 
     cfg = load_grasp_config(config)
@@ -121,10 +121,13 @@ def ik(
     solver = WholeBodyIK(urdf, load_grasp_config(config).ik)
     r = solver.solve(matrix_from_pose(np.array(pose[:3]), np.array(pose[3:])))
     out = {
-        "reachable": r.reachable, "position_error_m": r.position_error,
-        "orientation_error_deg": r.orientation_error_deg, "joints": r.joints,
-        "iterations": r.iterations, "ms": r.seconds * 1e3,
-    }  # fmt: skip
+        "reachable": r.reachable,
+        "position_error_m": r.position_error,
+        "orientation_error_deg": r.orientation_error_deg,
+        "joints": r.joints,
+        "iterations": r.iterations,
+        "ms": r.seconds * 1e3,
+    }
     if as_json:
         typer.echo(json.dumps(out))
         return

@@ -65,9 +65,18 @@ def register(app: typer.Typer) -> None:
         if out.suffix != ".mcap":
             raise ConfigError(f"--out must end in .mcap, got {out}")
         cfg = load_config(config)
-        opts = SimOptions(scenario, seed=seed, scene_seed=scene_seed, duration=duration, fps=fps,
-                          width=width, height=height, compressed=compressed,
-                          pointcloud=pointcloud, tf=not no_tf)  # fmt: skip
+        opts = SimOptions(
+            scenario,
+            seed=seed,
+            scene_seed=scene_seed,
+            duration=duration,
+            fps=fps,
+            width=width,
+            height=height,
+            compressed=compressed,
+            pointcloud=pointcloud,
+            tf=not no_tf,
+        )
         import signal
 
         def _stop(signum, frame):  # a terminated run cleans up like an interrupted one

@@ -46,10 +46,16 @@ def _from_frame(df: pd.DataFrame, where: str) -> dict[int, list[Detection]]:
     out: dict[int, list[Detection]] = {}
     oid = df["object_id"].astype(str) if "object_id" in df else pd.Series([""] * len(df))
     cols = zip(
-        df["stamp_ns"].astype("int64"), df["class"].astype(str), df["score"].astype(float),
-        df["x1"].astype(float), df["y1"].astype(float), df["x2"].astype(float),
-        df["y2"].astype(float), oid, strict=True,
-    )  # fmt: skip
+        df["stamp_ns"].astype("int64"),
+        df["class"].astype(str),
+        df["score"].astype(float),
+        df["x1"].astype(float),
+        df["y1"].astype(float),
+        df["x2"].astype(float),
+        df["y2"].astype(float),
+        oid,
+        strict=True,
+    )
     for s, c, sc, a, b, x, y, o in cols:
         out.setdefault(int(s), []).append(Detection(int(s), c, sc, a, b, x, y, o))
     return out
@@ -95,11 +101,18 @@ def load_truth_boxes(
     if "visible_px" in df:
         df = df[df["visible_px"] >= min_visible_px]
     k = ("vx0", "vy0", "vx1", "vy1") if visible else ("x0", "y0", "x1", "y1")
-    out = pd.DataFrame({
-        "stamp_ns": df["stamp_ns"], "class": df["cls"], "score": 1.0,
-        "x1": df[k[0]], "y1": df[k[1]], "x2": df[k[2]], "y2": df[k[3]],
-        "object_id": df["object_id"],
-    })  # fmt: skip
+    out = pd.DataFrame(
+        {
+            "stamp_ns": df["stamp_ns"],
+            "class": df["cls"],
+            "score": 1.0,
+            "x1": df[k[0]],
+            "y1": df[k[1]],
+            "x2": df[k[2]],
+            "y2": df[k[3]],
+            "object_id": df["object_id"],
+        }
+    )
     return _from_frame(out, str(p))
 
 

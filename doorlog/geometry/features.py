@@ -109,9 +109,15 @@ def _plane(feat: Feature, cfg: GraspConfig, rng: np.random.Generator) -> bool:
     # the literal order's voxel grid over the full ROI does
     w = feat.points[:, 2] ** 2 if feat.stride > 1 and pc.area_weighted else None
     fit = ransac_plane(
-        feat.points, pc.distance_threshold, pc.probability, pc.outlier_ratio,
-        pc.max_iterations, pc.refine, rng, w,
-    )  # fmt: skip
+        feat.points,
+        pc.distance_threshold,
+        pc.probability,
+        pc.outlier_ratio,
+        pc.max_iterations,
+        pc.refine,
+        rng,
+        w,
+    )
     if fit is None or int(fit.inliers.sum()) < pc.min_inliers:
         n = 0 if fit is None else int(fit.inliers.sum())
         feat.status = f"too few points for a plane ({n} inliers < {pc.min_inliers})"
@@ -165,9 +171,10 @@ def assign_doors(feats: list[Feature], cfg: GraspConfig) -> None:
             return float(np.min(np.linalg.norm(inl - foot, axis=1)))
 
         inside = [
-            i for i in doors
+            i
+            for i in doors
             if feats[i].det.x1 <= cx <= feats[i].det.x2 and feats[i].det.y1 <= cy <= feats[i].det.y2
-        ]  # fmt: skip
+        ]
         if len(inside) == 1:
             hf.door = inside[0]
         elif inside:  # overlapping door boxes: the door whose panel lies behind the handle
@@ -179,9 +186,12 @@ def assign_doors(feats: list[Feature], cfg: GraspConfig) -> None:
 
 
 def frame_features(
-    dets: list[Detection], depth: np.ndarray, k: np.ndarray, cfg: GraspConfig,
+    dets: list[Detection],
+    depth: np.ndarray,
+    k: np.ndarray,
+    cfg: GraspConfig,
     rng: np.random.Generator | None = None,
-) -> list[Feature]:  # fmt: skip
+) -> list[Feature]:
     """Features of all detections of one RGB-D frame (depth in metres, NaN invalid)."""
     rng = rng or np.random.default_rng(cfg.plane.seed)
     feats = [Feature(d) for d in dets]

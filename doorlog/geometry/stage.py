@@ -31,30 +31,94 @@ from doorlog.util.geometry import matrix_to_quat
 _XYZ = ("x", "y", "z")
 _Q = ("qx", "qy", "qz", "qw")
 FEATURE_COLUMNS = [
-    "stamp_ns", "det_index", "class", "score", "x1", "y1", "x2", "y2", "object_id", "stride",
-    "n_roi", "n_finite", "n_sor", "n_voxel", "inlier_ratio",
-    *(f"normal_cam_{a}" for a in _XYZ), *(f"centroid_cam_{a}" for a in _XYZ),
-    *(f"normal_odom_{a}" for a in _XYZ), *(f"centroid_odom_{a}" for a in _XYZ),
-    "orientation", "door_index", "handle_plane", "n_handle", *(f"handle_cam_{a}" for a in _XYZ),
-    *(f"handle_odom_{a}" for a in _XYZ), "status",
-]  # fmt: skip
-GRASP_COLUMNS = [
-    "stamp_ns", "det_index", "handle_id", "object_id", "score", "door_index", "door_class",
-    "orientation", "handle_x", "handle_y", "handle_z", "normal_x", "normal_y", "normal_z",
-    *(f"handle_{q}" for q in _Q), "grasp_x", "grasp_y", "grasp_z", *(f"grasp_{q}" for q in _Q),
+    "stamp_ns",
+    "det_index",
+    "class",
+    "score",
+    "x1",
+    "y1",
+    "x2",
+    "y2",
+    "object_id",
+    "stride",
+    "n_roi",
+    "n_finite",
+    "n_sor",
+    "n_voxel",
+    "inlier_ratio",
+    *(f"normal_cam_{a}" for a in _XYZ),
+    *(f"centroid_cam_{a}" for a in _XYZ),
+    *(f"normal_odom_{a}" for a in _XYZ),
+    *(f"centroid_odom_{a}" for a in _XYZ),
+    "orientation",
+    "door_index",
+    "handle_plane",
+    "n_handle",
+    *(f"handle_cam_{a}" for a in _XYZ),
+    *(f"handle_odom_{a}" for a in _XYZ),
     "status",
-]  # fmt: skip
+]
+GRASP_COLUMNS = [
+    "stamp_ns",
+    "det_index",
+    "handle_id",
+    "object_id",
+    "score",
+    "door_index",
+    "door_class",
+    "orientation",
+    "handle_x",
+    "handle_y",
+    "handle_z",
+    "normal_x",
+    "normal_y",
+    "normal_z",
+    *(f"handle_{q}" for q in _Q),
+    "grasp_x",
+    "grasp_y",
+    "grasp_z",
+    *(f"grasp_{q}" for q in _Q),
+    "status",
+]
 IK_VALUE_COLUMNS = [
-    "base_x", "base_y", "base_yaw", "arm_lift_joint", "arm_flex_joint", "arm_roll_joint",
-    "wrist_flex_joint", "wrist_roll_joint", "torso_lift_joint",
-]  # fmt: skip
+    "base_x",
+    "base_y",
+    "base_yaw",
+    "arm_lift_joint",
+    "arm_flex_joint",
+    "arm_roll_joint",
+    "wrist_flex_joint",
+    "wrist_roll_joint",
+    "torso_lift_joint",
+]
 IK_COLUMNS = [
-    "handle_id", "door_class", "orientation", "n_frames", "n_used", "first_stamp_ns",
-    "last_stamp_ns", "handle_x", "handle_y", "handle_z", "normal_x", "normal_y", "normal_z",
-    "position_spread_m", "normal_spread_deg", "grasp_x", "grasp_y", "grasp_z",
-    *(f"grasp_{q}" for q in _Q), *IK_VALUE_COLUMNS, "position_error_m", "orientation_error_deg",
-    "reachable", "iterations", "ik_ms", "status",
-]  # fmt: skip
+    "handle_id",
+    "door_class",
+    "orientation",
+    "n_frames",
+    "n_used",
+    "first_stamp_ns",
+    "last_stamp_ns",
+    "handle_x",
+    "handle_y",
+    "handle_z",
+    "normal_x",
+    "normal_y",
+    "normal_z",
+    "position_spread_m",
+    "normal_spread_deg",
+    "grasp_x",
+    "grasp_y",
+    "grasp_z",
+    *(f"grasp_{q}" for q in _Q),
+    *IK_VALUE_COLUMNS,
+    "position_error_m",
+    "orientation_error_deg",
+    "reachable",
+    "iterations",
+    "ik_ms",
+    "status",
+]
 
 
 @dataclass
@@ -90,9 +154,12 @@ def _quat(m: np.ndarray | None, prefix: str) -> dict[str, float]:
 
 
 def frame_rows(
-    stamp_ns: int, feats: list[Feature], t_odom_cam: np.ndarray | None, tf_error: str,
+    stamp_ns: int,
+    feats: list[Feature],
+    t_odom_cam: np.ndarray | None,
+    tf_error: str,
     cfg: GraspConfig,
-) -> tuple[list[dict], list[dict]]:  # fmt: skip
+) -> tuple[list[dict], list[dict]]:
     """Feature rows and grasp rows of one frame's features (``t_odom_cam`` None: TF missing)."""
     frows, grows = [], []
 
@@ -107,18 +174,33 @@ def frame_rows(
         if status == OK and t_odom_cam is None:
             status = f"no tf: {tf_error}"
         row = {
-            "stamp_ns": stamp_ns, "det_index": i, "class": d.cls, "score": d.score,
-            "x1": d.x1, "y1": d.y1, "x2": d.x2, "y2": d.y2, "object_id": d.object_id,
-            "stride": f.stride, "n_roi": f.n_roi, "n_finite": f.n_finite, "n_sor": f.n_sor,
-            "n_voxel": f.n_voxel, "inlier_ratio": f.inlier_ratio,
-            **_vec(f.normal_cam, "normal_cam_"), **_vec(f.centroid_cam, "centroid_cam_"),
+            "stamp_ns": stamp_ns,
+            "det_index": i,
+            "class": d.cls,
+            "score": d.score,
+            "x1": d.x1,
+            "y1": d.y1,
+            "x2": d.x2,
+            "y2": d.y2,
+            "object_id": d.object_id,
+            "stride": f.stride,
+            "n_roi": f.n_roi,
+            "n_finite": f.n_finite,
+            "n_sor": f.n_sor,
+            "n_voxel": f.n_voxel,
+            "inlier_ratio": f.inlier_ratio,
+            **_vec(f.normal_cam, "normal_cam_"),
+            **_vec(f.centroid_cam, "centroid_cam_"),
             **_vec(to_odom(f.normal_cam, False), "normal_odom_"),
             **_vec(to_odom(f.centroid_cam), "centroid_odom_"),
-            "orientation": f.orientation, "door_index": f.door, "handle_plane": f.handle_plane,
+            "orientation": f.orientation,
+            "door_index": f.door,
+            "handle_plane": f.handle_plane,
             "n_handle": f.n_handle,
-            **_vec(f.position_cam, "handle_cam_"), **_vec(to_odom(f.position_cam), "handle_odom_"),
+            **_vec(f.position_cam, "handle_cam_"),
+            **_vec(to_odom(f.position_cam), "handle_odom_"),
             "status": status,
-        }  # fmt: skip
+        }
         frows.append(row)
         if f.is_door:
             continue
@@ -126,21 +208,35 @@ def frame_rows(
         if status == OK:
             try:
                 c, n, h, g = grasp_from_camera(
-                    f.position_cam, f.normal_cam, t_odom_cam, f.orientation,  # type: ignore[arg-type]
-                    cfg.grasp.standoff, cfg.grasp.horizontal_roll_deg,
-                )  # fmt: skip
+                    f.position_cam,
+                    f.normal_cam,
+                    t_odom_cam,
+                    f.orientation,  # type: ignore[arg-type]
+                    cfg.grasp.standoff,
+                    cfg.grasp.horizontal_roll_deg,
+                )
             except ValueError as exc:
                 status = str(exc)
         elif np.all(np.isfinite(f.position_cam)):
             c = to_odom(f.position_cam)
-        grows.append({
-            "stamp_ns": stamp_ns, "det_index": i, "handle_id": -1, "object_id": d.object_id,
-            "score": d.score, "door_index": f.door,
-            "door_class": feats[f.door].det.cls if f.door >= 0 else "",
-            "orientation": f.orientation, **_vec(c, "handle_"), **_vec(n, "normal_"),
-            **_quat(h, "handle_"), **_vec(None if g is None else g[:3, 3], "grasp_"),
-            **_quat(g, "grasp_"), "status": status,
-        })  # fmt: skip
+        grows.append(
+            {
+                "stamp_ns": stamp_ns,
+                "det_index": i,
+                "handle_id": -1,
+                "object_id": d.object_id,
+                "score": d.score,
+                "door_index": f.door,
+                "door_class": feats[f.door].det.cls if f.door >= 0 else "",
+                "orientation": f.orientation,
+                **_vec(c, "handle_"),
+                **_vec(n, "normal_"),
+                **_quat(h, "handle_"),
+                **_vec(None if g is None else g[:3, 3], "grasp_"),
+                **_quat(g, "grasp_"),
+                "status": status,
+            }
+        )
     return frows, grows
 
 
@@ -159,15 +255,25 @@ def track_table(grasps: pd.DataFrame, cfg: GraspConfig, ik_solver=None) -> pd.Da
         orient = Counter(g["orientation"]).most_common(1)[0][0]
         dcls = Counter(g["door_class"]).most_common(1)[0][0]
         row = {
-            "handle_id": int(hid), "door_class": dcls, "orientation": orient,
-            "n_frames": len(g), "n_used": s.n_used, "first_stamp_ns": int(g["stamp_ns"].min()),
-            "last_stamp_ns": int(g["stamp_ns"].max()), **_vec(s.position, "handle_"),
-            **_vec(s.normal, "normal_"), "position_spread_m": s.position_spread,
+            "handle_id": int(hid),
+            "door_class": dcls,
+            "orientation": orient,
+            "n_frames": len(g),
+            "n_used": s.n_used,
+            "first_stamp_ns": int(g["stamp_ns"].min()),
+            "last_stamp_ns": int(g["stamp_ns"].max()),
+            **_vec(s.position, "handle_"),
+            **_vec(s.normal, "normal_"),
+            "position_spread_m": s.position_spread,
             "normal_spread_deg": s.normal_spread_deg,
-        }  # fmt: skip
+        }
         try:
-            goal = gripper_pose(handle_frame(s.position, s.normal), orient, cfg.grasp.standoff,
-                                cfg.grasp.horizontal_roll_deg)  # fmt: skip
+            goal = gripper_pose(
+                handle_frame(s.position, s.normal),
+                orient,
+                cfg.grasp.standoff,
+                cfg.grasp.horizontal_roll_deg,
+            )
         except ValueError as exc:
             row.update(status=str(exc))
             rows.append(row)
@@ -179,10 +285,13 @@ def track_table(grasps: pd.DataFrame, cfg: GraspConfig, ik_solver=None) -> pd.Da
             r = ik_solver.solve(goal)
             row.update({k: r.joints.get(k, np.nan) for k in IK_VALUE_COLUMNS})
             row.update(
-                position_error_m=r.position_error, orientation_error_deg=r.orientation_error_deg,
-                reachable=bool(r.reachable), iterations=r.iterations, ik_ms=r.seconds * 1e3,
+                position_error_m=r.position_error,
+                orientation_error_deg=r.orientation_error_deg,
+                reachable=bool(r.reachable),
+                iterations=r.iterations,
+                ik_ms=r.seconds * 1e3,
                 status=OK if r.reachable else "unreachable",
-            )  # fmt: skip
+            )
         rows.append(row)
     df = pd.DataFrame(rows, columns=IK_COLUMNS)
     df["reachable"] = df["reachable"].fillna(False).astype(bool)
@@ -213,7 +322,7 @@ def robot_points(tf, cam_frame: str, stamp_ns: int, cfg: GraspConfig) -> np.ndar
 
 def mark_self_occlusion(
     feats: list[Feature], pts: np.ndarray, k: np.ndarray, cfg: GraspConfig
-) -> None:  # fmt: skip
+) -> None:
     """Handles the robot's own arm or hand covers get the status "occluded by the robot": a ball
     of ``handle.robot_radius`` around one of ``pts`` is that near the handle, or in front of it
     with its image overlapping the handle's box. Their visible points' centroid is not the
@@ -236,10 +345,14 @@ def mark_self_occlusion(
 
 
 def run_stage(
-    log_path: str | Path, source: DetectionSource, cfg: GraspConfig | None = None,
-    log_cfg: LogConfig | None = None, urdf: str | Path | None = None, solve_ik: bool = True,
+    log_path: str | Path,
+    source: DetectionSource,
+    cfg: GraspConfig | None = None,
+    log_cfg: LogConfig | None = None,
+    urdf: str | Path | None = None,
+    solve_ik: bool = True,
     on_frame: Callable[[], None] | None = None,
-) -> StageResult:  # fmt: skip
+) -> StageResult:
     """Run the stage on a log with detections from ``source(stamp_ns, rgb)``."""
     from doorlog.io import iter_rgbd_frames, open_log
     from doorlog.io.frame_table import load_tf
@@ -280,16 +393,32 @@ def run_stage(
             secs += time.perf_counter() - t0
             frows += fr_rows
             grows += gr_rows
-    features = _typed(pd.DataFrame(frows, columns=FEATURE_COLUMNS), ["stamp_ns", "det_index",
-                      "stride", "n_roi", "n_finite", "n_sor", "n_voxel", "door_index", "n_handle"])  # fmt: skip
-    grasps = _typed(pd.DataFrame(grows, columns=GRASP_COLUMNS),
-                    ["stamp_ns", "det_index", "handle_id", "door_index"])  # fmt: skip
+    features = _typed(
+        pd.DataFrame(frows, columns=FEATURE_COLUMNS),
+        [
+            "stamp_ns",
+            "det_index",
+            "stride",
+            "n_roi",
+            "n_finite",
+            "n_sor",
+            "n_voxel",
+            "door_index",
+            "n_handle",
+        ],
+    )
+    grasps = _typed(
+        pd.DataFrame(grows, columns=GRASP_COLUMNS),
+        ["stamp_ns", "det_index", "handle_id", "door_index"],
+    )
     if len(grasps):
         valid = (grasps["status"] == OK).to_numpy()
         grasps["handle_id"] = associate(
-            grasps["stamp_ns"].to_numpy(), grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float),
-            valid, cfg.tracks.gate,
-        )  # fmt: skip
+            grasps["stamp_ns"].to_numpy(),
+            grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float),
+            valid,
+            cfg.tracks.gate,
+        )
     solver = None
     if solve_ik and len(grasps):
         from doorlog.geometry.ik import WholeBodyIK

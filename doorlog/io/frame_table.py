@@ -22,10 +22,28 @@ from doorlog.io.tf import TFBuffer
 from doorlog.util.geometry import matrix_to_quat
 
 COLUMNS = [
-    "stamp_ns", "depth_stamp_ns", "dt_ms", "frame_id", "width", "height", "depth_encoding",
-    "depth_valid_ratio", "depth_median_m", "fx", "fy", "cx", "cy",
-    "cam_x", "cam_y", "cam_z", "cam_qx", "cam_qy", "cam_qz", "cam_qw", "tf_status",
-]  # fmt: skip
+    "stamp_ns",
+    "depth_stamp_ns",
+    "dt_ms",
+    "frame_id",
+    "width",
+    "height",
+    "depth_encoding",
+    "depth_valid_ratio",
+    "depth_median_m",
+    "fx",
+    "fy",
+    "cx",
+    "cy",
+    "cam_x",
+    "cam_y",
+    "cam_z",
+    "cam_qx",
+    "cam_qy",
+    "cam_qz",
+    "cam_qw",
+    "tf_status",
+]
 DEPTH_VALID_MIN = 0.5  # below this mean fraction of valid depth pixels the table warns
 
 
@@ -107,18 +125,23 @@ def frame_table(
         d = fr.depth[::2, ::2]  # the median of every 2nd pixel: a summary, 4x cheaper
         finite = d[np.isfinite(d)]
         k = fr.info.k if fr.info is not None else np.full((3, 3), np.nan)
-        rows.append({
-            "stamp_ns": fr.stamp_ns,
-            "depth_stamp_ns": fr.depth_stamp_ns,
-            "dt_ms": (fr.depth_stamp_ns - fr.stamp_ns) / 1e6,
-            "frame_id": fr.frame_id,
-            "width": fr.rgb.shape[1],
-            "height": fr.rgb.shape[0],
-            "depth_encoding": fr.depth_encoding,
-            "depth_valid_ratio": fr.valid_ratio,
-            "depth_median_m": float(np.median(finite)) if finite.size else np.nan,
-            "fx": k[0, 0], "fy": k[1, 1], "cx": k[0, 2], "cy": k[1, 2],
-        })  # fmt: skip
+        rows.append(
+            {
+                "stamp_ns": fr.stamp_ns,
+                "depth_stamp_ns": fr.depth_stamp_ns,
+                "dt_ms": (fr.depth_stamp_ns - fr.stamp_ns) / 1e6,
+                "frame_id": fr.frame_id,
+                "width": fr.rgb.shape[1],
+                "height": fr.rgb.shape[0],
+                "depth_encoding": fr.depth_encoding,
+                "depth_valid_ratio": fr.valid_ratio,
+                "depth_median_m": float(np.median(finite)) if finite.size else np.nan,
+                "fx": k[0, 0],
+                "fy": k[1, 1],
+                "cx": k[0, 2],
+                "cy": k[1, 2],
+            }
+        )
         cams.append(cfg.frames.camera_frame or fr.frame_id)
         if on_frame:
             on_frame()

@@ -25,11 +25,13 @@ def decompose(points: np.ndarray, forces: np.ndarray, kind: str, params: dict) -
         radial = perp / np.maximum(np.linalg.norm(perp, axis=1, keepdims=True), 1e-9)
     else:
         raise ValueError(f"no decomposition for a {kind} model")
-    return pd.DataFrame({
-        "tangential_n": (forces * tangent).sum(1),
-        "radial_n": (forces * radial).sum(1),
-        "magnitude_n": np.linalg.norm(forces, axis=1),
-    })  # fmt: skip
+    return pd.DataFrame(
+        {
+            "tangential_n": (forces * tangent).sum(1),
+            "radial_n": (forces * radial).sum(1),
+            "magnitude_n": np.linalg.norm(forces, axis=1),
+        }
+    )
 
 
 def summary(df: pd.DataFrame) -> dict:

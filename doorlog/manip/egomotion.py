@@ -38,8 +38,11 @@ def _kiss(cfg: EgoMotionConfig):
     return KissICP(kc)
 
 
-def camera_motion(frames: Iterable[RGBDFrame], cfg: EgoMotionConfig | None = None,
-                  t_odom_cam0: np.ndarray | None = None) -> EgoMotion:  # fmt: skip
+def camera_motion(
+    frames: Iterable[RGBDFrame],
+    cfg: EgoMotionConfig | None = None,
+    t_odom_cam0: np.ndarray | None = None,
+) -> EgoMotion:
     """Camera poses of every frame that has intrinsics, by KISS-ICP on its depth."""
     cfg = cfg or EgoMotionConfig()
     icp = _kiss(cfg)

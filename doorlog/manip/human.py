@@ -83,8 +83,13 @@ def moving_handle(
     }
 
     if len(obs) < cfg.min_points:
-        return obs.iloc[0:0], {"status": f"only {len(obs)} handle observations", "moved": False,
-                               "n_clusters": 0, "n_points": 0, **base}  # fmt: skip
+        return obs.iloc[0:0], {
+            "status": f"only {len(obs)} handle observations",
+            "moved": False,
+            "n_clusters": 0,
+            "n_points": 0,
+            **base,
+        }
     xyz = obs[["x", "y", "z"]].to_numpy()
     keys = np.floor(xyz / cfg.voxel_m).astype(np.int64)
     uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
@@ -102,11 +107,14 @@ def moving_handle(
     # ... among the clusters seen moving: a still handle is no demonstration, however big
     obs_label = labels[inverse]
     stamps = obs.stamp_ns.to_numpy()
-    motion = np.array([
-        track_motion(stamps[obs_label == k], xyz[obs_label == k], cfg.median_frames)
-        if points[k] >= cfg.min_points else (0.0, 0.0)
-        for k in range(len(voxels_per_cluster))
-    ]).reshape(-1, 2)  # fmt: skip
+    motion = np.array(
+        [
+            track_motion(stamps[obs_label == k], xyz[obs_label == k], cfg.median_frames)
+            if points[k] >= cfg.min_points
+            else (0.0, 0.0)
+            for k in range(len(voxels_per_cluster))
+        ]
+    ).reshape(-1, 2)
     moved_m, noise_m = motion[:, 0], motion[:, 1]
     needed_m = np.maximum(cfg.min_displacement_m, cfg.noise_factor * noise_m)
     moving = (points >= cfg.min_points) & (moved_m >= needed_m)

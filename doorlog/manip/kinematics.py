@@ -17,8 +17,9 @@ class PoseSeries:
     sensor_in_palm: np.ndarray  # (N, 3, 3) rotation of the wrench frame in the palm frame
 
 
-def palm_poses(sig: Signals, model: HSRModel | None = None, wrench_frame: str = WRENCH_FRAME,
-               stride: int = 1) -> PoseSeries:  # fmt: skip
+def palm_poses(
+    sig: Signals, model: HSRModel | None = None, wrench_frame: str = WRENCH_FRAME, stride: int = 1
+) -> PoseSeries:
     """FK of every ``stride``-th joint sample; the base from odometry (identity without it)."""
     if sig.joints is None:
         raise ValueError("no joint states")

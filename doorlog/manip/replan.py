@@ -41,8 +41,14 @@ def handle_frame_from_palm(palm: np.ndarray, grasp_offset: float) -> np.ndarray:
     return t
 
 
-def door_tsr_from_model(kind: str, params: dict, palm0: np.ndarray, grasp_offset: float, amount: float,
-                        push: bool = False) -> DoorTSR:  # fmt: skip
+def door_tsr_from_model(
+    kind: str,
+    params: dict,
+    palm0: np.ndarray,
+    grasp_offset: float,
+    amount: float,
+    push: bool = False,
+) -> DoorTSR:
     """The door's TSR from a fitted model: ``revolute`` (center, axis) or ``prismatic`` (direction).
 
     ``palm0`` is the palm pose at the grasp; ``amount`` the opening (rad or m, positive); ``push``
@@ -51,8 +57,14 @@ def door_tsr_from_model(kind: str, params: dict, palm0: np.ndarray, grasp_offset
     t_h = handle_frame_from_palm(palm0, grasp_offset)
     t_h_e = inv(t_h) @ palm0
     if kind == "revolute":
-        return hinge_tsr(t_h, np.asarray(params["center"], float), abs(amount), t_h_e,
-                         axis=np.asarray(params["axis"], float), push=push)  # fmt: skip
+        return hinge_tsr(
+            t_h,
+            np.asarray(params["center"], float),
+            abs(amount),
+            t_h_e,
+            axis=np.asarray(params["axis"], float),
+            push=push,
+        )
     if kind == "prismatic":
         d = np.asarray(params["direction"], float)
         if d @ t_h[:3, 2] > 0:  # the opening pulls out of the door: against the inward normal
@@ -67,8 +79,9 @@ def tsr_excess(door: DoorTSR, pose: np.ndarray) -> tuple[float, float]:
     return float(np.linalg.norm(dx[:3])), math.degrees(float(np.linalg.norm(dx[3:])))
 
 
-def plan_opening(door: DoorTSR, ik: WholeBodyIK, start: np.ndarray | None = None,
-                 cfg: ReplanConfig | None = None) -> tuple[pd.DataFrame, dict]:  # fmt: skip
+def plan_opening(
+    door: DoorTSR, ik: WholeBodyIK, start: np.ndarray | None = None, cfg: ReplanConfig | None = None
+) -> tuple[pd.DataFrame, dict]:
     """Joint path along the door's TSR; returns (waypoints table, summary)."""
     cfg = cfg or ReplanConfig()
     t0 = time.perf_counter()
@@ -83,9 +96,17 @@ def plan_opening(door: DoorTSR, ik: WholeBodyIK, start: np.ndarray | None = None
             np.min(np.minimum(res.values[3:] - ik.lower[3:], ik.upper[3:] - res.values[3:]))
         )
         ok = res.reachable and dp <= cfg.position_tolerance_m and dr <= cfg.rotation_tolerance_deg
-        row = {"waypoint": i, "fraction": float(s), **dict(zip(VARIABLES, res.values.tolist(), strict=True)),
-               "ik_position_error_m": res.position_error, "ik_orientation_error_deg": res.orientation_error_deg,
-               "tsr_position_m": dp, "tsr_rotation_deg": dr, "limit_margin": margin, "ok": ok}  # fmt: skip
+        row = {
+            "waypoint": i,
+            "fraction": float(s),
+            **dict(zip(VARIABLES, res.values.tolist(), strict=True)),
+            "ik_position_error_m": res.position_error,
+            "ik_orientation_error_deg": res.orientation_error_deg,
+            "tsr_position_m": dp,
+            "tsr_rotation_deg": dr,
+            "limit_margin": margin,
+            "ok": ok,
+        }
         rows.append(row)
         if not ok:
             status = f"unreachable at {s:.0%} of the opening"
@@ -94,13 +115,21 @@ def plan_opening(door: DoorTSR, ik: WholeBodyIK, start: np.ndarray | None = None
     path = pd.DataFrame(rows)
     vals = path[list(VARIABLES)].to_numpy()
     summary = {
-        "kind": door.kind, "amount": float(door.amount), "n_waypoints": len(path), "status": status,
-        "max_tsr_position_m": float(path.tsr_position_m.max()), "max_tsr_rotation_deg": float(path.tsr_rotation_deg.max()),
+        "kind": door.kind,
+        "amount": float(door.amount),
+        "n_waypoints": len(path),
+        "status": status,
+        "max_tsr_position_m": float(path.tsr_position_m.max()),
+        "max_tsr_rotation_deg": float(path.tsr_rotation_deg.max()),
         "min_limit_margin": float(path.limit_margin.min()),
-        "joint_path_length": float(np.abs(np.diff(vals[:, 2:], axis=0)).sum()) if len(vals) > 1 else 0.0,
-        "base_path_length_m": float(np.linalg.norm(np.diff(vals[:, :2], axis=0), axis=1).sum()) if len(vals) > 1 else 0.0,
+        "joint_path_length": float(np.abs(np.diff(vals[:, 2:], axis=0)).sum())
+        if len(vals) > 1
+        else 0.0,
+        "base_path_length_m": float(np.linalg.norm(np.diff(vals[:, :2], axis=0), axis=1).sum())
+        if len(vals) > 1
+        else 0.0,
         "planning_s": time.perf_counter() - t0,
-    }  # fmt: skip
+    }
     return path, summary
 
 

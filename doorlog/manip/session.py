@@ -25,13 +25,41 @@ from doorlog.manip.unlatch import ATTEMPT_COLUMNS, find_attempts, mechanism_of, 
 from doorlog.robot.hsr import HSRModel
 from doorlog.util.geometry import matrix_to_quat
 
-TRAJ_COLUMNS = ["stamp_ns", "x", "y", "z", "palm_x", "palm_y", "palm_z", "palm_qx", "palm_qy",
-                "palm_qz", "palm_qw", "force_x", "force_y", "force_z", "tf_palm_x", "tf_palm_y",
-                "tf_palm_z", "fk_tf_error_m", "source"]  # fmt: skip
+TRAJ_COLUMNS = [
+    "stamp_ns",
+    "x",
+    "y",
+    "z",
+    "palm_x",
+    "palm_y",
+    "palm_z",
+    "palm_qx",
+    "palm_qy",
+    "palm_qz",
+    "palm_qw",
+    "force_x",
+    "force_y",
+    "force_z",
+    "tf_palm_x",
+    "tf_palm_y",
+    "tf_palm_z",
+    "fk_tf_error_m",
+    "source",
+]
 WRENCH_COLUMNS = ["stamp_ns", "fx", "fy", "fz", "tx", "ty", "tz"]
-UNLATCH_COLUMNS = ["mechanism", "direction", "n_attempts", "n_blocked", "peak_abs_torque_nm",
-                   "pull_probe_peak_n", "open_force_mean_n", "grasp_ns", "open_ns", "release_ns",
-                   "status"]  # fmt: skip
+UNLATCH_COLUMNS = [
+    "mechanism",
+    "direction",
+    "n_attempts",
+    "n_blocked",
+    "peak_abs_torque_nm",
+    "pull_probe_peak_n",
+    "open_force_mean_n",
+    "grasp_ns",
+    "open_ns",
+    "release_ns",
+    "status",
+]
 
 
 @dataclass
@@ -108,14 +136,26 @@ def _unlatch(
         t, wr.force[:, 2], unlatch_end, open_ns, release, cfg.unlatch
     )
     mechanism = mechanism_of(attempts)
-    unlatch_df = pd.DataFrame([{
-        "mechanism": mechanism, "direction": direction, "n_attempts": len(attempts),
-        "n_blocked": int(attempts.blocked.sum()) if len(attempts) else 0,
-        "peak_abs_torque_nm": float(np.abs(tau[(t >= g1) & (t < release), 2]).max(initial=0.0)),
-        "pull_probe_peak_n": probe, "open_force_mean_n": mean_open, "grasp_ns": g1,
-        "open_ns": open_ns, "release_ns": phases.release_ns,
-        "status": "ok" if mechanism != "unknown" else "every turn was blocked",
-    }], columns=UNLATCH_COLUMNS)  # fmt: skip
+    unlatch_df = pd.DataFrame(
+        [
+            {
+                "mechanism": mechanism,
+                "direction": direction,
+                "n_attempts": len(attempts),
+                "n_blocked": int(attempts.blocked.sum()) if len(attempts) else 0,
+                "peak_abs_torque_nm": float(
+                    np.abs(tau[(t >= g1) & (t < release), 2]).max(initial=0.0)
+                ),
+                "pull_probe_peak_n": probe,
+                "open_force_mean_n": mean_open,
+                "grasp_ns": g1,
+                "open_ns": open_ns,
+                "release_ns": phases.release_ns,
+                "status": "ok" if mechanism != "unknown" else "every turn was blocked",
+            }
+        ],
+        columns=UNLATCH_COLUMNS,
+    )
     return unlatch_df, attempts, unlatch_win, open_ns
 
 
@@ -135,12 +175,24 @@ def _held_trajectory(
             # the palm yields by F / k under the force F the door applies: the handle is at palm - F/k
             handle = handle - f_odom / k_hand
     q = matrix_to_quat(palm[:, :3, :3]) if len(palm) else np.zeros((0, 4))
-    return pd.DataFrame({
-        "stamp_ns": poses.t_ns[held], "x": handle[:, 0], "y": handle[:, 1], "z": handle[:, 2],
-        "palm_x": palm[:, 0, 3], "palm_y": palm[:, 1, 3], "palm_z": palm[:, 2, 3],
-        "palm_qx": q[:, 0], "palm_qy": q[:, 1], "palm_qz": q[:, 2], "palm_qw": q[:, 3],
-        "force_x": f_odom[:, 0], "force_y": f_odom[:, 1], "force_z": f_odom[:, 2],
-    })  # fmt: skip
+    return pd.DataFrame(
+        {
+            "stamp_ns": poses.t_ns[held],
+            "x": handle[:, 0],
+            "y": handle[:, 1],
+            "z": handle[:, 2],
+            "palm_x": palm[:, 0, 3],
+            "palm_y": palm[:, 1, 3],
+            "palm_z": palm[:, 2, 3],
+            "palm_qx": q[:, 0],
+            "palm_qy": q[:, 1],
+            "palm_qz": q[:, 2],
+            "palm_qw": q[:, 3],
+            "force_x": f_odom[:, 0],
+            "force_y": f_odom[:, 1],
+            "force_z": f_odom[:, 2],
+        }
+    )
 
 
 def _compare_with_tf(
@@ -164,8 +216,12 @@ def _compare_with_tf(
     traj["source"] = "robot_fk"
 
 
-def analyse_session(reader: LogReader, log_cfg: LogConfig | None = None, cfg: ManipConfig | None = None,
-                    model: HSRModel | None = None) -> SessionAnalysis:  # fmt: skip
+def analyse_session(
+    reader: LogReader,
+    log_cfg: LogConfig | None = None,
+    cfg: ManipConfig | None = None,
+    model: HSRModel | None = None,
+) -> SessionAnalysis:
     log_cfg = log_cfg or LogConfig()
     cfg = cfg or ManipConfig()
     sig = read_signals(reader, log_cfg.topics)

@@ -51,10 +51,13 @@ class BaseSeries:
         """Interpolated (x, y, yaw) at ``t_ns`` (yaw unwrapped before interpolation)."""
         yaw = np.unwrap(self.xy_yaw[:, 2])
         return np.stack(
-            [np.interp(t_ns, self.t_ns, self.xy_yaw[:, 0]), np.interp(t_ns, self.t_ns, self.xy_yaw[:, 1]),
-             np.interp(t_ns, self.t_ns, yaw)],
+            [
+                np.interp(t_ns, self.t_ns, self.xy_yaw[:, 0]),
+                np.interp(t_ns, self.t_ns, self.xy_yaw[:, 1]),
+                np.interp(t_ns, self.t_ns, yaw),
+            ],
             axis=1,
-        )  # fmt: skip
+        )
 
 
 @dataclass(frozen=True)

@@ -78,12 +78,19 @@ def camera_observations(features: Path) -> pd.DataFrame:
     cols = ["handle_cam_x", "handle_cam_y", "handle_cam_z"]
     f = f[(f["class"] == "handle") & np.isfinite(f[cols].to_numpy(float)).all(axis=1)]
     f = f[f.status.astype(str).eq("ok") | f.status.astype(str).str.startswith("no tf")]
-    return pd.DataFrame({"stamp_ns": f.stamp_ns.to_numpy(np.int64), "x": f[cols[0]].to_numpy(float),
-                         "y": f[cols[1]].to_numpy(float), "z": f[cols[2]].to_numpy(float)})  # fmt: skip
+    return pd.DataFrame(
+        {
+            "stamp_ns": f.stamp_ns.to_numpy(np.int64),
+            "x": f[cols[0]].to_numpy(float),
+            "y": f[cols[1]].to_numpy(float),
+            "z": f[cols[2]].to_numpy(float),
+        }
+    )
 
 
-def in_first_camera_frame(log: Path, obs: pd.DataFrame, cfg: ManipConfig,
-                          log_cfg: LogConfig | None = None) -> tuple[pd.DataFrame, int]:  # fmt: skip
+def in_first_camera_frame(
+    log: Path, obs: pd.DataFrame, cfg: ManipConfig, log_cfg: LogConfig | None = None
+) -> tuple[pd.DataFrame, int]:
     """Camera-frame observations moved into the first camera frame with KISS-ICP ego-motion."""
     from doorlog.io import iter_rgbd_frames
     from doorlog.manip.egomotion import camera_motion
@@ -99,9 +106,14 @@ def in_first_camera_frame(log: Path, obs: pd.DataFrame, cfg: ManipConfig,
     return obs.assign(x=world[:, 0], y=world[:, 1], z=world[:, 2]), len(em.t_ns)
 
 
-def trajectory_from(robot: pd.DataFrame, grasps: Path, cfg: ManipConfig, log: Path | None = None,
-                    features: Path | None = None,
-                    log_cfg: LogConfig | None = None) -> tuple[pd.DataFrame, dict, list[str]]:  # fmt: skip
+def trajectory_from(
+    robot: pd.DataFrame,
+    grasps: Path,
+    cfg: ManipConfig,
+    log: Path | None = None,
+    features: Path | None = None,
+    log_cfg: LogConfig | None = None,
+) -> tuple[pd.DataFrame, dict, list[str]]:
     """The robot's held-handle trajectory if it grasped, else the human demo's moving handle:
     in odom from the grasp stage, or (no TF in the log) in the first camera frame by KISS-ICP.
 
@@ -123,8 +135,13 @@ def trajectory_from(robot: pd.DataFrame, grasps: Path, cfg: ManipConfig, log: Pa
             )
     traj, summary = moving_handle(obs, cfg.human)
     if not summary["moved"]:
-        summary = {"source": "none", "status": NOTHING_MOVED, "reason": summary.pop("status"),
-                   "frame": frame, **summary}  # fmt: skip
+        summary = {
+            "source": "none",
+            "status": NOTHING_MOVED,
+            "reason": summary.pop("status"),
+            "frame": frame,
+            **summary,
+        }
         warnings.append(
             f"no robot grasp and no handle seen moving ({summary['reason']}): not a human "
             "demonstration, no handle trajectory"
@@ -147,8 +164,13 @@ def write_trajectory(out: Path, traj: pd.DataFrame, summary: dict) -> list[Path]
     return [*files, out / "trajectory_summary.json"]
 
 
-def run_trajectories(log: Path, out: Path, grasps: Path | None = None, log_cfg: LogConfig | None = None,
-                     cfg: ManipConfig | None = None) -> StageOutput:  # fmt: skip
+def run_trajectories(
+    log: Path,
+    out: Path,
+    grasps: Path | None = None,
+    log_cfg: LogConfig | None = None,
+    cfg: ManipConfig | None = None,
+) -> StageOutput:
     """``trajectory.parquet`` (the handle while the robot held it, or the human demo's moving
     handle), ``trajectory_summary.json`` and ``phases.parquet``."""
     cfg = cfg or ManipConfig()
@@ -156,8 +178,14 @@ def run_trajectories(log: Path, out: Path, grasps: Path | None = None, log_cfg: 
         a = analyse_session(reader, log_cfg, cfg)
     res = StageOutput(warnings=list(a.warnings))
     res.files.append(write_parquet(a.phases, out / "phases.parquet"))
-    traj, summary, warnings = trajectory_from(a.trajectory, grasps or out / "grasps.parquet", cfg, log,
-                                              (grasps or out / "grasps.parquet").with_name("features.parquet"), log_cfg)  # fmt: skip
+    traj, summary, warnings = trajectory_from(
+        a.trajectory,
+        grasps or out / "grasps.parquet",
+        cfg,
+        log,
+        (grasps or out / "grasps.parquet").with_name("features.parquet"),
+        log_cfg,
+    )
 
     res.warnings += warnings
     res.files += write_trajectory(out, traj, summary)
@@ -269,7 +297,10 @@ def run_replan(
                     comp.insert(0, "stamp_ns", opening.stamp_ns.to_numpy())
                     row.update(compliance.summary(comp))
     summary = pd.DataFrame([row])
-    res.files += [write_parquet(path, folder / "replan.parquet"), write_parquet(summary, folder / "replan_summary.parquet"),
-                  write_parquet(comp, folder / "compliance.parquet")]  # fmt: skip
+    res.files += [
+        write_parquet(path, folder / "replan.parquet"),
+        write_parquet(summary, folder / "replan_summary.parquet"),
+        write_parquet(comp, folder / "compliance.parquet"),
+    ]
     res.summary = row
     return res

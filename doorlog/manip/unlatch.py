@@ -16,8 +16,16 @@ import pandas as pd
 
 from doorlog.manip.config import UnlatchConfig
 
-ATTEMPT_COLUMNS = ["attempt", "sign", "start_ns", "end_ns", "turn_rad", "peak_abs_torque_nm",
-                   "crossed_ns", "blocked"]  # fmt: skip
+ATTEMPT_COLUMNS = [
+    "attempt",
+    "sign",
+    "start_ns",
+    "end_ns",
+    "turn_rad",
+    "peak_abs_torque_nm",
+    "crossed_ns",
+    "blocked",
+]
 
 
 def palm_roll(palm_rot: np.ndarray) -> np.ndarray:
@@ -69,8 +77,14 @@ def attempts_of(angle: np.ndarray, h: float) -> list[tuple[int, int, int]]:
     return out
 
 
-def find_attempts(t_ns: np.ndarray, palm_rot: np.ndarray, torque_z: np.ndarray, start_ns: int, end_ns: int,
-                  cfg: UnlatchConfig) -> pd.DataFrame:  # fmt: skip
+def find_attempts(
+    t_ns: np.ndarray,
+    palm_rot: np.ndarray,
+    torque_z: np.ndarray,
+    start_ns: int,
+    end_ns: int,
+    cfg: UnlatchConfig,
+) -> pd.DataFrame:
     """Wrist turn attempts between ``start_ns`` and ``end_ns`` with their peak |torque z|.
 
     Blocked: |torque z| crossed the threshold and the wrist did not get through
@@ -83,12 +97,18 @@ def find_attempts(t_ns: np.ndarray, palm_rot: np.ndarray, torque_z: np.ndarray, 
         for n_att, (a, b, sign) in enumerate(attempts_of(ang, cfg.min_turn_rad)):
             over = np.nonzero(tz[a : b + 1] > cfg.torque_threshold_nm)[0]
             turn = float(ang[b] - ang[a])
-            rows.append({
-                "attempt": n_att, "sign": sign, "start_ns": int(tw[a]), "end_ns": int(tw[b]),
-                "turn_rad": turn, "peak_abs_torque_nm": float(tz[a : b + 1].max()),
-                "crossed_ns": int(tw[a + over[0]]) if over.size else -1,
-                "blocked": bool(over.size) and abs(turn) < cfg.success_turn_rad,
-            })  # fmt: skip
+            rows.append(
+                {
+                    "attempt": n_att,
+                    "sign": sign,
+                    "start_ns": int(tw[a]),
+                    "end_ns": int(tw[b]),
+                    "turn_rad": turn,
+                    "peak_abs_torque_nm": float(tz[a : b + 1].max()),
+                    "crossed_ns": int(tw[a + over[0]]) if over.size else -1,
+                    "blocked": bool(over.size) and abs(turn) < cfg.success_turn_rad,
+                }
+            )
     return pd.DataFrame(rows, columns=ATTEMPT_COLUMNS)
 
 
@@ -101,8 +121,14 @@ def mechanism_of(attempts: pd.DataFrame) -> str:
     return "clockwise" if int(ok.iloc[0].sign) > 0 else "counterclockwise"
 
 
-def push_or_pull(t_ns: np.ndarray, force_z: np.ndarray, unlatch_end_ns: int, open_ns: int | None,
-                 release_ns: int, cfg: UnlatchConfig) -> tuple[str, float, float]:  # fmt: skip
+def push_or_pull(
+    t_ns: np.ndarray,
+    force_z: np.ndarray,
+    unlatch_end_ns: int,
+    open_ns: int | None,
+    release_ns: int,
+    cfg: UnlatchConfig,
+) -> tuple[str, float, float]:
     """(direction, peak force z of the pull probe, mean force z while opening)."""
     probe_end = open_ns if open_ns is not None else release_ns
     probe = (t_ns >= unlatch_end_ns) & (t_ns < probe_end)

@@ -283,9 +283,18 @@ def run_batch(
         )
 
 
-def _run_batch_locked(logs: list[Path], out: Path, pipeline: str, overrides: dict[str, Any] | None,
-                      executor: str, workers: int, address: str | None, force: bool,
-                      on_done: Callable[[], None] | None, art_cfg: Any = None) -> pd.DataFrame:  # fmt: skip
+def _run_batch_locked(
+    logs: list[Path],
+    out: Path,
+    pipeline: str,
+    overrides: dict[str, Any] | None,
+    executor: str,
+    workers: int,
+    address: str | None,
+    force: bool,
+    on_done: Callable[[], None] | None,
+    art_cfg: Any = None,
+) -> pd.DataFrame:
     from doorlog.pipeline.engine import clean_temporaries
 
     clean_temporaries(out)
@@ -321,11 +330,23 @@ def write_batch_report(out: Path, summary: pd.DataFrame, knowledge: pd.DataFrame
     per_log = summary[summary.stage == "(log)"][
         ["log_id", "status", "seconds", "n_warnings", "reason"]
     ]
-    lines = ["# doorlog batch report", "", f"{int((per_log.status == 'ok').sum())} of {len(per_log)} logs ok.", "",
-             "## Logs", "", markdown_table(per_log), "", "## Knowledge across logs (in time order)", "",
-             "Observations the model selection needed (final model kept with posterior >= 0.9; -1: never) "
-             "without and with the semantic map (revisits) or the class priors:", "",
-             markdown_table(knowledge) if len(knowledge) else "(no opened doors)", ""]  # fmt: skip
+    lines = [
+        "# doorlog batch report",
+        "",
+        f"{int((per_log.status == 'ok').sum())} of {len(per_log)} logs ok.",
+        "",
+        "## Logs",
+        "",
+        markdown_table(per_log),
+        "",
+        "## Knowledge across logs (in time order)",
+        "",
+        "Observations the model selection needed (final model kept with posterior >= 0.9; -1: never) "
+        "without and with the semantic map (revisits) or the class priors:",
+        "",
+        markdown_table(knowledge) if len(knowledge) else "(no opened doors)",
+        "",
+    ]
     with atomic_path(out / "report.md") as tmp:
         tmp.write_text("\n".join(lines))
     return out / "report.md"

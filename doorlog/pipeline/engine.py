@@ -393,8 +393,12 @@ def _run_locked(
             emit(StageRecord(spec.name, "failed", dt, reason, ctx.warnings))
             continue
         dt = time.perf_counter() - t0
-        rec = {"key": key, "seconds": dt, "warnings": ctx.warnings,
-               "outputs": {o: _stamp(out / o) for o in spec.outputs}}  # fmt: skip
+        rec = {
+            "key": key,
+            "seconds": dt,
+            "warnings": ctx.warnings,
+            "outputs": {o: _stamp(out / o) for o in spec.outputs},
+        }
         with atomic_path(rec_path) as tmp:
             tmp.write_text(json.dumps(rec))
         emit(StageRecord(spec.name, "done", dt, warnings=ctx.warnings))

@@ -20,8 +20,18 @@ import pandas as pd
 from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.util.atomic import write_parquet
 
-COLUMNS = ["log_id", "start_ns", "door_id", "door_class", "revisit", "prior", "model", "n_observations",
-           "n_needed_without", "n_needed_with"]  # fmt: skip
+COLUMNS = [
+    "log_id",
+    "start_ns",
+    "door_id",
+    "door_class",
+    "revisit",
+    "prior",
+    "model",
+    "n_observations",
+    "n_needed_without",
+    "n_needed_with",
+]
 
 
 def needed(series, final: str, level: float = 0.9) -> int:
@@ -96,9 +106,20 @@ def update_knowledge(out: Path, log_ids: list[str], cfg=None) -> pd.DataFrame:
             helped, prior = alone, "none"
         rec = smap.add(pts, cls, door_id=stored.door_id if stored is not None else None)
         store.add(to_handle_frame(pts), cls, source=lid)
-        rows.append({"log_id": lid, "start_ns": int(start_ns), "door_id": rec.door_id, "door_class": cls,
-                     "revisit": stored is not None, "prior": prior, "model": final, "n_observations": len(pts),
-                     "n_needed_without": needed(alone, final), "n_needed_with": needed(helped, final)})  # fmt: skip
+        rows.append(
+            {
+                "log_id": lid,
+                "start_ns": int(start_ns),
+                "door_id": rec.door_id,
+                "door_class": cls,
+                "revisit": stored is not None,
+                "prior": prior,
+                "model": final,
+                "n_observations": len(pts),
+                "n_needed_without": needed(alone, final),
+                "n_needed_with": needed(helped, final),
+            }
+        )
     smap.save(out / "map.parquet")
     store.save(out / "priors.parquet")
     df = pd.DataFrame(rows, columns=COLUMNS)

@@ -63,8 +63,12 @@ def folder_lock(out: Path, what: str = "") -> Iterator[None]:
         raise DoorlogError(
             f"{out} is in use by {_holder(path)}: wait for it to finish or choose another --out"
         ) from None
-    info = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
-            "what": what or " ".join(["doorlog", *sys.argv[1:]])[:300]}  # fmt: skip
+    info = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "since": time.time(),
+        "what": what or " ".join(["doorlog", *sys.argv[1:]])[:300],
+    }
     os.ftruncate(fd, 0)
     os.write(fd, json.dumps(info).encode())
     _held[key] = (fd, 1)

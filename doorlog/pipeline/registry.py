@@ -85,8 +85,17 @@ def stage(
     """Register ``fn`` as stage ``name``."""
 
     def deco(fn: Callable[[StageContext], None]) -> Callable[[StageContext], None]:
-        STAGES[name] = StageSpec(name, inputs, outputs, fn, params, optional,
-                                 (fn.__doc__ or "").strip(), key_files, modules)  # fmt: skip
+        STAGES[name] = StageSpec(
+            name,
+            inputs,
+            outputs,
+            fn,
+            params,
+            optional,
+            (fn.__doc__ or "").strip(),
+            key_files,
+            modules,
+        )
         return fn
 
     return deco

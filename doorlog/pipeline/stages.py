@@ -134,15 +134,26 @@ def ingest(ctx: StageContext) -> None:
     write_parquet(df, ctx.path("frames.parquet"))
 
 
-@stage("detect", inputs=(LOG, "frames.parquet"), outputs=("detections.parquet",), params=DetectParams,
-       key_files=lambda p, log: [Path(p.weights) if p.weights else _default_weights()])  # fmt: skip
+@stage(
+    "detect",
+    inputs=(LOG, "frames.parquet"),
+    outputs=("detections.parquet",),
+    params=DetectParams,
+    key_files=lambda p, log: [Path(p.weights) if p.weights else _default_weights()],
+)
 def detect(ctx: StageContext) -> None:
     """The CNN detector on the log's RGB frames (every ``stride``-th): ``detections.parquet``."""
     from doorlog.detect.logs import detect_log
 
     p: DetectParams = ctx.params
-    detect_log(ctx.log, ctx.path("detections.parquet"), weights=p.weights, stride=p.stride,
-               conf=p.conf, topics=ctx.log_config.topics)  # fmt: skip
+    detect_log(
+        ctx.log,
+        ctx.path("detections.parquet"),
+        weights=p.weights,
+        stride=p.stride,
+        conf=p.conf,
+        topics=ctx.log_config.topics,
+    )
 
 
 def _box_source(ctx: StageContext):
@@ -167,8 +178,13 @@ def _grasp_files(p: GraspParams, log: Path | None) -> list[Path]:
     return files + (_truth_files(log) if p.boxes != "detections" else [])
 
 
-@stage("grasp", inputs=(LOG, "detections.parquet"), outputs=("features.parquet", "grasps.parquet", "ik.parquet"),
-       params=GraspParams, key_files=_grasp_files)  # fmt: skip
+@stage(
+    "grasp",
+    inputs=(LOG, "detections.parquet"),
+    outputs=("features.parquet", "grasps.parquet", "ik.parquet"),
+    params=GraspParams,
+    key_files=_grasp_files,
+)
 def grasp(ctx: StageContext) -> None:
     """3-D door and handle features, grasp poses in odom, handle tracks and whole-body IK."""
     from doorlog.geometry.stage import run_stage, write_outputs
@@ -181,9 +197,18 @@ def grasp(ctx: StageContext) -> None:
     write_outputs(res, ctx.out)
 
 
-@stage("unlatch", inputs=(LOG,),
-       outputs=("phases.parquet", "unlatch.parquet", "unlatch_attempts.parquet", "wrench.parquet", "robot_trajectory.parquet"),
-       params=ManipParams)  # fmt: skip
+@stage(
+    "unlatch",
+    inputs=(LOG,),
+    outputs=(
+        "phases.parquet",
+        "unlatch.parquet",
+        "unlatch_attempts.parquet",
+        "wrench.parquet",
+        "robot_trajectory.parquet",
+    ),
+    params=ManipParams,
+)
 def unlatch(ctx: StageContext) -> None:
     """Session phases, the unlatch analysis (mechanism, pull or push) and the robot's handle
     trajectory while held (one pass over the joint states and the wrench)."""
@@ -193,17 +218,26 @@ def unlatch(ctx: StageContext) -> None:
     ctx.warnings.extend(res.warnings)
 
 
-@stage("trajectories", inputs=(LOG, "features.parquet", "grasps.parquet", "robot_trajectory.parquet"),
-       outputs=("trajectory.parquet", "trajectory_summary.json"),
-       params=ManipParams)  # fmt: skip
+@stage(
+    "trajectories",
+    inputs=(LOG, "features.parquet", "grasps.parquet", "robot_trajectory.parquet"),
+    outputs=("trajectory.parquet", "trajectory_summary.json"),
+    params=ManipParams,
+)
 def trajectories(ctx: StageContext) -> None:
     """The handle's trajectory: the robot's hand while held (from the unlatch stage), or a human
     demo's moving handle (from the grasp stage's per-frame handle centroids)."""
     from doorlog.manip.stage import trajectory_from, write_trajectory
 
     robot = pd.read_parquet(ctx.path("robot_trajectory.parquet"))
-    traj, summary, warnings = trajectory_from(robot, ctx.path("grasps.parquet"), ctx.params.config, ctx.log,
-                                              ctx.path("features.parquet"), ctx.log_config)  # fmt: skip
+    traj, summary, warnings = trajectory_from(
+        robot,
+        ctx.path("grasps.parquet"),
+        ctx.params.config,
+        ctx.log,
+        ctx.path("features.parquet"),
+        ctx.log_config,
+    )
 
     for w in warnings:
         ctx.warn(w)
@@ -235,8 +269,12 @@ def opening_points(out: Path, min_step: float = 0.005) -> tuple[np.ndarray, pd.D
     return pts, traj
 
 
-@stage("articulation", inputs=("trajectory.parquet", "unlatch.parquet"), outputs=("articulation.json", "articulation_series.parquet"),
-       params=ArticulationParams)  # fmt: skip
+@stage(
+    "articulation",
+    inputs=("trajectory.parquet", "unlatch.parquet"),
+    outputs=("articulation.json", "articulation_series.parquet"),
+    params=ArticulationParams,
+)
 def articulation(ctx: StageContext) -> None:
     """Model selection on the opening (MLESAC + BIC), and the posterior as observations grow."""
     from doorlog.articulation import fit_all, incremental
@@ -262,16 +300,26 @@ def articulation(ctx: StageContext) -> None:
     out["warnings"] = sel.warnings
     _write_json(ctx.path("articulation.json"), out)
     inc = incremental(pts, default_steps(len(pts), cfg.incremental_min_n), cfg)
-    series = pd.DataFrame({
-        "n": inc.ns, "best": inc.best, "p_rigid": inc.posterior["rigid"],
-        "p_prismatic": inc.posterior["prismatic"], "p_revolute": inc.posterior["revolute"],
-        "radius": inc.param_series("revolute", "radius"),
-    })  # fmt: skip
+    series = pd.DataFrame(
+        {
+            "n": inc.ns,
+            "best": inc.best,
+            "p_rigid": inc.posterior["rigid"],
+            "p_prismatic": inc.posterior["prismatic"],
+            "p_revolute": inc.posterior["revolute"],
+            "radius": inc.param_series("revolute", "radius"),
+        }
+    )
     write_parquet(series, ctx.path("articulation_series.parquet"))
 
 
-@stage("replan", inputs=("trajectory.parquet", "unlatch.parquet", "articulation.json"), outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
-       params=ReplanParams, key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [])  # fmt: skip
+@stage(
+    "replan",
+    inputs=("trajectory.parquet", "unlatch.parquet", "articulation.json"),
+    outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
+    params=ReplanParams,
+    key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [],
+)
 def replan(ctx: StageContext) -> None:
     """TSR-constrained whole-body replanning of the opening on the articulation stage's model;
     planned vs executed; compliance."""
@@ -283,11 +331,24 @@ def replan(ctx: StageContext) -> None:
         ctx.warn(f"replan: {res.summary.get('status')}")
 
 
-@stage("report", inputs=("info.json", "frames.parquet"),
-       optional=("detections.parquet", "grasps.parquet", "ik.parquet", "unlatch.parquet", "phases.parquet",
-                 "wrench.parquet", "trajectory.parquet", "articulation.json", "articulation_series.parquet",
-                 "replan_summary.parquet"),
-       outputs=("report.md", "scores.json"), key_files=lambda p, log: _truth_files(log))  # fmt: skip
+@stage(
+    "report",
+    inputs=("info.json", "frames.parquet"),
+    optional=(
+        "detections.parquet",
+        "grasps.parquet",
+        "ik.parquet",
+        "unlatch.parquet",
+        "phases.parquet",
+        "wrench.parquet",
+        "trajectory.parquet",
+        "articulation.json",
+        "articulation_series.parquet",
+        "replan_summary.parquet",
+    ),
+    outputs=("report.md", "scores.json"),
+    key_files=lambda p, log: _truth_files(log),
+)
 def report(ctx: StageContext) -> None:
     """``report.md`` with plots, and ``scores.json`` (every stage against ground truth if any)."""
     from doorlog.report.report import write_report
@@ -296,13 +357,30 @@ def report(ctx: StageContext) -> None:
     write_report(ctx.out, ctx.log)
 
 
-@stage("view", inputs=(LOG, "info.json", "frames.parquet"),
-       optional=("features.parquet", "detections.parquet", "grasps.parquet", "trajectory.parquet",
-                 "articulation.json", "articulation_series.parquet", "wrench.parquet"),
-       outputs=("recording.rrd",), params=ViewParams)  # fmt: skip
+@stage(
+    "view",
+    inputs=(LOG, "info.json", "frames.parquet"),
+    optional=(
+        "features.parquet",
+        "detections.parquet",
+        "grasps.parquet",
+        "trajectory.parquet",
+        "articulation.json",
+        "articulation_series.parquet",
+        "wrench.parquet",
+    ),
+    outputs=("recording.rrd",),
+    params=ViewParams,
+)
 def view(ctx: StageContext) -> None:
     """The rerun recording of the processed log (``recording.rrd``; open with ``rerun``)."""
     from doorlog.report.view import build_recording
 
-    build_recording(ctx.out, ctx.path("recording.rrd"), ctx.log, ctx.params.every,
-                    log_cfg=ctx.log_config, warn=ctx.warn)  # fmt: skip
+    build_recording(
+        ctx.out,
+        ctx.path("recording.rrd"),
+        ctx.log,
+        ctx.params.every,
+        log_cfg=ctx.log_config,
+        warn=ctx.warn,
+    )

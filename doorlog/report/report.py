@@ -43,9 +43,15 @@ def door_table(folder: Path) -> pd.DataFrame:
         d = np.linalg.norm(ik[["handle_x", "handle_y", "handle_z"]].to_numpy() - start, axis=1)
         opened = int(ik.handle_id.iloc[int(np.argmin(d))]) if d.min() < 0.15 else None
     for r in ik.itertuples() if ik is not None else []:
-        row = {"handle_id": int(r.handle_id), "class": r.door_class, "handle": r.orientation,
-               "position": f"({r.handle_x:.2f}, {r.handle_y:.2f}, {r.handle_z:.2f})", "frames": int(r.n_frames),
-               "reachable": bool(r.reachable), "opened": r.handle_id == opened}  # fmt: skip
+        row = {
+            "handle_id": int(r.handle_id),
+            "class": r.door_class,
+            "handle": r.orientation,
+            "position": f"({r.handle_x:.2f}, {r.handle_y:.2f}, {r.handle_z:.2f})",
+            "frames": int(r.n_frames),
+            "reachable": bool(r.reachable),
+            "opened": r.handle_id == opened,
+        }
         rows.append(row)
     if not rows:
         rows.append({"handle_id": -1, "class": "?", "opened": True})
@@ -175,10 +181,16 @@ def write_report(folder: Path, log: Path | None) -> dict:
     scores = score_folder(folder, Path(log) if log else None)
     doors = door_table(folder)
     made = plots(folder)
-    lines = [f"# doorlog report: {Path(info.get('path', '?')).name}", "",
-             f"Log: `{info.get('path', '?')}` ({info.get('format', '?')}, {info.get('duration_s', 0):.1f} s).", "",
-             "## Doors", "", markdown_table(doors) if len(doors) else "(none)"
-, ""]  # fmt: skip
+    lines = [
+        f"# doorlog report: {Path(info.get('path', '?')).name}",
+        "",
+        f"Log: `{info.get('path', '?')}` ({info.get('format', '?')}, {info.get('duration_s', 0):.1f} s).",
+        "",
+        "## Doors",
+        "",
+        markdown_table(doors) if len(doors) else "(none)",
+        "",
+    ]
     if scores:
         lines += _scores_md({k: v for k, v in scores.items() if isinstance(v, dict)}) + [""]
     for p in made:

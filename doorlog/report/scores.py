@@ -66,8 +66,13 @@ def grasp_scores(grasps: pd.DataFrame, boxes: pd.DataFrame) -> dict:
         m[["normal_x", "normal_y", "normal_z"]].to_numpy(), m[["nx", "ny", "nz"]].to_numpy()
     )
     frames = grasps.groupby("stamp_ns").size()
-    return {"n": int(len(m)), "median_position_error_m": float(np.median(pos)), "median_normal_error_deg": float(np.median(ang)),
-            "p90_position_error_m": float(np.percentile(pos, 90)), "max_handles_in_a_frame": int(frames.max())}  # fmt: skip
+    return {
+        "n": int(len(m)),
+        "median_position_error_m": float(np.median(pos)),
+        "median_normal_error_deg": float(np.median(ang)),
+        "p90_position_error_m": float(np.percentile(pos, 90)),
+        "max_handles_in_a_frame": int(frames.max()),
+    }
 
 
 def articulation_scores(art: dict, door: pd.Series) -> dict:
@@ -125,8 +130,14 @@ def unlatch_scores(unl: pd.Series, events: pd.DataFrame, door: pd.Series) -> dic
         "none" if not len(e) else ("clockwise" if int(e.value.iloc[0]) > 0 else "counterclockwise")
     )
     true_dir = "push" if bool(door.push) else "pull"
-    return {"mechanism": unl.mechanism, "true_mechanism": true_mech, "mechanism_correct": unl.mechanism == true_mech,
-            "direction": unl.direction, "true_direction": true_dir, "direction_correct": unl.direction == true_dir}  # fmt: skip
+    return {
+        "mechanism": unl.mechanism,
+        "true_mechanism": true_mech,
+        "mechanism_correct": unl.mechanism == true_mech,
+        "direction": unl.direction,
+        "true_direction": true_dir,
+        "direction_correct": unl.direction == true_dir,
+    }
 
 
 def score_folder(folder: Path, log: Path | None) -> dict:

@@ -137,9 +137,15 @@ def _find_log(folder: Path, log: Path | None, warn: Callable[[str], None] | None
 
 
 def _log_images(
-    rec, log: Path, cfg: LogConfig, image_every: int, roi_every: int,
-    doors: pd.DataFrame | None, poses: dict[int, np.ndarray], counts: dict[str, int],
-) -> None:  # fmt: skip
+    rec,
+    log: Path,
+    cfg: LogConfig,
+    image_every: int,
+    roi_every: int,
+    doors: pd.DataFrame | None,
+    poses: dict[int, np.ndarray],
+    counts: dict[str, int],
+) -> None:
     """RGB and depth images of the log, the ROI points and (once) the camera model."""
     import rerun as rr
 
@@ -199,8 +205,14 @@ def _log_detections(rec, dets: pd.DataFrame | None, counts: dict[str, int]) -> N
         return
     for t, g in dets.groupby("stamp_ns"):
         _time(rec, int(t))
-        rec.log("camera/rgb/boxes", rr.Boxes2D(array=g[["x1", "y1", "x2", "y2"]].to_numpy(), array_format=rr.Box2DFormat.XYXY,
-                                               labels=[f"{c} {s:.2f}" for c, s in zip(g["class"], g.score, strict=True)]))  # fmt: skip
+        rec.log(
+            "camera/rgb/boxes",
+            rr.Boxes2D(
+                array=g[["x1", "y1", "x2", "y2"]].to_numpy(),
+                array_format=rr.Box2DFormat.XYXY,
+                labels=[f"{c} {s:.2f}" for c, s in zip(g["class"], g.score, strict=True)],
+            ),
+        )
         _count(counts, "camera/rgb/boxes")
 
 
@@ -237,8 +249,13 @@ def _log_grasps(rec, grasps: pd.DataFrame | None, counts: dict[str, int]) -> Non
             entity = f"world/grasp_frames/{int(r.handle_id)}"
             if entity not in counts:
                 rec.log(entity, rr.TransformAxes3D(0.08), static=True)
-            rec.log(entity, rr.Transform3D(translation=[r.grasp_x, r.grasp_y, r.grasp_z],
-                                           quaternion=[r.grasp_qx, r.grasp_qy, r.grasp_qz, r.grasp_qw]))  # fmt: skip
+            rec.log(
+                entity,
+                rr.Transform3D(
+                    translation=[r.grasp_x, r.grasp_y, r.grasp_z],
+                    quaternion=[r.grasp_qx, r.grasp_qy, r.grasp_qz, r.grasp_qw],
+                ),
+            )
             _count(counts, entity)
 
 
@@ -317,9 +334,14 @@ def _log_wrench(rec, wrench: pd.DataFrame | None, counts: dict[str, int]) -> Non
 
 
 def build_recording(
-    folder: Path, save: Path, log: Path | None = None, image_every: int = 1, roi_every: int = 10,
-    log_cfg: LogConfig | None = None, warn: Callable[[str], None] | None = None,
-) -> dict[str, int]:  # fmt: skip
+    folder: Path,
+    save: Path,
+    log: Path | None = None,
+    image_every: int = 1,
+    roi_every: int = 10,
+    log_cfg: LogConfig | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> dict[str, int]:
     """Write ``save`` (.rrd) from the outputs in ``folder`` (and the log's images); entity counts."""
     import rerun as rr
 
