@@ -140,11 +140,8 @@ def cut_robot_log(sim_log, tmp_path_factory):
 
 def test_cut_robot_log_nothing_moved_no_model(cut_robot_log, tmp_path):
     from doorlog.pipeline import load_pipeline, run_pipeline
-    from doorlog.pipeline.engine import Pipeline
 
-    default = load_pipeline("default")
-    upto = default.names.index("articulation") + 1
-    res = run_pipeline(Pipeline(default.name, default.stages[:upto]), cut_robot_log, tmp_path)
+    res = run_pipeline(load_pipeline("default"), cut_robot_log, tmp_path)
     assert all(r.status == "done" for r in res.records), [(r.stage, r.reason) for r in res.records]
     assert len(pd.read_parquet(tmp_path / "robot_trajectory.parquet")) == 0  # no grasp
     # still handles were seen, enough to cluster: the decision is the handles', not the count's
@@ -160,3 +157,5 @@ def test_cut_robot_log_nothing_moved_no_model(cut_robot_log, tmp_path):
 
     art = json.loads((tmp_path / "articulation.json").read_text())
     assert art["model"] == "none" and art["n"] == 0
+    # and the report says so
+    assert f"Handle trajectory: none: {NOTHING_MOVED}" in (tmp_path / "report.md").read_text()

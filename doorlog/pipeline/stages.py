@@ -342,6 +342,7 @@ def replan(ctx: StageContext) -> None:
         "phases.parquet",
         "wrench.parquet",
         "trajectory.parquet",
+        "trajectory_summary.json",
         "articulation.json",
         "articulation_series.parquet",
         "replan_summary.parquet",

@@ -175,6 +175,15 @@ def _scores_md(scores: dict) -> list[str]:
     return lines
 
 
+def _trajectory_line(summary: dict) -> str:
+    """Where the handle trajectory came from, and its status (e.g. ``no grasp, nothing moved``)."""
+    if not summary:
+        return "Handle trajectory: (not computed)."
+    n = summary.get("n_points")
+    points = f", {n} points" if n is not None else ""
+    return f"Handle trajectory: {summary.get('source', '?')}: {summary.get('status', '?')}{points}."
+
+
 def write_report(folder: Path, log: Path | None) -> dict:
     folder = Path(folder)
     info = read_json(folder, "info.json")
@@ -185,6 +194,8 @@ def write_report(folder: Path, log: Path | None) -> dict:
         f"# doorlog report: {Path(info.get('path', '?')).name}",
         "",
         f"Log: `{info.get('path', '?')}` ({info.get('format', '?')}, {info.get('duration_s', 0):.1f} s).",
+        "",
+        _trajectory_line(read_json(folder, "trajectory_summary.json")),
         "",
         "## Doors",
         "",
