@@ -8,7 +8,8 @@
    result with the clean run's, checks that no temporary file is left, and that a further run is
    all cached.
 Prints one line per round and a summary.
-Usage: ``.venv/bin/python bench/kill_resume.py [--kills 20] [--duration 6] [--seed 0]``
+Usage: ``.venv/bin/python bench/kill_resume.py [--kills 20] [--duration 6] [--seed 0]
+[--scenario S] [--scene-seed K]``
 """
 
 from __future__ import annotations
@@ -72,7 +73,8 @@ def main() -> None:
     ap.add_argument("--kills", type=int, default=20)
     ap.add_argument("--duration", type=float, default=6.0)
     ap.add_argument("--scenario", default="cabinet-left")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the kill times and signals")
+    ap.add_argument("--scene-seed", type=int, default=1, help="the simulated scene")
     args = ap.parse_args()
     rng = random.Random(args.seed)
     work = Path(tempfile.mkdtemp(prefix="doorlog-kill-"))
@@ -80,7 +82,10 @@ def main() -> None:
         from doorlog.sim.simulate import SimOptions, simulate
 
         log = work / "session.mcap"
-        simulate(SimOptions(args.scenario, seed=1, duration=args.duration), out=log)
+        simulate(
+            SimOptions(args.scenario, seed=1, scene_seed=args.scene_seed, duration=args.duration),
+            out=log,
+        )
         t0 = time.perf_counter()
         rc, err = finish("run", log, "--out", work / "clean")
         wall = time.perf_counter() - t0

@@ -49,8 +49,6 @@ def run(
     from doorlog.pipeline.lock import folder_lock
 
     pipe = load_pipeline(pipeline, load_yaml(config))  # the whole config is checked first
-    if out.exists() and not out.is_dir():
-        raise DoorlogError(f"--out {out}: exists and is not a folder")
     if log is not None and not log.exists():
         raise DoorlogError(f"{log}: no such file or directory")
 

@@ -14,16 +14,16 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
-import inspect
 import re
-import textwrap
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 ROOT = "doorlog"
-
-
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
+_IMPORT_RE = re.compile(
+    r"^[ \t]*(?:from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#]+)|import[ \t]+([^\n#]+))",
+    re.MULTILINE,
+)
 
 
 @functools.cache
@@ -39,69 +39,50 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
-def _is_package(name: str) -> bool:
+@functools.cache
+def _source(name: str) -> bytes:
     f = _module_file(name)
-    return f is not None and f.name == "__init__.py"
+    return f.read_bytes() if f else b""
 
 
-def _resolve(node: ast.ImportFrom, module: str) -> str:
-    if not node.level:
-        return node.module or ""
-    base = module if _is_package(module) else module.rpartition(".")[0]
-    for _ in range(node.level - 1):
+def _resolve(target: str, module: str) -> str:
+    """The absolute name of ``from TARGET import ...`` written in ``module`` (``..x`` allowed)."""
+    level = len(target) - len(target.lstrip("."))
+    if not level:
+        return target
+    f = _module_file(module)
+    base = module if f is not None and f.name == "__init__.py" else module.rpartition(".")[0]
+    for _ in range(level - 1):
         base = base.rpartition(".")[0]
-    return f"{base}.{node.module}" if node.module else base
+    rest = target[level:]
+    return f"{base}.{rest}" if rest else base
 
 
-def _imports(tree: ast.AST, module: str) -> set[str]:
-    """doorlog modules imported anywhere in ``tree`` (``from pkg import sub`` counts ``sub``)."""
+def _scan(text: str, module: str) -> set[str]:
+    """doorlog modules imported in source ``text`` of ``module`` (``from pkg import sub`` counts
+    ``sub``). A textual scan: a docstring line that reads like an import can only add a
+    dependency, never lose one."""
     found: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            found.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = _resolve(node, module)
-            found.add(base)
-            found.update(f"{base}.{a.name}" for a in node.names if a.name != "*")
-    return {m for m in found if (m == ROOT or m.startswith(ROOT + ".")) and _module_file(m)}
-
-
-_IMPORT_RE = re.compile(
-    r"^[ \t]*(?:from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#]+)|import[ \t]+([^\n#]+))",
-    re.MULTILINE,
-)
+    for m in _IMPORT_RE.finditer(text):
+        if m.group(3):
+            found.update(a.split()[0] for a in m.group(3).split(",") if a.strip())
+            continue
+        base = _resolve(m.group(1), module)
+        found.add(base)
+        names = m.group(2).strip("()").replace("\\", " ").split(",")
+        found.update(f"{base}.{n.split()[0]}" for n in names if n.strip() and n.split()[0] != "*")
+    return {x for x in found if (x == ROOT or x.startswith(ROOT + ".")) and _module_file(x)}
 
 
 @functools.cache
 def _module_imports(name: str) -> frozenset[str]:
-    """doorlog modules imported anywhere in module ``name`` (a fast textual scan of its source:
-    a docstring line that reads like an import can only add a dependency, never lose one)."""
-    src = _source(name).decode(errors="replace")
-    found: set[str] = set()
-    for m in _IMPORT_RE.finditer(src):
-        if m.group(3):
-            found.update(a.split()[0] for a in m.group(3).split(",") if a.strip())
-            continue
-        dots = len(m.group(1)) - len(m.group(1).lstrip("."))
-        node = ast.ImportFrom(module=m.group(1).lstrip(".") or None, names=[], level=dots)
-        base = _resolve(node, name)
-        found.add(base)
-        names = m.group(2).strip("()").replace("\\", " ").split(",")
-        found.update(f"{base}.{n.split()[0]}" for n in names if n.strip() and n.split()[0] != "*")
-    return frozenset(
-        x for x in found if (x == ROOT or x.startswith(ROOT + ".")) and _module_file(x)
-    )
+    """doorlog modules imported anywhere in module ``name``, function-local imports included."""
+    return frozenset(_scan(_source(name).decode(errors="replace"), name))
 
 
 def _with_parents(name: str) -> set[str]:
     parts = name.split(".")
     return {".".join(parts[:i]) for i in range(1, len(parts) + 1)}
-
-
-@functools.cache
-def _source(name: str) -> bytes:
-    f = _module_file(name)
-    return f.read_bytes() if f else b""
 
 
 def module_closure(roots: Iterable[str], opaque: Iterable[str] = ()) -> set[str]:
@@ -123,20 +104,17 @@ def function_roots(fn: Callable) -> set[str]:
     """The modules ``fn`` needs: its module's top-level imports, and the imports inside ``fn``
     and inside the functions of its module that it calls (transitively)."""
     module = fn.__module__
-    tree = ast.parse(_source(module))
+    src = _source(module).decode(errors="replace")
+    tree = ast.parse(src)
     funcs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
-    top = ast.Module(
-        body=[n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)], type_ignores=[]
-    )
-    roots = _imports(top, module) | {module}
-    try:
-        start = ast.parse(textwrap.dedent(inspect.getsource(fn)))
-    except (OSError, TypeError, SyntaxError):
-        return roots
-    todo, seen = [start], set()
+    top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+    roots = _scan("\n".join(ast.get_source_segment(src, n) or "" for n in top), module)
+    roots.add(module)
+    todo = [funcs[fn.__name__]] if fn.__name__ in funcs else []
+    seen = {fn.__name__}
     while todo:
         node = todo.pop()
-        roots |= _imports(node, module)
+        roots |= _scan(ast.get_source_segment(src, node) or "", module)
         for n in ast.walk(node):
             if isinstance(n, ast.Name) and n.id in funcs and n.id not in seen:
                 seen.add(n.id)

@@ -267,22 +267,17 @@ def _retarget(out: Path, state: Path, log_path: Path | None, log_digest: bytes) 
     manifest = state / MANIFEST
     now = {"log": str(log_path.resolve()) if log_path else None, "log_digest": log_digest.decode()}
     try:
-        before = json.loads(manifest.read_text())
+        if json.loads(manifest.read_text()) == now:
+            return False
     except (OSError, ValueError):
-        before = None
-    changed = False
-    if before != now:
-        had = [o for o in _all_outputs() if (out / o).exists()] + [
-            r.name for r in state.glob("*.json")
-        ]
-        if before is not None or had:
-            changed = bool(had)
-            _remove(out, _all_outputs())
-            for r in state.glob("*.json"):
-                r.unlink(missing_ok=True)
-        with atomic_path(manifest) as tmp:
-            tmp.write_text(json.dumps(now))
-    return changed
+        pass
+    had = [o for o in _all_outputs() if (out / o).exists()] + list(state.glob("*.json"))
+    _remove(out, _all_outputs())
+    for r in state.glob("*.json"):
+        r.unlink(missing_ok=True)
+    with atomic_path(manifest) as tmp:
+        tmp.write_text(json.dumps(now))
+    return bool(had)
 
 
 def _cached(rec_path: Path, key: str, out: Path, spec: StageSpec) -> dict | None:
@@ -313,8 +308,6 @@ def run_pipeline(
         raise DoorlogError(
             f"--from {from_stage}: not a stage of {pipeline.name} ({', '.join(pipeline.names)})"
         )
-    if out.exists() and not out.is_dir():
-        raise DoorlogError(f"--out {out}: exists and is not a folder")
     if log_path is not None and not log_path.exists():
         raise DoorlogError(f"{log_path}: no such file or directory")
     with folder_lock(out, f"doorlog run {log_path}"):
