@@ -7,8 +7,9 @@ import pandas as pd
 import pytest
 
 from doorlog.articulation import simulate as sim
-from doorlog.articulation.semantic_map import MAP_COLUMNS, SemanticMap, parse_pose
+from doorlog.articulation.semantic_map import SemanticMap, parse_pose
 from doorlog.errors import DoorlogError
+from doorlog.schemas import SEMANTIC_MAP
 
 
 def _world_door(rng, offset, radius=0.5):
@@ -47,7 +48,7 @@ def test_add_lookup_plan_and_round_trip(tmp_path):
     # Parquet round trip.
     p = smap.save(tmp_path / "map.parquet")
     df = pd.read_parquet(p)
-    assert tuple(df.columns) == MAP_COLUMNS
+    assert list(df.columns) == SEMANTIC_MAP.names
     back = SemanticMap.load(p)
     assert set(back.doors) == set(smap.doors)
     assert back.doors[a.door_id].visits == 2

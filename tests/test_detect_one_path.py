@@ -15,10 +15,10 @@ from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 from rosbags.typesys import Stores, get_typestore
 
-from doorlog.detect.logs import DTYPES
 from doorlog.errors import DecodeError
 from doorlog.io.frames import rgb_of
 from doorlog.io.records import Header, Image
+from doorlog.schemas import DETECTIONS
 
 RAW = "/hsrb/head_rgbd_sensor/rgb/image_rect_color"
 JPEG = RAW + "/compressed"
@@ -115,9 +115,9 @@ def tables(logs, tmp_path_factory) -> dict[str, tuple]:
 def test_cli_and_pipeline_write_the_same_table(tables, name):
     cli_df, pipe_df, _ = tables[name]
     assert len(pipe_df) > 0
-    assert list(pipe_df.columns) == list(DTYPES)
+    assert list(pipe_df.columns) == DETECTIONS.names
     schema = pq.read_schema(tables[name][2])
-    assert [str(schema.field(c).type) for c in DTYPES] == ARROW_TYPES
+    assert [str(schema.field(c).type) for c in DETECTIONS.names] == ARROW_TYPES
     pd.testing.assert_frame_equal(cli_df, pipe_df, check_dtype=True, check_exact=True)
 
 

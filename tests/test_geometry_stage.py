@@ -16,7 +16,8 @@ from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.errors import ConfigError
 from doorlog.geometry.config import GraspConfig, load_grasp_config
 from doorlog.geometry.detections import load_detections, load_truth_boxes, table_source, truth_path
-from doorlog.geometry.stage import FEATURE_COLUMNS, GRASP_COLUMNS, IK_COLUMNS, run_stage
+from doorlog.geometry.stage import run_stage
+from doorlog.schemas import FEATURES, GRASPS, IK
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -65,8 +66,8 @@ def test_stage_tables_and_statuses(small_log, tmp_path):
     src = table_source(load_detections(_dets(tmp_path / "d.parquet")))
     res = run_stage(small_log, src, GraspConfig())
     f, g, ik = res.features, res.grasps, res.ik
-    assert list(f.columns) == FEATURE_COLUMNS and list(g.columns) == GRASP_COLUMNS
-    assert list(ik.columns) == IK_COLUMNS
+    assert list(f.columns) == FEATURES.names and list(g.columns) == GRASPS.names
+    assert list(ik.columns) == IK.names
     assert len(f) == 30 and len(g) == 10 and res.frames == 10
     doors = f[f["class"] == "door"]
     ok = doors[doors.status == "ok"]

@@ -16,6 +16,7 @@ import pytest
 from doorlog.manip.config import HumanDemoConfig, ManipConfig
 from doorlog.manip.human import moving_handle, track_motion
 from doorlog.manip.stage import NOTHING_MOVED, handle_observations, trajectory_from
+from doorlog.schemas import GRASPS, TRAJECTORY, write_table
 
 FRAME_NS = 100_000_000  # 10 Hz
 
@@ -49,9 +50,10 @@ STILL = [[1.5, 0.4, 0.9], [1.5, -0.5, 1.0], [1.6, 0.0, 0.45]]
 
 def as_grasps(obs: pd.DataFrame, path):
     """A grasp-stage ``grasps.parquet`` holding these handle centroids."""
-    pd.DataFrame({"stamp_ns": obs.stamp_ns, "handle_x": obs.x, "handle_y": obs.y,
-                  "handle_z": obs.z, "status": "ok"}).to_parquet(path)  # fmt: skip
-    return path
+    rows = pd.DataFrame(
+        {"stamp_ns": obs.stamp_ns, "handle_x": obs.x, "handle_y": obs.y, "handle_z": obs.z}
+    ).assign(status="ok")
+    return write_table(GRASPS.complete(rows), path, GRASPS)
 
 
 def test_still_handles_are_no_human_demo(tmp_path):
@@ -70,7 +72,7 @@ def test_still_handles_are_no_human_demo(tmp_path):
         pd.DataFrame(), as_grasps(obs, tmp_path / "grasps.parquet"), ManipConfig()
     )
     assert summ["status"] == NOTHING_MOVED and summ["source"] == "none"
-    assert len(traj) == 0 and list(traj.columns) == ["stamp_ns", "x", "y", "z", "source"]
+    assert len(traj) == 0 and list(traj.columns) == TRAJECTORY.names
     assert any("no handle seen moving" in w for w in warnings)
 
 
@@ -151,7 +153,7 @@ def test_cut_robot_log_nothing_moved_no_model(cut_robot_log, tmp_path):
     assert summary["status"] == NOTHING_MOVED and summary["source"] == "none", summary
     assert summary["displacement_m"] < HumanDemoConfig().min_displacement_m
     traj = pd.read_parquet(tmp_path / "trajectory.parquet")
-    assert len(traj) == 0 and list(traj.columns) == ["stamp_ns", "x", "y", "z", "source"]
+    assert len(traj) == 0 and list(traj.columns) == TRAJECTORY.names
     trajectories = next(r for r in res.records if r.stage == "trajectories")
     assert any("no handle seen moving" in w for w in trajectories.warnings)
 

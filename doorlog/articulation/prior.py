@@ -34,22 +34,7 @@ from doorlog.articulation.mlesac import em_loglik
 from doorlog.articulation.select import Selection, bic, clean_points, fit_all, prefix_fits
 from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.errors import DoorlogError
-from doorlog.util.atomic import write_parquet
-
-STORE_COLUMNS = (
-    "entry_id",
-    "door_class",
-    "n",
-    "model",
-    "bic",
-    "loglik",
-    "params",
-    "row",
-    "trajectory_x",
-    "trajectory_y",
-    "trajectory_z",
-    "sources",
-)
+from doorlog.schemas import PRIORS, SchemaError, read_table, write_table
 
 
 def to_handle_frame(
@@ -279,11 +264,11 @@ class PriorStore:
                         "sources": list(e.sources),
                     }
                 )
-        return pd.DataFrame(rows, columns=list(STORE_COLUMNS))
+        return pd.DataFrame(rows, columns=PRIORS.names)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the store as Parquet (atomically)."""
-        return write_parquet(self.to_frame(), path)
+        return write_table(self.to_frame(), path, PRIORS)
 
     @classmethod
     def load(
@@ -295,12 +280,9 @@ class PriorStore:
         if not p.exists():
             raise DoorlogError(f"{p}: no such prior store")
         try:
-            df = pd.read_parquet(p)
-        except Exception as exc:  # noqa: BLE001
-            raise DoorlogError(f"{p}: unreadable prior store: {exc}") from exc
-        missing = [c for c in STORE_COLUMNS if c not in df.columns]
-        if missing:
-            raise DoorlogError(f"{p}: not a prior store (missing {', '.join(missing)})")
+            df = read_table(p, PRIORS)
+        except SchemaError as exc:
+            raise DoorlogError(f"not a prior store: {exc}") from None
         for r in df.itertuples(index=False):
             pts = np.column_stack([r.trajectory_x, r.trajectory_y, r.trajectory_z]).astype(float)
             entry = PriorEntry(

@@ -1,6 +1,6 @@
 """Semantic map: a Parquet store of doors with their learned articulation models.
 
-One row per door (columns in ``MAP_COLUMNS``, documented in ``docs/articulation.md``). Doors are
+One row per door (:data:`doorlog.schemas.SEMANTIC_MAP`, documented in ``docs/articulation.md``). Doors are
 looked up by the handle pose nearest to a query; the stored model gives an open-loop trajectory
 for the next opening, shifted to the query handle position.
 """
@@ -23,28 +23,7 @@ from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.prior import DOOR_CLASSES, check_class
 from doorlog.articulation.select import fit_all
 from doorlog.errors import DoorlogError
-from doorlog.util.atomic import write_parquet
-
-MAP_COLUMNS: tuple[str, ...] = (
-    "door_id",
-    "door_class",
-    "handle_x",
-    "handle_y",
-    "handle_z",
-    "handle_qx",
-    "handle_qy",
-    "handle_qz",
-    "handle_qw",
-    "model",
-    "posterior",
-    "params",
-    "n",
-    "trajectory_x",
-    "trajectory_y",
-    "trajectory_z",
-    "visits",
-    "updated_ns",
-)
+from doorlog.schemas import SEMANTIC_MAP, SchemaError, read_table, write_table
 
 
 @dataclass
@@ -211,11 +190,11 @@ class SemanticMap:
                     "updated_ns": int(d.updated_ns),
                 }
             )
-        return pd.DataFrame(rows, columns=list(MAP_COLUMNS))
+        return pd.DataFrame(rows, columns=SEMANTIC_MAP.names)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the map as Parquet (atomically)."""
-        return write_parquet(self.to_frame(), path)
+        return write_table(self.to_frame(), path, SEMANTIC_MAP)
 
     @classmethod
     def load(
@@ -227,12 +206,9 @@ class SemanticMap:
         if not p.exists():
             return smap
         try:
-            df = pd.read_parquet(p)
-        except Exception as exc:  # noqa: BLE001
-            raise DoorlogError(f"{p}: unreadable semantic map: {exc}") from exc
-        missing = [c for c in MAP_COLUMNS if c not in df.columns]
-        if missing:
-            raise DoorlogError(f"{p}: not a semantic map (missing {', '.join(missing)})")
+            df = read_table(p, SEMANTIC_MAP)
+        except SchemaError as exc:
+            raise DoorlogError(f"not a semantic map: {exc}") from None
         for r in df.itertuples(index=False):
             quat = np.array([r.handle_qx, r.handle_qy, r.handle_qz, r.handle_qw], float)
             if r.door_class not in DOOR_CLASSES:

@@ -57,9 +57,9 @@ def frames(
         with progress(total=total, desc="frames", unit="frame") as bar:
             df = frame_table(reader, cfg, on_frame=lambda: bar.update(1))
         warnings = list(reader.warnings)
-    from doorlog.util.atomic import write_parquet
+    from doorlog.schemas import FRAMES, write_table
 
-    write_parquet(df, out)
+    write_table(df, out, FRAMES)
     if warnings:
         typer.echo(f"{len(warnings)} warning(s), see above", err=True)
     typer.echo(f"{len(df)} frames -> {out}")

@@ -2,7 +2,7 @@
 x1, y1, x2, y2``, pixels, canonical class names).
 
 The one detect-on-a-log path: the pipeline's ``detect`` stage and ``doorlog detect LOG`` both call
-:func:`detect_log`, so both write the same table with the same dtypes (:data:`DTYPES`)."""
+:func:`detect_log`, so both write the same table, :data:`doorlog.schemas.DETECTIONS`."""
 
 from __future__ import annotations
 
@@ -14,19 +14,7 @@ import pandas as pd
 
 from doorlog.config import TopicConfig
 from doorlog.errors import DoorlogError
-from doorlog.util.atomic import write_parquet
-
-COLUMNS = ["stamp_ns", "class", "score", "x1", "y1", "x2", "y2"]
-# the dtypes of ``detections.parquet`` (docs/detector.md), also for a table without rows
-DTYPES = {
-    "stamp_ns": "int64",
-    "class": "object",
-    "score": "float32",
-    "x1": "float64",
-    "y1": "float64",
-    "x2": "float64",
-    "y2": "float64",
-}
+from doorlog.schemas import DETECTIONS, write_table
 
 
 def _bgr(img) -> np.ndarray:
@@ -103,6 +91,6 @@ def detect_log(
                 stamps, imgs = [], []
         if imgs:
             flush(stamps, imgs)
-    df = pd.DataFrame(rows, columns=COLUMNS).astype(DTYPES)
-    write_parquet(df, out)
+    df = DETECTIONS.conform(pd.DataFrame(rows, columns=DETECTIONS.names))
+    write_table(df, out, DETECTIONS)
     return df

@@ -18,8 +18,7 @@ import pandas as pd
 
 from doorlog.detect.classes import CLASS_NAMES
 from doorlog.errors import DoorlogError
-
-DETECTION_COLUMNS: tuple[str, ...] = ("stamp_ns", "class", "score", "x1", "y1", "x2", "y2")
+from doorlog.schemas import DETECTIONS, TRUTH_BOXES, read_table
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,16 +65,7 @@ def load_detections(path: str | Path) -> dict[int, list[Detection]]:
     p = Path(path)
     if not p.is_file():
         raise DoorlogError(f"{p}: detections file not found")
-    try:
-        df = pd.read_parquet(p)
-    except Exception as exc:  # noqa: BLE001 - any reader failure is a bad input file
-        raise DoorlogError(f"{p}: not a readable Parquet file ({exc})") from None
-    missing = [c for c in DETECTION_COLUMNS if c not in df.columns]
-    if missing:
-        raise DoorlogError(
-            f"{p}: missing column(s) {', '.join(missing)} (need {', '.join(DETECTION_COLUMNS)})"
-        )
-    return _from_frame(df, str(p))
+    return _from_frame(read_table(p, DETECTIONS, extra=True), str(p))
 
 
 def truth_path(log_path: str | Path) -> Path:
@@ -93,13 +83,8 @@ def load_truth_boxes(
     p = Path(path)
     if not p.is_file():
         raise DoorlogError(f"{p}: truth file not found")
-    df = pd.read_parquet(p)
-    need = ["stamp_ns", "cls", "object_id", "vx0", "vy0", "vx1", "vy1", "x0", "y0", "x1", "y1"]
-    missing = [c for c in need if c not in df.columns]
-    if missing:
-        raise DoorlogError(f"{p}: not a simulator box truth (missing {', '.join(missing)})")
-    if "visible_px" in df:
-        df = df[df["visible_px"] >= min_visible_px]
+    df = read_table(p, TRUTH_BOXES)
+    df = df[df["visible_px"] >= min_visible_px]
     k = ("vx0", "vy0", "vx1", "vy1") if visible else ("x0", "y0", "x1", "y1")
     out = pd.DataFrame(
         {

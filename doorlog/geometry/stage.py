@@ -25,61 +25,11 @@ from doorlog.geometry.detections import DetectionSource
 from doorlog.geometry.features import OK, Feature, frame_features
 from doorlog.geometry.grasp import grasp_from_camera, gripper_pose, handle_frame
 from doorlog.geometry.tracks import associate, robust_average
-from doorlog.util.atomic import write_parquet
+from doorlog.schemas import FEATURES, GRASPS, IK, write_table
 from doorlog.util.geometry import matrix_to_quat
 
 _XYZ = ("x", "y", "z")
 _Q = ("qx", "qy", "qz", "qw")
-FEATURE_COLUMNS = [
-    "stamp_ns",
-    "det_index",
-    "class",
-    "score",
-    "x1",
-    "y1",
-    "x2",
-    "y2",
-    "object_id",
-    "stride",
-    "n_roi",
-    "n_finite",
-    "n_sor",
-    "n_voxel",
-    "inlier_ratio",
-    *(f"normal_cam_{a}" for a in _XYZ),
-    *(f"centroid_cam_{a}" for a in _XYZ),
-    *(f"normal_odom_{a}" for a in _XYZ),
-    *(f"centroid_odom_{a}" for a in _XYZ),
-    "orientation",
-    "door_index",
-    "handle_plane",
-    "n_handle",
-    *(f"handle_cam_{a}" for a in _XYZ),
-    *(f"handle_odom_{a}" for a in _XYZ),
-    "status",
-]
-GRASP_COLUMNS = [
-    "stamp_ns",
-    "det_index",
-    "handle_id",
-    "object_id",
-    "score",
-    "door_index",
-    "door_class",
-    "orientation",
-    "handle_x",
-    "handle_y",
-    "handle_z",
-    "normal_x",
-    "normal_y",
-    "normal_z",
-    *(f"handle_{q}" for q in _Q),
-    "grasp_x",
-    "grasp_y",
-    "grasp_z",
-    *(f"grasp_{q}" for q in _Q),
-    "status",
-]
 IK_VALUE_COLUMNS = [
     "base_x",
     "base_y",
@@ -90,34 +40,6 @@ IK_VALUE_COLUMNS = [
     "wrist_flex_joint",
     "wrist_roll_joint",
     "torso_lift_joint",
-]
-IK_COLUMNS = [
-    "handle_id",
-    "door_class",
-    "orientation",
-    "n_frames",
-    "n_used",
-    "first_stamp_ns",
-    "last_stamp_ns",
-    "handle_x",
-    "handle_y",
-    "handle_z",
-    "normal_x",
-    "normal_y",
-    "normal_z",
-    "position_spread_m",
-    "normal_spread_deg",
-    "grasp_x",
-    "grasp_y",
-    "grasp_z",
-    *(f"grasp_{q}" for q in _Q),
-    *IK_VALUE_COLUMNS,
-    "position_error_m",
-    "orientation_error_deg",
-    "reachable",
-    "iterations",
-    "ik_ms",
-    "status",
 ]
 
 
@@ -293,8 +215,8 @@ def track_table(grasps: pd.DataFrame, cfg: GraspConfig, ik_solver=None) -> pd.Da
                 status=OK if r.reachable else "unreachable",
             )
         rows.append(row)
-    df = pd.DataFrame(rows, columns=IK_COLUMNS)
-    df["reachable"] = df["reachable"].fillna(False).astype(bool)
+    df = pd.DataFrame(rows, columns=IK.names)
+    df["reachable"] = df["reachable"].astype(object).eq(True)  # not solved (--no-ik): False
     return _typed(df, ["handle_id", "n_frames", "n_used", "first_stamp_ns", "last_stamp_ns"])
 
 
@@ -394,7 +316,7 @@ def run_stage(
             frows += fr_rows
             grows += gr_rows
     features = _typed(
-        pd.DataFrame(frows, columns=FEATURE_COLUMNS),
+        pd.DataFrame(frows, columns=FEATURES.names),
         [
             "stamp_ns",
             "det_index",
@@ -408,7 +330,7 @@ def run_stage(
         ],
     )
     grasps = _typed(
-        pd.DataFrame(grows, columns=GRASP_COLUMNS),
+        pd.DataFrame(grows, columns=GRASPS.names),
         ["stamp_ns", "det_index", "handle_id", "door_index"],
     )
     if len(grasps):
@@ -432,6 +354,5 @@ def write_outputs(res: StageResult, out: str | Path) -> dict[str, Path]:
     """``features.parquet``, ``grasps.parquet``, ``ik.parquet`` in ``out`` (atomic writes)."""
     out = Path(out)
     return {
-        name: write_parquet(getattr(res, name), out / f"{name}.parquet")
-        for name in ("features", "grasps", "ik")
+        s.name: write_table(getattr(res, s.name), out / s.file, s) for s in (FEATURES, GRASPS, IK)
     }

@@ -19,31 +19,9 @@ from doorlog.errors import TFLookupError
 from doorlog.io.frames import iter_rgbd_frames
 from doorlog.io.reader import LogReader
 from doorlog.io.tf import TFBuffer
+from doorlog.schemas import FRAMES
 from doorlog.util.geometry import matrix_to_quat
 
-COLUMNS = [
-    "stamp_ns",
-    "depth_stamp_ns",
-    "dt_ms",
-    "frame_id",
-    "width",
-    "height",
-    "depth_encoding",
-    "depth_valid_ratio",
-    "depth_median_m",
-    "fx",
-    "fy",
-    "cx",
-    "cy",
-    "cam_x",
-    "cam_y",
-    "cam_z",
-    "cam_qx",
-    "cam_qy",
-    "cam_qz",
-    "cam_qw",
-    "tf_status",
-]
 DEPTH_VALID_MIN = 0.5  # below this mean fraction of valid depth pixels the table warns
 
 
@@ -146,12 +124,12 @@ def frame_table(
         if on_frame:
             on_frame()
     depth_validity_warning(reader, [r["depth_valid_ratio"] for r in rows], stats)
-    df = pd.DataFrame(rows, columns=COLUMNS)
+    df = pd.DataFrame(rows, columns=FRAMES.names)
     if tf is not None and len(rows):
         poses, status = camera_poses(tf, cfg.frames.odom_frame, cams, [r["stamp_ns"] for r in rows])
     else:
         poses, status = np.full((len(rows), 7), np.nan), ["no tf"] * len(rows)
-    df[COLUMNS[13:20]] = poses
+    df[FRAMES.names[13:20]] = poses
     df["tf_status"] = status
     return df.astype(
         {"stamp_ns": "int64", "depth_stamp_ns": "int64", "width": "int64", "height": "int64"}

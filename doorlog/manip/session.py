@@ -21,45 +21,10 @@ from doorlog.manip.config import ManipConfig
 from doorlog.manip.kinematics import PoseSeries, palm_poses
 from doorlog.manip.phases import Phases, find_phases, opening_start
 from doorlog.manip.signals import JointSeries, WrenchSeries, read_signals
-from doorlog.manip.unlatch import ATTEMPT_COLUMNS, find_attempts, mechanism_of, push_or_pull
+from doorlog.manip.unlatch import find_attempts, mechanism_of, push_or_pull
 from doorlog.robot.hsr import HSRModel
+from doorlog.schemas import ROBOT_TRAJECTORY, UNLATCH, UNLATCH_ATTEMPTS, WRENCH
 from doorlog.util.geometry import matrix_to_quat
-
-TRAJ_COLUMNS = [
-    "stamp_ns",
-    "x",
-    "y",
-    "z",
-    "palm_x",
-    "palm_y",
-    "palm_z",
-    "palm_qx",
-    "palm_qy",
-    "palm_qz",
-    "palm_qw",
-    "force_x",
-    "force_y",
-    "force_z",
-    "tf_palm_x",
-    "tf_palm_y",
-    "tf_palm_z",
-    "fk_tf_error_m",
-    "source",
-]
-WRENCH_COLUMNS = ["stamp_ns", "fx", "fy", "fz", "tx", "ty", "tz"]
-UNLATCH_COLUMNS = [
-    "mechanism",
-    "direction",
-    "n_attempts",
-    "n_blocked",
-    "peak_abs_torque_nm",
-    "pull_probe_peak_n",
-    "open_force_mean_n",
-    "grasp_ns",
-    "open_ns",
-    "release_ns",
-    "status",
-]
 
 
 @dataclass
@@ -69,7 +34,7 @@ class SessionAnalysis:
     attempts: pd.DataFrame
     trajectory: pd.DataFrame
     warnings: list[str] = field(default_factory=list)
-    wrench: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=WRENCH_COLUMNS))
+    wrench: pd.DataFrame = field(default_factory=lambda: WRENCH.empty())
 
 
 def _nearest(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -78,9 +43,9 @@ def _nearest(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def _empty_unlatch(status: str) -> pd.DataFrame:
-    row = dict.fromkeys(UNLATCH_COLUMNS, np.nan)
+    row = dict.fromkeys(UNLATCH.names, np.nan)
     row.update(mechanism="unknown", direction="unknown", n_attempts=0, n_blocked=0, status=status)
-    return pd.DataFrame([row], columns=UNLATCH_COLUMNS)
+    return pd.DataFrame([row], columns=UNLATCH.names)
 
 
 @dataclass(frozen=True)
@@ -93,7 +58,7 @@ class _PalmWrench:
     pose_index: np.ndarray  # (N,) index of the palm pose nearest each wrench sample
 
     def table(self) -> pd.DataFrame:
-        df = pd.DataFrame(np.column_stack([self.force, self.torque]), columns=WRENCH_COLUMNS[1:])
+        df = pd.DataFrame(np.column_stack([self.force, self.torque]), columns=WRENCH.names[1:])
         df.insert(0, "stamp_ns", self.t_ns)
         return df
 
@@ -154,7 +119,7 @@ def _unlatch(
                 "status": "ok" if mechanism != "unknown" else "every turn was blocked",
             }
         ],
-        columns=UNLATCH_COLUMNS,
+        columns=UNLATCH.names,
     )
     return unlatch_df, attempts, unlatch_win, open_ns
 
@@ -226,8 +191,8 @@ def analyse_session(
     cfg = cfg or ManipConfig()
     sig = read_signals(reader, log_cfg.topics)
     warnings = list(reader.warnings)
-    empty_traj = pd.DataFrame(columns=TRAJ_COLUMNS)
-    empty_att = pd.DataFrame(columns=ATTEMPT_COLUMNS)
+    empty_traj = ROBOT_TRAJECTORY.empty()
+    empty_att = UNLATCH_ATTEMPTS.empty()
     if sig.joints is None or len(sig.joints) < 3:
         ph = pd.DataFrame(columns=["phase", "start_ns", "end_ns", "duration_s", "status"])
         return SessionAnalysis(
@@ -254,7 +219,7 @@ def analyse_session(
     traj = _held_trajectory(poses, wr, g1, release, cfg)
     _compare_with_tf(traj, reader, log_cfg, cfg, warnings)
     out = SessionAnalysis(
-        phases.table(unlatch_win), unlatch_df, attempts, traj[TRAJ_COLUMNS], warnings
+        phases.table(unlatch_win), unlatch_df, attempts, traj[ROBOT_TRAJECTORY.names], warnings
     )
     if wr is not None:
         out.wrench = wr.table()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,7 +14,22 @@ from doorlog.io import open_log
 from doorlog.manip.config import ManipConfig
 from doorlog.manip.human import moving_handle
 from doorlog.manip.session import analyse_session
-from doorlog.util.atomic import atomic_path, write_parquet
+from doorlog.outputs import ArticulationResult, TrajectorySummary, write_output
+from doorlog.schemas import (
+    COMPLIANCE,
+    FEATURES,
+    GRASPS,
+    PHASES,
+    REPLAN,
+    REPLAN_SUMMARY,
+    ROBOT_TRAJECTORY,
+    TRAJECTORY,
+    UNLATCH,
+    UNLATCH_ATTEMPTS,
+    WRENCH,
+    read_table,
+    write_table,
+)
 
 NOTHING_MOVED = "no grasp, nothing moved"  # trajectory status: no robot grasp, no handle moved
 
@@ -35,14 +49,14 @@ def run_unlatch(
     with open_log(log) as reader:
         a = analyse_session(reader, log_cfg, cfg)
     res = StageOutput(warnings=a.warnings)
-    for name, df in (
-        ("phases", a.phases),
-        ("unlatch", a.unlatch),
-        ("unlatch_attempts", a.attempts),
-        ("wrench", a.wrench),
-        ("robot_trajectory", a.trajectory),
+    for schema, df in (
+        (PHASES, a.phases),
+        (UNLATCH, a.unlatch),
+        (UNLATCH_ATTEMPTS, a.attempts),
+        (WRENCH, a.wrench),
+        (ROBOT_TRAJECTORY, a.trajectory),
     ):
-        res.files.append(write_parquet(df, out / f"{name}.parquet"))
+        res.files.append(write_table(df, out / schema.file, schema))
     res.summary = a.unlatch.iloc[0].to_dict()
     return res
 
@@ -53,12 +67,8 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
         raise DoorlogError(
             f"{grasps}: no grasp-stage output (run `doorlog grasp LOG --out DIR` first)"
         )
-    g = pd.read_parquet(grasps)
-    need = {"stamp_ns", "handle_x", "handle_y", "handle_z"}
-    if not need <= set(g.columns):
-        raise DoorlogError(f"{grasps}: missing columns {sorted(need - set(g.columns))}")
-    ok = g.status.eq("ok") if "status" in g.columns else np.ones(len(g), bool)
-    g = g[ok]
+    g = read_table(grasps, GRASPS)
+    g = g[g.status.eq("ok")]
     return pd.DataFrame(
         {
             "stamp_ns": g.stamp_ns.to_numpy(np.int64),
@@ -74,7 +84,7 @@ def camera_observations(features: Path) -> pd.DataFrame:
     what is left of a human demo when the log has no TF."""
     if not features.is_file():
         return pd.DataFrame(columns=["stamp_ns", "x", "y", "z"])
-    f = pd.read_parquet(features)
+    f = read_table(features, FEATURES)
     cols = ["handle_cam_x", "handle_cam_y", "handle_cam_z"]
     f = f[(f["class"] == "handle") & np.isfinite(f[cols].to_numpy(float)).all(axis=1)]
     f = f[f.status.astype(str).eq("ok") | f.status.astype(str).str.startswith("no tf")]
@@ -146,22 +156,23 @@ def trajectory_from(
             f"no robot grasp and no handle seen moving ({summary['reason']}): not a human "
             "demonstration, no handle trajectory"
         )
-        return empty_trajectory("none"), summary, warnings
+        return empty_trajectory(), summary, warnings
     summary.update(source=source, frame=frame)
     return traj.assign(source=source), summary, warnings
 
 
-def empty_trajectory(source: str = "none") -> pd.DataFrame:
-    """A ``trajectory.parquet`` without rows, with the columns (and types) of a human demo's."""
-    cols = {"stamp_ns": np.zeros(0, np.int64), "x": np.zeros(0), "y": np.zeros(0), "z": np.zeros(0)}
-    return pd.DataFrame(cols).assign(source=source)
+def empty_trajectory() -> pd.DataFrame:
+    """A ``trajectory.parquet`` without rows."""
+    return TRAJECTORY.empty()
 
 
 def write_trajectory(out: Path, traj: pd.DataFrame, summary: dict) -> list[Path]:
-    files = [write_parquet(traj, out / "trajectory.parquet")]
-    with atomic_path(out / "trajectory_summary.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=1, default=float))
-    return [*files, out / "trajectory_summary.json"]
+    """``trajectory.parquet`` (a human demonstration's rows have no palm columns: left null) and
+    ``trajectory_summary.json``."""
+    return [
+        write_table(TRAJECTORY.complete(traj), out / TRAJECTORY.file, TRAJECTORY),
+        write_output(out, TrajectorySummary.of(summary)),
+    ]
 
 
 def run_trajectories(
@@ -177,7 +188,7 @@ def run_trajectories(
     with open_log(log) as reader:
         a = analyse_session(reader, log_cfg, cfg)
     res = StageOutput(warnings=list(a.warnings))
-    res.files.append(write_parquet(a.phases, out / "phases.parquet"))
+    res.files.append(write_table(a.phases, out / PHASES.file, PHASES))
     traj, summary, warnings = trajectory_from(
         a.trajectory,
         grasps or out / "grasps.parquet",
@@ -202,15 +213,14 @@ def _palm_matrices(traj: pd.DataFrame) -> np.ndarray:
     return m
 
 
-FITTED_MODELS = ("rigid", "prismatic", "revolute")  # fitted models (``none``: too few points)
-
-
-def _articulation(folder: Path) -> dict:
+def _articulation(folder: Path) -> ArticulationResult:
     """The articulation stage's result (``articulation.json``)."""
-    path = folder / "articulation.json"
-    if not path.is_file():
-        raise DoorlogError(f"{path}: missing (run the articulation stage first: doorlog run)")
-    return json.loads(path.read_text())
+    if not (folder / ArticulationResult.FILE).is_file():
+        raise DoorlogError(
+            f"{folder / ArticulationResult.FILE}: missing (run the articulation stage first: "
+            "doorlog run)"
+        )
+    return ArticulationResult.load(folder)
 
 
 def run_replan(
@@ -232,19 +242,19 @@ def run_replan(
         raise DoorlogError(
             f"{tpath}: missing (run `doorlog trajectories LOG --out {folder}` first)"
         )
-    traj = pd.read_parquet(tpath)
+    traj = read_table(tpath, TRAJECTORY)
     row: dict = {"status": "ok"}
-    path = pd.DataFrame()
-    comp = pd.DataFrame(columns=["stamp_ns", "tangential_n", "radial_n", "magnitude_n"])
+    path = REPLAN.empty()
+    comp = COMPLIANCE.empty()
     unl = folder / "unlatch.parquet"
     open_ns = grasp_ns = None
     push = False
     if unl.is_file():
-        u = pd.read_parquet(unl).iloc[0]
+        u = read_table(unl, UNLATCH).iloc[0]
         push = u.direction == "push"
         open_ns = int(u.open_ns) if pd.notna(u.open_ns) else None
         grasp_ns = int(u.grasp_ns) if pd.notna(u.grasp_ns) else None
-    if not len(traj) or "palm_x" not in traj.columns or traj.source.iloc[0] != "robot_fk":
+    if not len(traj) or traj.source.iloc[0] != "robot_fk":
         row["status"] = "no robot opening to replan (no grasp, or a human demonstration)"
     else:
         opening = traj[traj.stamp_ns >= open_ns] if open_ns is not None else traj
@@ -252,14 +262,12 @@ def run_replan(
             row["status"] = "the handle track ends before the door moved (gripper slip?)"
         else:
             art = _articulation(folder)
-            model, params = str(art.get("model", "none")), art.get("params") or {}
-            if model in FITTED_MODELS:
+            model, params = art.model, art.params
+            if art.fitted:
                 fitted = model_from_params(model, params)
-                row.update(model=model, posterior=float(art["posterior"][model]))
-            if model not in FITTED_MODELS:
-                row["status"] = (
-                    f"no door model to replan on (articulation: {art.get('status', model)})"
-                )
+                row.update(model=model, posterior=art.posterior[model])
+            if not art.fitted:
+                row["status"] = f"no door model to replan on (articulation: {art.status})"
             elif model == "rigid":
                 row["status"] = "the door did not move"
             else:
@@ -287,7 +295,7 @@ def run_replan(
                 # when the palm starts to move)
                 moving = np.abs(qs - qs[0]) > 0.02 * abs(amount)
                 row.update(score_executed(door, palms[moving], opening.stamp_ns.to_numpy()[moving]))
-                if {"force_x", "force_y", "force_z"} <= set(opening.columns):
+                if opening[["force_x", "force_y", "force_z"]].notna().any(axis=None):
                     comp = compliance.decompose(
                         opening[["x", "y", "z"]].to_numpy(),
                         opening[["force_x", "force_y", "force_z"]].to_numpy(),
@@ -296,11 +304,10 @@ def run_replan(
                     )
                     comp.insert(0, "stamp_ns", opening.stamp_ns.to_numpy())
                     row.update(compliance.summary(comp))
-    summary = pd.DataFrame([row])
     res.files += [
-        write_parquet(path, folder / "replan.parquet"),
-        write_parquet(summary, folder / "replan_summary.parquet"),
-        write_parquet(comp, folder / "compliance.parquet"),
+        write_table(path, folder / REPLAN.file, REPLAN),
+        write_table(REPLAN_SUMMARY.complete([row]), folder / REPLAN_SUMMARY.file, REPLAN_SUMMARY),
+        write_table(comp, folder / COMPLIANCE.file, COMPLIANCE),
     ]
     res.summary = row
     return res

@@ -15,17 +15,7 @@ import numpy as np
 import pandas as pd
 
 from doorlog.manip.config import UnlatchConfig
-
-ATTEMPT_COLUMNS = [
-    "attempt",
-    "sign",
-    "start_ns",
-    "end_ns",
-    "turn_rad",
-    "peak_abs_torque_nm",
-    "crossed_ns",
-    "blocked",
-]
+from doorlog.schemas import UNLATCH_ATTEMPTS
 
 
 def palm_roll(palm_rot: np.ndarray) -> np.ndarray:
@@ -109,7 +99,7 @@ def find_attempts(
                     "blocked": bool(over.size) and abs(turn) < cfg.success_turn_rad,
                 }
             )
-    return pd.DataFrame(rows, columns=ATTEMPT_COLUMNS)
+    return pd.DataFrame(rows, columns=UNLATCH_ATTEMPTS.names)
 
 
 def mechanism_of(attempts: pd.DataFrame) -> str:

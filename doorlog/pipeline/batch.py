@@ -25,7 +25,7 @@ from typing import Any
 import pandas as pd
 
 from doorlog.errors import DoorlogError
-from doorlog.util.atomic import write_parquet
+from doorlog.schemas import SUMMARY, write_table
 
 log = logging.getLogger(__name__)
 
@@ -202,32 +202,20 @@ def _ray(
             ray.shutdown()
 
 
-def _unified_schema(schemas: list) -> object:
-    """Field order of the first schema; each field's type the first that is not null."""
-    import pyarrow as pa
-
-    fields: dict[str, object] = {}
-    for sch in schemas:
-        for f in sch:
-            if f.name not in fields or pa.types.is_null(fields[f.name]):
-                fields[f.name] = f.type
-    return pa.schema(
-        [(n, t if not pa.types.is_null(t) else pa.string()) for n, t in fields.items()]
-    )
-
-
 def gather(out: Path, ids: Sequence[str]) -> list[str]:
-    """Every per-log Parquet output as ``datasets/<table>/log_id=<id>/part-0.parquet``, with one
-    schema per table (empty tables are left out; all-null columns take the others' type), so a
-    table reads in one call with pandas, pyarrow or DuckDB. The folder is rebuilt from these logs'
-    current outputs only (written beside, then swapped in), so a log that failed or left the batch
-    keeps no rows."""
-    import pyarrow as pa
+    """Every per-log Parquet output as ``datasets/<table>/log_id=<id>/part-0.parquet``, each in
+    its table's schema (:mod:`doorlog.schemas`; empty tables are left out), so a table reads in
+    one call with pandas, pyarrow or DuckDB. The folder is rebuilt from these logs' current outputs
+    only (written beside, then swapped in), so a log that failed or left the batch keeps no rows."""
     import pyarrow.parquet as pq
+
+    from doorlog.schemas import SCHEMAS
 
     per_table: dict[str, list[tuple[str, object]]] = {}
     for lid in ids:
         for f in sorted((out / "logs" / lid).glob("*.parquet")):
+            if f.stem not in SCHEMAS:
+                continue  # not a stage output (e.g. a simulated log's truth beside it)
             t = pq.read_table(f)
             if t.num_rows:
                 per_table.setdefault(f.stem, []).append((lid, t))
@@ -236,18 +224,11 @@ def gather(out: Path, ids: Sequence[str]) -> list[str]:
     shutil.rmtree(ds, ignore_errors=True)
     ds.mkdir(parents=True)
     for table, parts in per_table.items():
-        schema = _unified_schema([t.schema for _, t in parts])
+        schema = SCHEMAS[table].arrow()
         for lid, t in parts:
-            cols = []
-            for field in schema:
-                if field.name in t.column_names:
-                    c = t.column(field.name)
-                    cols.append(c.cast(field.type) if not c.type.equals(field.type) else c)
-                else:
-                    cols.append(pa.nulls(t.num_rows, field.type))
             dest = ds / table / f"log_id={lid}" / "part-0.parquet"
             dest.parent.mkdir(parents=True, exist_ok=True)
-            pq.write_table(pa.Table.from_arrays(cols, schema=schema.remove_metadata()), dest)
+            pq.write_table(t.select(schema.names).cast(schema), dest)
     old = out / ".datasets.old"
     shutil.rmtree(old, ignore_errors=True)
     if final.exists():
@@ -310,10 +291,8 @@ def _run_batch_locked(
     else:
         raise DoorlogError(f"unknown executor {executor!r} (local or ray)")
     rows = [r for rs in results for r in rs]
-    summary = pd.DataFrame(
-        rows, columns=["log_id", "log", "stage", "status", "reason", "seconds", "n_warnings"]
-    )
-    write_parquet(summary, out / "summary.parquet")
+    summary = SUMMARY.conform(pd.DataFrame(rows, columns=SUMMARY.names))
+    write_table(summary, out / SUMMARY.file, SUMMARY)
     gather(out, [j.log_id for j in jobs])
     from doorlog.pipeline.knowledge import update_knowledge
 

@@ -11,27 +11,14 @@ Writes ``DIR/map.parquet``, ``DIR/priors.parquet`` and ``DIR/knowledge.parquet``
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from doorlog.detect.classes import DOOR_CLASSES
-from doorlog.util.atomic import write_parquet
-
-COLUMNS = [
-    "log_id",
-    "start_ns",
-    "door_id",
-    "door_class",
-    "revisit",
-    "prior",
-    "model",
-    "n_observations",
-    "n_needed_without",
-    "n_needed_with",
-]
+from doorlog.outputs import ArticulationResult, LogInfo
+from doorlog.schemas import IK, KNOWLEDGE, read_table, write_table
 
 
 def needed(series, final: str, level: float = 0.9) -> int:
@@ -51,7 +38,7 @@ def needed(series, final: str, level: float = 0.9) -> int:
 def _door_class(folder: Path, start: np.ndarray) -> str:
     ik = folder / "ik.parquet"
     if ik.is_file():
-        t = pd.read_parquet(ik)
+        t = read_table(ik, IK)
         if len(t):
             d = np.linalg.norm(
                 t[["handle_x", "handle_y", "handle_z"]].to_numpy(float) - start, axis=1
@@ -77,13 +64,11 @@ def update_knowledge(out: Path, log_ids: list[str], cfg=None) -> pd.DataFrame:
     items = []
     for lid in log_ids:
         folder = out / "logs" / lid
-        info, art = folder / "info.json", folder / "articulation.json"
-        if not (info.is_file() and art.is_file() and (folder / "trajectory.parquet").is_file()):
+        info, art = LogInfo.load_or_none(folder), ArticulationResult.load_or_none(folder)
+        if info is None or art is None or not (folder / "trajectory.parquet").is_file():
             continue
-        model = json.loads(art.read_text()).get("model")
-        if model in (None, "none", "rigid"):
-            continue
-        items.append((json.loads(info.read_text())["start_ns"], lid, folder, model))
+        if art.moves:
+            items.append((info.start_ns, lid, folder, art.model))
     rows = []
     for start_ns, lid, folder, final in sorted(items):
         pts, _ = opening_points(folder)
@@ -122,6 +107,6 @@ def update_knowledge(out: Path, log_ids: list[str], cfg=None) -> pd.DataFrame:
         )
     smap.save(out / "map.parquet")
     store.save(out / "priors.parquet")
-    df = pd.DataFrame(rows, columns=COLUMNS)
-    write_parquet(df, out / "knowledge.parquet")
+    df = KNOWLEDGE.conform(pd.DataFrame(rows, columns=KNOWLEDGE.names))
+    write_table(df, out / KNOWLEDGE.file, KNOWLEDGE)
     return df

@@ -9,7 +9,6 @@ pipeline's, shared by every stage that reads the log: a top-level ``log:`` secti
 
 from __future__ import annotations
 
-import json
 import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,8 +21,17 @@ from doorlog.config import LogConfig, bounded
 from doorlog.errors import ConfigError, DoorlogError
 from doorlog.geometry.config import GraspConfig
 from doorlog.manip.config import ManipConfig
+from doorlog.outputs import ArticulationResult, LogInfo, write_output
 from doorlog.pipeline.registry import LOG, StageContext, stage
-from doorlog.util.atomic import atomic_path, write_parquet
+from doorlog.schemas import (
+    ARTICULATION_SERIES,
+    FRAMES,
+    ROBOT_TRAJECTORY,
+    TRAJECTORY,
+    UNLATCH,
+    read_table,
+    write_table,
+)
 
 
 def _exists(path: str | None, where: str) -> None:
@@ -95,21 +103,6 @@ def _truth_files(log: Path | None) -> list[Path]:
     return sorted(truth_paths(log).values())
 
 
-def _write_json(path: Path, data: dict) -> None:
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=1, default=_json_default))
-
-
-def _json_default(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
 @stage("ingest", inputs=(LOG,), outputs=("info.json", "frames.parquet"), params=IngestParams)
 def ingest(ctx: StageContext) -> None:
     """Log summary (``info.json``) and the RGB-D frames table (``frames.parquet``)."""
@@ -127,11 +120,11 @@ def ingest(ctx: StageContext) -> None:
             f"no RGB-D frames could be assembled: {stats.get('rgb', 0)} RGB and "
             f"{stats.get('depth', 0)} depth images in the log"
         )
-    info = summary.to_json()
-    info["path"] = str(Path(ctx.log).resolve())  # absolute: the folder is usable from anywhere
-    info["log_config"] = asdict(cfg)  # the topics and frame settings every stage used
-    _write_json(ctx.path("info.json"), info)
-    write_parquet(df, ctx.path("frames.parquet"))
+    info = LogInfo.from_json(summary.to_json())
+    info.path = str(Path(ctx.log).resolve())  # absolute: the folder is usable from anywhere
+    info.log_config = asdict(cfg)  # the topics and frame settings every stage used
+    write_output(ctx.out, info)
+    write_table(df, ctx.path(FRAMES.file), FRAMES)
 
 
 @stage(
@@ -229,7 +222,7 @@ def trajectories(ctx: StageContext) -> None:
     demo's moving handle (from the grasp stage's per-frame handle centroids)."""
     from doorlog.manip.stage import trajectory_from, write_trajectory
 
-    robot = pd.read_parquet(ctx.path("robot_trajectory.parquet"))
+    robot = read_table(ctx.path(ROBOT_TRAJECTORY.file), ROBOT_TRAJECTORY)
     traj, summary, warnings = trajectory_from(
         robot,
         ctx.path("grasps.parquet"),
@@ -257,9 +250,9 @@ def spaced(points: np.ndarray, min_step: float) -> np.ndarray:
 def opening_points(out: Path, min_step: float = 0.005) -> tuple[np.ndarray, pd.DataFrame]:
     """Handle observations while the door moved (robot: from the opening on; human: all), one
     every ``min_step`` metres of motion, so a hand held still does not pile up observations."""
-    traj = pd.read_parquet(out / "trajectory.parquet")
+    traj = read_table(out / TRAJECTORY.file, TRAJECTORY)
     if len(traj) and traj.source.iloc[0] == "robot_fk" and (out / "unlatch.parquet").is_file():
-        open_ns = pd.read_parquet(out / "unlatch.parquet").open_ns.iloc[0]
+        open_ns = read_table(out / UNLATCH.file, UNLATCH).open_ns.iloc[0]
         if pd.notna(open_ns):
             traj = traj[traj.stamp_ns >= int(open_ns)]
     pts = traj[["x", "y", "z"]].to_numpy(float)
@@ -282,23 +275,21 @@ def articulation(ctx: StageContext) -> None:
 
     cfg = ctx.params.config
     pts, _ = opening_points(ctx.out)
-    cols = ["n", "best", "p_rigid", "p_prismatic", "p_revolute", "radius"]
     if len(pts) < 3:
-        _write_json(
-            ctx.path("articulation.json"),
-            {
-                "status": f"only {len(pts)} observations of the handle",
-                "model": "none",
-                "n": len(pts),
-            },
+        write_output(
+            ctx.out,
+            ArticulationResult(f"only {len(pts)} observations of the handle", "none", len(pts)),
         )
-        write_parquet(pd.DataFrame(columns=cols), ctx.path("articulation_series.parquet"))
+        write_table(
+            ARTICULATION_SERIES.empty(), ctx.path(ARTICULATION_SERIES.file), ARTICULATION_SERIES
+        )
         ctx.warn("articulation: too few handle observations to fit a model")
         return
     sel = fit_all(pts, cfg)
-    out = {"status": "ok", **sel.to_dict()}
-    out["warnings"] = sel.warnings
-    _write_json(ctx.path("articulation.json"), out)
+    write_output(
+        ctx.out,
+        ArticulationResult.from_json({"status": "ok", **sel.to_dict(), "warnings": sel.warnings}),
+    )
     inc = incremental(pts, default_steps(len(pts), cfg.incremental_min_n), cfg)
     series = pd.DataFrame(
         {
@@ -310,7 +301,7 @@ def articulation(ctx: StageContext) -> None:
             "radius": inc.param_series("revolute", "radius"),
         }
     )
-    write_parquet(series, ctx.path("articulation_series.parquet"))
+    write_table(series, ctx.path(ARTICULATION_SERIES.file), ARTICULATION_SERIES)
 
 
 @stage(

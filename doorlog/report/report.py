@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from doorlog.outputs import ArticulationResult, LogInfo, TrajectorySummary
 from doorlog.report.scores import score_folder
-from doorlog.report.tables import read_json, read_table
+from doorlog.report.tables import table_or_none
 from doorlog.report.view import model_polyline
 from doorlog.util.atomic import atomic_path
 
@@ -31,11 +32,11 @@ def markdown_table(df: pd.DataFrame) -> str:
 
 def door_table(folder: Path) -> pd.DataFrame:
     """One row per handle track seen (``ik.parquet``); the opened door carries model and unlatch."""
-    ik = read_table(folder, "ik.parquet")
-    art = read_json(folder, "articulation.json")
-    unl = read_table(folder, "unlatch.parquet")
-    rep = read_table(folder, "replan_summary.parquet")
-    traj = read_table(folder, "trajectory.parquet")
+    ik = table_or_none(folder, "ik.parquet")
+    art = ArticulationResult.load_or_none(folder)
+    unl = table_or_none(folder, "unlatch.parquet")
+    rep = table_or_none(folder, "replan_summary.parquet")
+    traj = table_or_none(folder, "trajectory.parquet")
     rows = []
     opened = None
     if traj is not None and len(traj) and ik is not None and len(ik):
@@ -57,8 +58,8 @@ def door_table(folder: Path) -> pd.DataFrame:
         rows.append({"handle_id": -1, "class": "?", "opened": True})
     df = pd.DataFrame(rows)
     sel = df.opened.astype(bool)
-    model = art.get("model", "none")
-    params = art.get("params", {})
+    model = art.model if art is not None else "none"
+    params = art.params if art is not None else {}
     desc = ""
     if model == "revolute":
         desc = f"r={params['radius']:.3f} m, axis=({', '.join(f'{a:.2f}' for a in params['axis'])})"
@@ -68,7 +69,7 @@ def door_table(folder: Path) -> pd.DataFrame:
     df["parameters"] = np.where(sel, desc, "")
     df["posterior"] = np.where(
         sel,
-        f"{art.get('posterior', {}).get(model, float('nan')):.3f}" if model != "none" else "",
+        f"{art.posterior[model]:.3f}" if art is not None and art.fitted else "",
         "",
     )
     u = unl.iloc[0] if unl is not None and len(unl) else None
@@ -91,18 +92,18 @@ def plots(folder: Path) -> list[str]:
     out = folder / "plots"
     out.mkdir(exist_ok=True)
     made = []
-    traj = read_table(folder, "trajectory.parquet")
-    art = read_json(folder, "articulation.json")
-    grasps = read_table(folder, "grasps.parquet")
+    traj = table_or_none(folder, "trajectory.parquet")
+    art = ArticulationResult.load_or_none(folder)
+    grasps = table_or_none(folder, "grasps.parquet")
     if traj is not None and len(traj):
         fig, ax = plt.subplots(figsize=(5, 5))
         if grasps is not None and len(grasps):
             g = grasps[grasps.status == "ok"]
             ax.scatter(g.handle_x, g.handle_y, s=4, c="0.7", label="handle detections")
         ax.plot(traj.x, traj.y, ".", ms=2, label=f"handle trajectory ({traj.source.iloc[0]})")
-        if art.get("model") in ("revolute", "prismatic"):
-            pts, axis = model_polyline(art["model"], art["params"])
-            ax.plot(pts[:, 0], pts[:, 1], "r-", lw=1.5, label=f"fitted {art['model']}")
+        if art is not None and art.moves:
+            pts, axis = model_polyline(art.model, art.params)
+            ax.plot(pts[:, 0], pts[:, 1], "r-", lw=1.5, label=f"fitted {art.model}")
             if axis is not None:
                 ax.plot(*axis[:, :2].mean(0), "r+", ms=12, label="hinge axis")
         ax.set_aspect("equal")
@@ -114,7 +115,7 @@ def plots(folder: Path) -> list[str]:
         _save(fig, out / "trajectory.png")
         plt.close(fig)
         made.append("plots/trajectory.png")
-    series = read_table(folder, "articulation_series.parquet")
+    series = table_or_none(folder, "articulation_series.parquet")
     if series is not None and len(series):
         fig, ax = plt.subplots(figsize=(6, 3))
         for m in ("rigid", "prismatic", "revolute"):
@@ -128,8 +129,8 @@ def plots(folder: Path) -> list[str]:
         _save(fig, out / "posterior.png")
         plt.close(fig)
         made.append("plots/posterior.png")
-    wrench = read_table(folder, "wrench.parquet")
-    phases = read_table(folder, "phases.parquet")
+    wrench = table_or_none(folder, "wrench.parquet")
+    phases = table_or_none(folder, "phases.parquet")
     if wrench is not None and len(wrench):
         t0 = wrench.stamp_ns.iloc[0]
         t = (wrench.stamp_ns - t0) / 1e9
@@ -175,27 +176,28 @@ def _scores_md(scores: dict) -> list[str]:
     return lines
 
 
-def _trajectory_line(summary: dict) -> str:
+def _trajectory_line(summary: TrajectorySummary | None) -> str:
     """Where the handle trajectory came from, and its status (e.g. ``no grasp, nothing moved``)."""
-    if not summary:
+    if summary is None:
         return "Handle trajectory: (not computed)."
-    n = summary.get("n_points")
-    points = f", {n} points" if n is not None else ""
-    return f"Handle trajectory: {summary.get('source', '?')}: {summary.get('status', '?')}{points}."
+    return f"Handle trajectory: {summary.source}: {summary.status}, {summary.n_points} points."
 
 
 def write_report(folder: Path, log: Path | None) -> dict:
     folder = Path(folder)
-    info = read_json(folder, "info.json")
+    info = LogInfo.load_or_none(folder)
+    name, fmt, secs = (
+        (info.path, info.format, info.duration_s) if info is not None else ("?", "?", 0.0)
+    )
     scores = score_folder(folder, Path(log) if log else None)
     doors = door_table(folder)
     made = plots(folder)
     lines = [
-        f"# doorlog report: {Path(info.get('path', '?')).name}",
+        f"# doorlog report: {Path(name).name}",
         "",
-        f"Log: `{info.get('path', '?')}` ({info.get('format', '?')}, {info.get('duration_s', 0):.1f} s).",
+        f"Log: `{name}` ({fmt}, {secs:.1f} s).",
         "",
-        _trajectory_line(read_json(folder, "trajectory_summary.json")),
+        _trajectory_line(TrajectorySummary.load_or_none(folder)),
         "",
         "## Doors",
         "",

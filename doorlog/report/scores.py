@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from doorlog.detect.classes import CLASS_NAMES
-from doorlog.report.tables import read_table
+from doorlog.outputs import ArticulationResult
+from doorlog.report.tables import table_or_none
+from doorlog.schemas import TRUTH_BOXES, TRUTH_DOORS, TRUTH_EVENTS, TRUTH_TRAJECTORY, read_table
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -75,18 +76,19 @@ def grasp_scores(grasps: pd.DataFrame, boxes: pd.DataFrame) -> dict:
     }
 
 
-def articulation_scores(art: dict, door: pd.Series) -> dict:
-    if art.get("model") in (None, "none"):
+def articulation_scores(art: ArticulationResult, door: pd.Series) -> dict:
+    """The articulation stage's fit against the door's truth: model, axis, radius, hinge."""
+    if not art.fitted:
         return {"model_correct": False}
     true_model = door.joint
     out = {
         "true_model": true_model,
-        "model": art["model"],
-        "model_correct": art["model"] == true_model,
+        "model": art.model,
+        "model_correct": art.model == true_model,
     }
-    p = art["params"]
+    p = art.params
     axis = np.array([door.axis_x, door.axis_y, door.axis_z])
-    if art["model"] == "revolute":
+    if art.model == "revolute":
         out["axis_error_deg"] = float(_angle_deg(np.asarray(p["axis"]), axis))
         if true_model == "revolute":
             out["radius_error_m"] = float(abs(p["radius"] - door.radius))
@@ -95,7 +97,7 @@ def articulation_scores(art: dict, door: pd.Series) -> dict:
             o = np.array([door.origin_x, door.origin_y, door.origin_z])
             d = c - o
             out["hinge_error_m"] = float(np.linalg.norm(d - (d @ axis) * axis))
-    elif art["model"] == "prismatic":
+    elif art.model == "prismatic":
         out["axis_error_deg"] = float(_angle_deg(np.asarray(p["direction"]), axis))
     return out
 
@@ -149,29 +151,30 @@ def score_folder(folder: Path, log: Path | None) -> dict:
     tp = truth_paths(log)
     if not all(p.is_file() for p in tp.values()):
         return {}
-    boxes, doors = pd.read_parquet(tp["boxes"]), pd.read_parquet(tp["doors"])
-    events, truth_traj = pd.read_parquet(tp["events"]), pd.read_parquet(tp["trajectory"])
+    boxes, doors = read_table(tp["boxes"], TRUTH_BOXES), read_table(tp["doors"], TRUTH_DOORS)
+    events = read_table(tp["events"], TRUTH_EVENTS)
+    truth_traj = read_table(tp["trajectory"], TRUTH_TRAJECTORY)
     door = doors[doors.is_target].iloc[0]
     scores: dict = {"target_door": door.door_id, "door_class": door.cls}
-    dets = read_table(folder, "detections.parquet")
+    dets = table_or_none(folder, "detections.parquet")
     if dets is not None:
         scores["detection"] = detection_scores(dets, boxes)
-    grasps = read_table(folder, "grasps.parquet")
+    grasps = table_or_none(folder, "grasps.parquet")
     if grasps is not None:
         scores["grasp"] = grasp_scores(grasps, boxes)
-    ik = read_table(folder, "ik.parquet")
+    ik = table_or_none(folder, "ik.parquet")
     if ik is not None and len(ik):
         scores["ik"] = {"tracks": int(len(ik)), "reachable": int(ik.reachable.sum())}
-    unl = read_table(folder, "unlatch.parquet")
+    unl = table_or_none(folder, "unlatch.parquet")
     if unl is not None and door.is_target and truth_traj.actor.iloc[0] == "robot":
         scores["unlatch"] = unlatch_scores(unl.iloc[0], events, door)
-    traj = read_table(folder, "trajectory.parquet")
+    traj = table_or_none(folder, "trajectory.parquet")
     if traj is not None:
         scores["trajectory"] = trajectory_scores(traj, truth_traj)
-    art = folder / "articulation.json"
-    if art.is_file():
-        scores["articulation"] = articulation_scores(json.loads(art.read_text()), door)
-    rep = read_table(folder, "replan_summary.parquet")
+    art = ArticulationResult.load_or_none(folder)
+    if art is not None:
+        scores["articulation"] = articulation_scores(art, door)
+    rep = table_or_none(folder, "replan_summary.parquet")
     if rep is not None and len(rep):
         r = rep.iloc[0]
         scores["replan"] = {

@@ -21,7 +21,8 @@ import pandas as pd
 
 from doorlog.config import LogConfig
 from doorlog.errors import DoorlogError
-from doorlog.report.tables import read_json, read_table
+from doorlog.outputs import ArticulationResult, LogInfo
+from doorlog.report.tables import table_or_none
 from doorlog.util.atomic import atomic_path
 
 TIMELINE = "log_time"
@@ -32,7 +33,8 @@ def _log_config_of(folder: Path) -> LogConfig:
     """The log configuration the run used (``info.json``), else the defaults."""
     from doorlog.config import from_dict
 
-    saved = read_json(folder, "info.json").get("log_config")
+    info = LogInfo.load_or_none(folder)
+    saved = info.log_config if info is not None else None
     return (
         from_dict(LogConfig, saved, "info.json log_config")
         if isinstance(saved, dict)
@@ -125,8 +127,8 @@ def _camera_poses(frames: pd.DataFrame | None) -> dict[int, np.ndarray]:
 
 def _find_log(folder: Path, log: Path | None, warn: Callable[[str], None] | None) -> Path | None:
     """The log given, else the one the run read (``info.json``) if it is still there."""
-    if log is None and "path" in (info := read_json(folder, "info.json")):
-        p = Path(info["path"])
+    if log is None and (info := LogInfo.load_or_none(folder)) is not None:
+        p = Path(info.path)
         if p.exists():
             log = p
         else:
@@ -271,8 +273,9 @@ def _log_trajectory(rec, traj: pd.DataFrame | None, counts: dict[str, int]) -> N
         static=True,
     )
     _count(counts, "world/trajectory")
-    if "palm_x" in traj.columns:
-        for r in traj.iloc[:: max(1, len(traj) // 200)].itertuples():
+    held = traj[traj.palm_x.notna()]  # a human demonstration has no palm poses
+    if len(held):
+        for r in held.iloc[:: max(1, len(held) // 200)].itertuples():
             _time(rec, r.stamp_ns)
             rec.log(
                 "world/robot/palm",
@@ -284,17 +287,17 @@ def _log_trajectory(rec, traj: pd.DataFrame | None, counts: dict[str, int]) -> N
             _count(counts, "world/robot/palm")
 
 
-def _log_model(rec, art: dict, counts: dict[str, int]) -> None:
+def _log_model(rec, art: ArticulationResult | None, counts: dict[str, int]) -> None:
     """The fitted model's path (line or arc) and, for revolute, its axis."""
     import rerun as rr
 
-    if not art:
+    if art is None:
         return
-    pts, axis = model_polyline(art.get("model", "none"), art.get("params", {}))
+    pts, axis = model_polyline(art.model, art.params)
     if len(pts):
         rec.log(
             "world/model",
-            rr.LineStrips3D([pts], colors=[255, 60, 60], labels=[art["model"]]),
+            rr.LineStrips3D([pts], colors=[255, 60, 60], labels=[art.model]),
             static=True,
         )
         _count(counts, "world/model")
@@ -353,21 +356,21 @@ def build_recording(
     with atomic_path(save) as tmp:
         rec.save(str(tmp))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        frames = read_table(folder, "frames.parquet")
-        doors = _door_rows(read_table(folder, "features.parquet"))
+        frames = table_or_none(folder, "frames.parquet")
+        doors = _door_rows(table_or_none(folder, "features.parquet"))
         poses = _camera_poses(frames)
-        dets = read_table(folder, "detections.parquet")
+        dets = table_or_none(folder, "detections.parquet")
         log = _find_log(folder, log, warn)
         if log is not None:
             cfg = log_cfg or _log_config_of(folder)
             _log_images(rec, log, cfg, image_every, roi_every, doors, poses, counts)
         _log_camera(rec, frames, counts)
         _log_detections(rec, dets, counts)
-        _log_grasps(rec, read_table(folder, "grasps.parquet"), counts)
-        _log_trajectory(rec, read_table(folder, "trajectory.parquet"), counts)
-        _log_model(rec, read_json(folder, "articulation.json"), counts)
-        _log_posterior(rec, read_table(folder, "articulation_series.parquet"), counts)
-        _log_wrench(rec, read_table(folder, "wrench.parquet"), counts)
+        _log_grasps(rec, table_or_none(folder, "grasps.parquet"), counts)
+        _log_trajectory(rec, table_or_none(folder, "trajectory.parquet"), counts)
+        _log_model(rec, ArticulationResult.load_or_none(folder), counts)
+        _log_posterior(rec, table_or_none(folder, "articulation_series.parquet"), counts)
+        _log_wrench(rec, table_or_none(folder, "wrench.parquet"), counts)
         rec.flush()
         rec.disconnect()
     return counts

@@ -23,6 +23,7 @@ from doorlog.robot.hsr import (
     BasePose,
     HSRModel,
 )
+from doorlog.schemas import TRUTH_BOXES, TRUTH_DOORS, TRUTH_EVENTS, TRUTH_TRAJECTORY, write_table
 from doorlog.sim.config import CameraConfig, SimConfig
 from doorlog.sim.render import Renderer, SceneState, intrinsics
 from doorlog.sim.scene import SCENARIOS, Door, Scene, build_scene, pick_target
@@ -33,9 +34,8 @@ from doorlog.sim.session import (
     robot_hand_parts,
     robot_session,
 )
-from doorlog.sim.truth import BOX_COLUMNS, box_rows, door_table, quat, truth_paths
+from doorlog.sim.truth import box_rows, door_table, quat, truth_paths
 from doorlog.sim.wrench import sensor_wrench
-from doorlog.util.atomic import write_parquet
 
 log = logging.getLogger(__name__)
 
@@ -508,9 +508,9 @@ def _write_truth(paths, scene, tl, door, stamps, poses, box_data) -> None:
             }
             for e in tl.events
         ],
-        columns=["tick", "stamp_ns", "event", "value"],
+        columns=TRUTH_EVENTS.names,
     )
-    write_parquet(pd.DataFrame(box_data, columns=BOX_COLUMNS), paths["boxes"])
-    write_parquet(door_table(scene, door.id, tl.push), paths["doors"])
-    write_parquet(traj, paths["trajectory"])
-    write_parquet(events, paths["events"])
+    write_table(pd.DataFrame(box_data, columns=TRUTH_BOXES.names), paths["boxes"], TRUTH_BOXES)
+    write_table(door_table(scene, door.id, tl.push), paths["doors"], TRUTH_DOORS)
+    write_table(traj, paths["trajectory"], TRUTH_TRAJECTORY)
+    write_table(events, paths["events"], TRUTH_EVENTS)

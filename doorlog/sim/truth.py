@@ -95,8 +95,3 @@ def box_rows(
             "cam_qx": cq[0], "cam_qy": cq[1], "cam_qz": cq[2], "cam_qw": cq[3],
         })  # fmt: skip
     return out
-
-
-BOX_COLUMNS = ["frame", "stamp_ns", "object_id", "door_id", "cls", "x0", "y0", "x1", "y1", "vx0",
-               "vy0", "vx1", "vy1", "visible_px", "truncated", "cx", "cy", "cz", "nx", "ny", "nz",
-               "cam_x", "cam_y", "cam_z", "cam_qx", "cam_qy", "cam_qz", "cam_qw"]  # fmt: skip
