@@ -75,7 +75,7 @@ def make_store(size: int, cfg: ArticulationConfig, n_obs: int = 60) -> PriorStor
             pts = sim.door_in_handle_frame(
                 n_obs, rng.uniform(0.3, 1.2), rng.uniform(0.8, 1.6), 0.004, bool(i % 2), rng
             ).positions
-        sel = fit_all(pts, cfg, rng=rng, iterations=40)
+        sel = fit_all(pts, store.cfg, rng=rng, iterations=40)  # the fits the store merges
         store.entries["door"].append(PriorEntry.from_selection(i, "door", pts, sel, [f"t{i}"]))
     store._next_id = size
     return store

@@ -13,7 +13,22 @@ score_points: 300         # hypotheses are scored on at most this many random ob
 refine_points: 200        # the best hypothesis is refined on at most this many (evenly spaced)
 refine_rounds: 2          # (EM -> weighted least squares) rounds on the best hypothesis
 inlier_threshold: 0.5     # z_i above which an observation counts as an inlier
-max_radius: 2.0           # largest plausible hinge radius; larger circles are rejected [m]
+max_radius: 2.0           # largest hinge radius considered; larger circles are rejected [m]
+estimate_sigma: true      # each model's noise sigma by EM from the data, in [sigma_floor, sigma]
+sigma_floor: 0.002        # least noise sigma: tracker bias below which fits count as equal [m]
+
+# Physical plausibility (explicit priors, docs/articulation.md); log prior 0 at the most plausible
+priors: true              # false: BIC alone (the thesis)
+gravity: [0.0, 0.0, 1.0]  # up direction of the trajectory frame (odom, REP 103); null: unknown
+direction_prior_deg: 5.0  # std of a hinge axis from vertical / a slide from horizontal [deg]
+horizontal_hinge_weight: 0.2  # prior weight of a horizontal hinge (dishwasher, oven)
+vertical_slide_weight: 0.1    # prior weight of a vertical slide (sash window)
+radius_range: [0.1, 1.2]  # plausible hinge radius (handle to hinge) from door sizes [m]
+radius_prior_width: 0.05  # Gaussian tail of the radius prior above that range [m]
+
+# Track segmentation and fit quality
+trim_release: true        # drop leading/trailing runs of outliers (the release hook) and refit
+min_explained: 0.75       # below this share of observations within 2.5 sigma: "no model fits"
 use_orientation: false    # add the orientation error to the likelihood when quaternions exist
 seed: 0                   # numpy Generator seed (reproducible fits)
 

@@ -153,6 +153,9 @@ class ArticulationResult(_Output):
     bic: dict[str, float | None] = field(default_factory=dict)
     params: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    terms: dict[str, dict[str, Any]] = field(default_factory=dict)  # per model: score terms
+    decided_by: str | None = None  # fit, prior or complexity (Selection.decided_by)
+    trimmed: list[int] = field(default_factory=lambda: [0, 0])  # dropped at start and end
 
     def _check(self, where: str) -> None:
         if self.model not in (*FITTED, "none"):

@@ -20,8 +20,11 @@ def test_yaml_equals_dataclass_defaults():
     defaults = dataclasses.asdict(ArticulationConfig())
     assert set(data) == set(defaults)
     for key, value in data.items():
-        assert value == defaults[key], key
-        assert type(value) is type(defaults[key]), key
+        default = defaults[key]
+        if isinstance(default, tuple):  # YAML has no tuples: a list of the same values
+            value = tuple(value)
+        assert value == default, key
+        assert type(value) is type(default), key
     assert load_config(YAML) == ArticulationConfig()
 
 

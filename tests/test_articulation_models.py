@@ -10,7 +10,7 @@ from doorlog.articulation import simulate as sim
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.mlesac import mlesac
 
-CFG = ArticulationConfig()
+CFG = ArticulationConfig(gravity=None)  # random directions: no up direction to prefer
 
 
 def _line_with_outliers(rng, n=200, ratio=0.25):

@@ -7,7 +7,12 @@ import pytest
 
 from doorlog.articulation import simulate as sim
 from doorlog.articulation.config import ArticulationConfig
-from doorlog.articulation.prior import PriorStore, incremental_with_prior, to_handle_frame
+from doorlog.articulation.prior import (
+    PriorStore,
+    incremental_with_prior,
+    merge_config,
+    to_handle_frame,
+)
 from doorlog.articulation.select import fit_all
 from doorlog.errors import DoorlogError
 
@@ -29,15 +34,16 @@ def test_merge_rule_matches_independent_bics():
     first = store.add(a, "door", "a")
     assert not first.merged and first.entry_id == 0
     # Same door again: independently, BIC(joint) < BIC(a) + BIC(b) -> must merge.
-    sa, sb, sj = fit_all(a), fit_all(b), fit_all(np.vstack([a, b]))
+    mc = merge_config(CFG)  # the fits the merge rule compares: METHOD's literal BIC
+    sa, sb, sj = fit_all(a, mc), fit_all(b, mc), fit_all(np.vstack([a, b]), mc)
     assert sj.best_bic < sa.best_bic + sb.best_bic
     res = store.add(b, "door", "b")
     assert res.merged and res.entry_id == 0 and res.model == "revolute"
     assert res.gain == pytest.approx(res.own.best_bic + sa.best_bic - res.selection.best_bic)
     assert res.gain > 0
     # A drawer does not fit the door's model: independently the joint BIC is worse.
-    sc = fit_all(c)
-    sjc = fit_all(np.vstack([a, b, c]))
+    sc = fit_all(c, mc)
+    sjc = fit_all(np.vstack([a, b, c]), mc)
     assert not sjc.best_bic < sc.best_bic + store.entries["door"][0].bic
     res = store.add(c, "door", "c")
     assert not res.merged and res.entry_id == 1

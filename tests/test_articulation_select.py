@@ -13,6 +13,8 @@ from doorlog.articulation.mlesac import em_loglik
 from doorlog.articulation.select import bic, fit_all, incremental, posteriors
 
 CFG = ArticulationConfig()
+# METHOD's literal selection: fixed sigma, BIC alone, no trimming
+THESIS = ArticulationConfig(estimate_sigma=False, priors=False, trim_release=False)
 
 
 def test_bic_formula():
@@ -53,14 +55,31 @@ def test_em_matches_independent_mixture():
 
 def test_selection_bic_equals_minus_two_loglik_plus_k_log_n():
     s = sim.revolute(80, 0.5, 1.2, 0.004, rng=np.random.default_rng(1))
-    sel = fit_all(s.positions, CFG)
+    sel = fit_all(s.positions, THESIS)
     for name, fit in sel.fits.items():
         # Recompute the mixture likelihood of the reported model independently.
         e = fit.model.errors(s.positions)
-        pi = np.exp(-0.5 * (e / CFG.sigma) ** 2) / (math.sqrt(2 * math.pi) * CFG.sigma)
-        ll = np.log(fit.gamma * pi + (1 - fit.gamma) / (2 * CFG.e_max)).sum()
+        pi = np.exp(-0.5 * (e / THESIS.sigma) ** 2) / (math.sqrt(2 * math.pi) * THESIS.sigma)
+        ll = np.log(fit.gamma * pi + (1 - fit.gamma) / (2 * THESIS.e_max)).sum()
         assert fit.loglik == pytest.approx(ll, rel=1e-9)
         assert sel.bic[name] == pytest.approx(-2 * ll + fit.k * math.log(80))
+    # The default: a density of 3-D positions with sigma estimated, and the log prior in BIC.
+    sel = fit_all(s.positions, CFG)
+    for name, fit in sel.fits.items():
+        e = fit.model.errors(s.positions)
+        if name == "rigid":
+            dim, length = 3, 1.0
+        else:
+            q = fit.model.configuration(s.positions) * (
+                fit.model.radius if name == "revolute" else 1
+            )
+            dim, length = 2, np.ptp(q[e <= 2.5 * CFG.sigma])  # the travel it explains
+        sg = fit.sigma
+        assert CFG.sigma_floor <= sg <= CFG.sigma
+        pin = np.exp(-0.5 * (e / sg) ** 2) / (2 * math.pi * sg * sg) ** (dim / 2) / length
+        ll = np.log(fit.gamma * pin + (1 - fit.gamma) / (2 * CFG.e_max) ** 3).sum()
+        assert fit.loglik == pytest.approx(ll, rel=1e-6)
+        assert sel.bic[name] == pytest.approx(-2 * (ll + fit.log_prior) + fit.k * math.log(80))
     assert (sel.fits["rigid"].k, sel.fits["prismatic"].k, sel.fits["revolute"].k) == (3, 6, 7)
     assert sum(sel.posterior.values()) == pytest.approx(1.0)
 
@@ -76,7 +95,8 @@ def test_selects_the_true_model(seed):
     assert s_line.best == "prismatic" and s_line.posterior["prismatic"] > 0.5
     assert s_still.best == "rigid"
     d = s_arc.to_dict("x")
-    assert set(d) == {"file", "n", "model", "posterior", "bic", "params"}
+    assert {"file", "n", "model", "posterior", "bic", "params", "terms", "decided_by"} <= set(d)
+    assert d["status"] == "ok" and d["decided_by"] in ("fit", "prior", "complexity")
     assert {"center", "axis", "radius"} <= set(d["params"])
     assert {"origin", "direction"} <= set(s_line.to_dict()["params"])
 
@@ -95,7 +115,8 @@ def test_incremental_converges_to_the_true_model():
     assert inc.best[-1] == "revolute" and inc.posterior["revolute"][-1] > 0.99
     radius = inc.param_series("revolute", "radius")
     assert abs(radius[-1] - 0.6) < 0.01
-    assert abs(radius[-1] - 0.6) < abs(radius[1] - 0.6)
+    early = radius[np.isfinite(radius)][0]  # a short arc may have no plausible circle yet
+    assert abs(radius[-1] - 0.6) < abs(early - 0.6)
     for k in ("rigid", "prismatic", "revolute"):
         assert inc.posterior[k].shape == (len(ns),)
     # Same answer at full length as a fresh fit (within the noise of the estimator).

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from doorlog.config import from_dict, load_yaml
 from doorlog.errors import ConfigError
 
@@ -30,6 +32,17 @@ class ArticulationConfig:
     refine_rounds: int = 2
     inlier_threshold: float = 0.5
     max_radius: float = 2.0
+    estimate_sigma: bool = True
+    sigma_floor: float = 0.002
+    priors: bool = True
+    gravity: tuple[float, float, float] | None = (0.0, 0.0, 1.0)
+    direction_prior_deg: float = 5.0
+    horizontal_hinge_weight: float = 0.2
+    vertical_slide_weight: float = 0.1
+    radius_range: tuple[float, float] = (0.1, 1.2)
+    radius_prior_width: float = 0.05
+    trim_release: bool = True
+    min_explained: float = 0.75
     use_orientation: bool = False
     seed: int = 0
     incremental_min_n: int = 5
@@ -42,10 +55,30 @@ class ArticulationConfig:
     plan_steps: int = 20
 
     def __post_init__(self) -> None:
-        positive = ("sigma", "sigma_orientation", "e_max", "max_radius", "map_match_radius")
+        positive = (
+            "sigma",
+            "sigma_orientation",
+            "e_max",
+            "max_radius",
+            "map_match_radius",
+            "sigma_floor",
+            "direction_prior_deg",
+            "radius_prior_width",
+        )
         for name in positive:
             if not float(getattr(self, name)) > 0:
                 raise ConfigError(f"articulation config: {name} must be > 0")
+        if self.sigma_floor > self.sigma:
+            raise ConfigError("articulation config: sigma_floor must be <= sigma")
+        for name in ("horizontal_hinge_weight", "vertical_slide_weight", "min_explained"):
+            if not 0.0 <= float(getattr(self, name)) < 1.0:
+                raise ConfigError(f"articulation config: {name} must be in [0, 1)")
+        if self.gravity is not None and not np.linalg.norm(self.gravity) > 0:
+            raise ConfigError("articulation config: gravity must be a non-zero vector or null")
+        if not 0.0 <= self.radius_range[0] < self.radius_range[1]:
+            raise ConfigError(
+                "articulation config: radius_range must be [low, high], 0 <= low < high"
+            )
         if not 0.0 < self.gamma_init < 1.0:
             raise ConfigError("articulation config: gamma_init must be in (0, 1)")
         for name in (

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from doorlog.articulation import models as m
+from doorlog.articulation import plausibility as plaus
 from doorlog.articulation.config import ArticulationConfig
 
 
@@ -69,6 +70,9 @@ class FitResult:
     inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     row: np.ndarray | None = None
     warning: str | None = None
+    sigma: float = math.nan  # the noise sigma of the likelihood (estimated, or cfg.sigma)
+    log_prior: float = 0.0  # plausibility of the parameters (doorlog.articulation.plausibility)
+    explained: float = 0.0  # share of observations within 2.5 cfg.sigma of the model
 
     @property
     def ok(self) -> bool:
@@ -114,18 +118,20 @@ def mlesac(
         return res
     h = int(iterations or cfg.iterations)
     idx = rng.integers(0, n, size=(h, need))
-    rows, valid = model_cls.hypotheses(points, idx, cfg.max_radius)
+    r_max = plaus.max_radius(cfg)
+    rows, valid = model_cls.hypotheses(points, idx, r_max)
     if init_row is not None:
         extra = np.atleast_2d(np.asarray(init_row, float))
         extra = extra[np.all(np.isfinite(extra), axis=1)]
         rows = np.vstack([rows, extra])
         valid = np.append(valid, np.ones(len(extra), bool))
     rows = rows[valid]
+    rows = rows[np.isfinite(plaus.log_prior_rows(name, rows, cfg))]  # implausible: none
     if len(rows) == 0:
         res.warning = (
             f"{name}: no valid minimal sample (observations coincide or are collinear"
             + (
-                f", or every circle is larger than max_radius={cfg.max_radius} m"
+                f", or every circle is larger than {r_max:.2f} m or its axis implausible"
                 if model_cls.limited_by_max_radius
                 else ""
             )
@@ -138,29 +144,41 @@ def mlesac(
         scored = points[rng.choice(n, cfg.score_points, replace=False)]
     errs = model_cls.row_errors(rows, scored)
     ll, _, _ = em_loglik(errs, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations)
-    row = rows[int(np.argmax(ll))]
-    ll_best, gamma, z = _final(model_cls.row_errors(row[None], points)[0], cfg)
+    lp = plaus.log_prior_rows(name, rows, cfg)
+    row = rows[int(np.argmax(ll * (n / len(scored)) + lp))]  # MAP: likelihood and prior
+    ll_best, gamma, z, sigma = final_loglik(
+        model_cls.row_errors(row[None], points)[0], cfg, name, row, points
+    )
+    lp_best = plaus.log_prior(name, row, cfg)
     # Refine on an evenly spaced subset of a long trajectory; score on all of it.
     sub = (
         slice(None)
         if n <= cfg.refine_points
         else np.linspace(0, n - 1, cfg.refine_points).astype(int)
     )
+    share = len(points[sub]) / n
     for _ in range(cfg.refine_rounds):
-        cand = model_cls.refine(points[sub], z[sub], row, max_radius=cfg.max_radius)
+        prior = plaus.direction_prior(name, row, cfg, sigma, share)
+        cand = model_cls.refine(points[sub], z[sub], row, max_radius=r_max, prior=prior)
         if not np.all(np.isfinite(cand)):
             break
-        if not model_cls.within_limits(cand, cfg.max_radius):
+        if not model_cls.within_limits(cand, r_max):
             break
         e_c = model_cls.row_errors(cand[None], points)[0]
-        ll_c, gamma_c, z_c = _final(e_c, cfg)
-        if ll_c <= ll_best + 1e-9:
+        ll_c, gamma_c, z_c, sigma_c = final_loglik(e_c, cfg, name, cand, points)
+        lp_c = plaus.log_prior(name, cand, cfg)
+        if ll_c + lp_c <= ll_best + lp_best + 1e-9:
             break
-        row, ll_best, gamma, z = cand, ll_c, gamma_c, z_c
+        row, ll_best, gamma, z, sigma, lp_best = cand, ll_c, gamma_c, z_c, sigma_c, lp_c
     model = m.build_model(name, row, points, z, orientations)
+    e_pos = model.errors(points)
     if orientations is not None:
-        ll_best, gamma, z = _final(combined_errors(model, points, orientations, cfg), cfg)
+        ll_best, gamma, z, sigma = final_loglik(
+            combined_errors(model, points, orientations, cfg), cfg, name, row, points
+        )
     res.model, res.loglik, res.gamma, res.row = model, float(ll_best), float(gamma), row
+    res.sigma, res.log_prior = float(sigma), float(lp_best)
+    res.explained = float(np.mean(e_pos <= 2.5 * cfg.sigma))
     res.inliers = z > cfg.inlier_threshold
     return res
 
@@ -171,16 +189,22 @@ def max_loglik(
     e_max: float,
     gamma_init: float = 0.5,
     iterations: int = 50,
+    dim: int = 1,
+    log_extent: float = 0.0,
+    out_dim: int = 1,
 ) -> tuple[float, float, np.ndarray]:
     """The mixture log-likelihood at its maximum over ``gamma`` (the fixed point of the EM).
 
     The log-likelihood is concave in ``gamma``, so Newton's method (safeguarded by bisection,
     at most ``iterations`` steps) finds the same point as EM run to convergence, in a few
-    steps. Returns ``(loglik, gamma, z)``.
+    steps. Returns ``(loglik, gamma, z)``. The defaults are METHOD's density of the distance
+    ``N(e; 0, sigma^2)`` against ``U(-e_max, e_max)``; with ``dim``, ``log_extent`` and
+    ``out_dim`` = 3 the densities are of 3-D positions (:func:`position_density`).
     """
     e = np.asarray(errors, float)
-    p_in = np.exp(-0.5 * (e / sigma) ** 2) * (1.0 / (math.sqrt(2.0 * math.pi) * sigma))
-    p_out = 1.0 / (2.0 * e_max)
+    norm = (2.0 * math.pi * sigma * sigma) ** (-0.5 * dim) * math.exp(-log_extent)
+    p_in = np.exp(-0.5 * (e / sigma) ** 2) * norm
+    p_out = (2.0 * e_max) ** (-out_dim)
     diff = p_in - p_out
     lo, hi, g = 1e-12, 1.0 - 1e-12, float(gamma_init)
     for _ in range(iterations):
@@ -201,5 +225,85 @@ def max_loglik(
     return float(np.log(den).sum()), g, g * p_in / den
 
 
-def _final(errors: np.ndarray, cfg: ArticulationConfig) -> tuple[float, float, np.ndarray]:
-    return max_loglik(errors, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations_final)
+def max_loglik_sigma(
+    errors: np.ndarray,
+    sigma_max: float,
+    sigma_floor: float,
+    e_max: float,
+    gamma_init: float = 0.5,
+    iterations: int = 50,
+    dim: int = 1,
+    log_extent: float = 0.0,
+    rounds: int = 20,
+) -> tuple[float, float, np.ndarray, float]:
+    """:func:`max_loglik` of 3-D positions with the inlier sigma estimated too (EM: ``sigma^2 =
+    sum z e^2 / (dim sum z)``), kept in ``[sigma_floor, sigma_max]``: the noise of the data,
+    never below the tracker's bias floor nor above the most the model allows. Returns
+    ``(loglik, gamma, z, sigma)``."""
+    e = np.asarray(errors, float)
+    sigma = float(sigma_max)
+    kw = {"dim": dim, "log_extent": log_extent, "out_dim": 3}
+    ll, g, z = max_loglik(e, sigma, e_max, gamma_init, iterations, **kw)
+    for _ in range(rounds):
+        zs = float(z.sum())
+        if zs <= 0:
+            break
+        new = min(max(math.sqrt(float(z @ (e * e)) / (dim * zs)), sigma_floor), sigma_max)
+        if abs(new - sigma) <= 1e-3 * sigma:
+            break
+        sigma = new
+        ll, g, z = max_loglik(e, sigma, e_max, g, iterations, **kw)
+    return ll, g, z, sigma
+
+
+def position_density(
+    name: str, row: np.ndarray, points: np.ndarray, keep: np.ndarray | None = None
+) -> tuple[int, float]:
+    """``(dim, log_extent)`` of a model's density of 3-D positions: a still handle is a 3-D
+    Gaussian about its point (``dim`` 3); a moving one a 2-D Gaussian about the line or circle
+    times a uniform density along the observed travel (``log_extent`` = log of its length, the
+    2nd to 98th percentile of the configurations, at least 1 mm). Models whose errors have
+    different dimensions compare on one footing: a line through a still handle's noise gains
+    a dimension but pays for the length it spreads over."""
+    if name == "rigid":
+        return 3, 0.0
+    row = np.asarray(row, float)
+    d = row[3:6] / max(float(np.linalg.norm(row[3:6])), 1e-12)
+    v = points - row[:3]
+    if name == "prismatic":
+        q = v @ d
+    else:  # revolute: arc length along the circle
+        w = v - np.outer(v @ d, d)
+        ref = w[0] / max(float(np.linalg.norm(w[0])), 1e-12)
+        q = np.unwrap(np.arctan2(w @ np.cross(d, ref), w @ ref)) * float(row[6])
+    if keep is not None and np.count_nonzero(keep) >= 2:
+        q = q[keep]
+    return 2, math.log(max(float(np.ptp(q)), 1e-3))
+
+
+def final_loglik(
+    errors: np.ndarray,
+    cfg: ArticulationConfig,
+    name: str | None = None,
+    row: np.ndarray | None = None,
+    points: np.ndarray | None = None,
+) -> tuple[float, float, np.ndarray, float]:
+    """The likelihood a fit is scored with: ``(loglik, gamma, z, sigma)``. With
+    ``cfg.estimate_sigma`` the density of positions (:func:`position_density` of model ``name``
+    at ``row``) with sigma estimated (:func:`max_loglik_sigma`); else METHOD's, at
+    ``cfg.sigma``."""
+    if cfg.estimate_sigma and name is not None and row is not None and points is not None:
+        keep = np.asarray(errors) <= 2.5 * cfg.sigma
+        dim, log_extent = position_density(name, row, points, keep)
+        return max_loglik_sigma(
+            errors,
+            cfg.sigma,
+            cfg.sigma_floor,
+            cfg.e_max,
+            cfg.gamma_init,
+            cfg.em_iterations_final,
+            dim,
+            log_extent,
+        )
+    ll, g, z = max_loglik(errors, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations_final)
+    return ll, g, z, cfg.sigma

@@ -27,6 +27,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from doorlog.articulation.plausibility import DirectionPrior
+
 _EPS = 1e-9
 
 
@@ -83,9 +85,14 @@ class ArticulationModel(ABC):
     @staticmethod
     @abstractmethod
     def refine(
-        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+        points: np.ndarray,
+        w: np.ndarray,
+        row: np.ndarray,
+        max_radius: float = np.inf,
+        prior: DirectionPrior | None = None,
     ) -> np.ndarray:
-        """Weighted least-squares refinement of ``row`` (weights: EM inlier probabilities)."""
+        """Weighted least-squares refinement of ``row`` (weights: EM inlier probabilities),
+        the axis or direction under ``prior`` when given."""
 
     @classmethod
     def within_limits(cls, row: np.ndarray, max_radius: float) -> bool:
@@ -198,7 +205,11 @@ class RigidModel(ArticulationModel):
 
     @staticmethod
     def refine(
-        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+        points: np.ndarray,
+        w: np.ndarray,
+        row: np.ndarray,
+        max_radius: float = np.inf,
+        prior: DirectionPrior | None = None,
     ) -> np.ndarray:
         """See :func:`rigid_refine`."""
         return rigid_refine(points, w, row)
@@ -262,10 +273,14 @@ class PrismaticModel(ArticulationModel):
 
     @staticmethod
     def refine(
-        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+        points: np.ndarray,
+        w: np.ndarray,
+        row: np.ndarray,
+        max_radius: float = np.inf,
+        prior: DirectionPrior | None = None,
     ) -> np.ndarray:
         """See :func:`prismatic_refine`."""
-        return prismatic_refine(points, w, row)
+        return prismatic_refine(points, w, row, prior=prior)
 
     @classmethod
     def from_row(cls, row: np.ndarray, points: np.ndarray, weights: np.ndarray) -> PrismaticModel:
@@ -348,10 +363,14 @@ class RevoluteModel(ArticulationModel):
 
     @staticmethod
     def refine(
-        points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf
+        points: np.ndarray,
+        w: np.ndarray,
+        row: np.ndarray,
+        max_radius: float = np.inf,
+        prior: DirectionPrior | None = None,
     ) -> np.ndarray:
         """See :func:`revolute_refine`."""
-        return revolute_refine(points, w, row, max_radius=max_radius)
+        return revolute_refine(points, w, row, max_radius=max_radius, prior=prior)
 
     @classmethod
     def within_limits(cls, row: np.ndarray, max_radius: float) -> bool:
@@ -519,11 +538,24 @@ def rigid_refine(points: np.ndarray, w: np.ndarray, row: np.ndarray, **_: Any) -
     return _weighted_mean_cov(points, w)[0]
 
 
-def prismatic_refine(points: np.ndarray, w: np.ndarray, row: np.ndarray, **_: Any) -> np.ndarray:
-    """Weighted total least squares line (principal direction of the weighted covariance)."""
+def prismatic_refine(
+    points: np.ndarray,
+    w: np.ndarray,
+    row: np.ndarray,
+    prior: DirectionPrior | None = None,
+    **_: Any,
+) -> np.ndarray:
+    """Weighted total least squares line (principal direction of the weighted covariance).
+
+    Under a direction prior the direction maximises ``e' S e -/+ s^2 (e.g)^2`` (``S`` the weighted
+    scatter, ``s`` the prior's scale): the squared residuals plus the prior's angular penalty,
+    still one eigenvector."""
     if w.sum() <= 0 or np.count_nonzero(w > 1e-6) < 2:
         return row
     mean, cov = _weighted_mean_cov(points, w)
+    if prior is not None:
+        gg = np.outer(prior.g, prior.g) * prior.scale**2 / float(w.sum())
+        cov = cov - gg if prior.target == "horizontal" else cov + gg
     vals, vecs = np.linalg.eigh(cov)
     if vals[-1] <= 1e-18:
         return row
@@ -555,12 +587,19 @@ def revolute_init(points: np.ndarray, w: np.ndarray) -> np.ndarray | None:
 
 
 def revolute_refine(
-    points: np.ndarray, w: np.ndarray, row: np.ndarray, max_radius: float = np.inf, **_: Any
+    points: np.ndarray,
+    w: np.ndarray,
+    row: np.ndarray,
+    max_radius: float = np.inf,
+    prior: DirectionPrior | None = None,
+    **_: Any,
 ) -> np.ndarray:
     """Weighted geometric circle fit (``scipy.optimize.least_squares``) from ``row``.
 
     Parameters: centre (3), a 2-D tilt of the axis in its tangent plane, radius (bounded by
-    ``max_radius``). Residuals are the out-of-plane and radial parts, scaled by ``sqrt(w)``.
+    ``max_radius``). Residuals are the out-of-plane and radial parts, scaled by ``sqrt(w)``;
+    under a direction prior also the axis's deviation from its target (vertical: the axis's part
+    normal to ``g``; horizontal: its part along ``g``), scaled by the prior's ``scale``.
     """
     keep = w > 1e-3
     if np.count_nonzero(keep) < 3:
@@ -584,20 +623,33 @@ def revolute_refine(
         rho = np.maximum(np.linalg.norm(w_vec, axis=1), 1e-12)
         return h, w_vec, rho, n, norm
 
+    if prior is not None:
+        proj = (
+            np.eye(3) - np.outer(prior.g, prior.g)
+            if prior.target == "vertical"
+            else prior.g[None, :]
+        )
+
     def residuals(x: np.ndarray) -> np.ndarray:
-        h, _, rho, _, _ = parts(x)
-        return np.concatenate([h * sw, (rho - x[5]) * sw])
+        h, _, rho, n, _ = parts(x)
+        out = [h * sw, (rho - x[5]) * sw]
+        if prior is not None:
+            out.append(prior.scale * (proj @ n))
+        return np.concatenate(out)
 
     def jacobian(x: np.ndarray) -> np.ndarray:
         # h = (p - c).n, rho = |w|, w = (p - c) - h n; n = m/|m|, m = n0 + t1 b1 + t2 b2.
         h, w_vec, rho, n, norm = parts(x)
         dh_dt = np.column_stack([w_vec @ b1, w_vec @ b2]) / norm
-        jac = np.zeros((2 * len(pts), 6))
+        jac = np.zeros((2 * len(pts) + (len(proj) if prior is not None else 0), 6))
         jac[: len(pts), :3] = -n[None, :] * sw[:, None]
         jac[: len(pts), 3:5] = dh_dt * sw[:, None]
-        jac[len(pts) :, :3] = -(w_vec / rho[:, None]) * sw[:, None]
-        jac[len(pts) :, 3:5] = -(h / rho)[:, None] * dh_dt * sw[:, None]
-        jac[len(pts) :, 5] = -sw
+        jac[len(pts) : 2 * len(pts), :3] = -(w_vec / rho[:, None]) * sw[:, None]
+        jac[len(pts) : 2 * len(pts), 3:5] = -(h / rho)[:, None] * dh_dt * sw[:, None]
+        jac[len(pts) : 2 * len(pts), 5] = -sw
+        if prior is not None:  # d n / d t_i = (b_i - n (n . b_i)) / |m|
+            dn = np.column_stack([b1 - n * (n @ b1), b2 - n * (n @ b2)]) / norm
+            jac[2 * len(pts) :, 3:5] = prior.scale * (proj @ dn)
         return jac
 
     x0 = np.concatenate([row[:3] - anchor, [0.0, 0.0, float(row[6])]])

@@ -29,6 +29,7 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from doorlog.articulation import models as m
+from doorlog.articulation import plausibility as plaus
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.mlesac import em_loglik
 from doorlog.articulation.select import Selection, bic, clean_points, fit_all, prefix_fits
@@ -117,11 +118,19 @@ class MergeResult:
         return self.selection.best
 
 
+def merge_config(cfg: ArticulationConfig) -> ArticulationConfig:
+    """The fits Algorithm 6.2 compares: METHOD's literal likelihood (fixed ``sigma``, BIC alone,
+    no trimming). Its merge rule weighs a joint fit against two separate ones, which the
+    estimated noise and the priors of a single door's selection would bias (each separate fit
+    gets its own, smaller sigma)."""
+    return cfg.replace(estimate_sigma=False, priors=False, trim_release=False)
+
+
 class PriorStore:
-    """Trajectories per door class, merged by Algorithm 6.2."""
+    """Trajectories per door class, merged by Algorithm 6.2 (on :func:`merge_config` fits)."""
 
     def __init__(self, cfg: ArticulationConfig | None = None) -> None:
-        self.cfg = cfg or ArticulationConfig()
+        self.cfg = merge_config(cfg or ArticulationConfig())
         self.entries: dict[str, list[PriorEntry]] = {c: [] for c in DOOR_CLASSES}
         self._next_id = 0
 
@@ -230,11 +239,13 @@ class PriorStore:
                     dist = np.linalg.norm(rows[:, :3] - new_model.center, axis=1)
                     keep &= dist <= cfg.merge_max_center_dist
             errs = m.model_class(name).row_errors(rows, scored)
+            # the new observations under each stored model (the store's fits: fixed sigma)
             ll, _, _ = em_loglik(errs, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations)
             ll = ll * (n_new / len(scored))
+            lp = plaus.log_prior_rows(name, rows, cfg)
             lls = np.array([stored[i].loglik for i in idx])
             ns = np.array([stored[i].n for i in idx])
-            bic_bound = -2.0 * (lls + ll) + m.model_class(name).k * np.log(ns + n_new)
+            bic_bound = -2.0 * (lls + ll + lp) + m.model_class(name).k * np.log(ns + n_new)
             bics = np.array([stored[i].bic for i in idx])
             gain = own.best_bic + bics - bic_bound
             score[idx] = np.where(keep, gain, -np.inf)
@@ -326,7 +337,7 @@ def incremental_with_prior(
     The selection used is the joint one when the prefix merges with a stored trajectory (the
     prior), else the prefix's own.
     """
-    cfg = cfg or (store.cfg if store is not None else ArticulationConfig())
+    cfg = merge_config(cfg or (store.cfg if store is not None else ArticulationConfig()))
     rng = rng if rng is not None else np.random.default_rng(cfg.seed)
     pts = np.asarray(points, float)
     post = {k: [] for k in m.MODEL_NAMES}

@@ -44,6 +44,42 @@ class Selection:
     posterior: dict[str, float]
     n: int
     warnings: list[str] = field(default_factory=list)
+    status: str = "ok"  # or why no model fits (too little of the track explained)
+    trimmed: tuple[int, int] = (0, 0)  # observations dropped at the start and the end
+
+    def terms(self) -> dict[str, dict[str, float | None]]:
+        """Per model, what makes up its score ``bic = -2 (loglik + log_prior) + penalty``."""
+        out: dict[str, dict[str, float | None]] = {}
+        for name, f in self.fits.items():
+            if not f.ok:
+                continue
+            out[name] = {
+                "loglik": float(f.loglik),
+                "log_prior": float(f.log_prior),
+                "penalty": f.k * math.log(self.n),
+                "sigma": float(f.sigma),
+                "explained": float(f.explained),
+            }
+        return out
+
+    @property
+    def decided_by(self) -> str | None:
+        """The term that most separates the selected model from the runner-up: ``fit`` (the
+        likelihood), ``prior`` (plausibility of the parameters) or ``complexity`` (BIC's
+        parameter penalty); None with a single fitted model."""
+        t = self.terms()
+        best = self.best
+        rest = [k for k in t if k != best]
+        if best not in t or not rest:
+            return None
+        other = min(rest, key=lambda k: self.bic[k])
+        a, b = t[best], t[other]
+        parts = {
+            "fit": -2.0 * (b["loglik"] - a["loglik"]),
+            "prior": -2.0 * (b["log_prior"] - a["log_prior"]),
+            "complexity": b["penalty"] - a["penalty"],
+        }
+        return max(parts, key=lambda k: parts[k])
 
     @property
     def best(self) -> str:
@@ -67,11 +103,15 @@ class Selection:
         out: dict[str, Any] = {} if file is None else {"file": file}
         out.update(
             {
+                "status": self.status,
                 "n": self.n,
                 "model": self.best,
                 "posterior": {k: float(v) for k, v in self.posterior.items()},
                 "bic": {k: (float(v) if math.isfinite(v) else None) for k, v in self.bic.items()},
                 "params": self.model.params(),
+                "terms": self.terms(),
+                "decided_by": self.decided_by,
+                "trimmed": list(self.trimmed),
             }
         )
         return out
@@ -97,8 +137,15 @@ def fit_all(
     init: dict[str, np.ndarray] | None = None,
     iterations: int | None = None,
     models: Sequence[str] = MODEL_NAMES,
+    trim: bool | None = None,
 ) -> Selection:
-    """Fit every candidate model by MLESAC and compare them by BIC.
+    """Fit every candidate model by MLESAC and compare them by BIC (with the parameters'
+    log prior, :mod:`doorlog.articulation.plausibility`).
+
+    With ``trim`` (default ``cfg.trim_release``) leading and trailing runs of observations the
+    selected model does not explain (the hand letting go: a release hook) are dropped and the
+    models refitted on the held part (``Selection.trimmed``). ``Selection.status`` says when the
+    selected model explains less than ``cfg.min_explained`` of the observations.
 
     Bad input never raises past this point except when no finite observation is left
     (``DoorlogError``): too few points for a model leave it unfitted (posterior 0) with a
@@ -125,6 +172,67 @@ def fit_all(
     if len(pts) == 0:
         raise DoorlogError("no valid observations (empty trajectory or only NaN rows)")
     rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+    sel = _select(pts, ori, cfg, rng, init, iterations, models, warnings)
+    if cfg.trim_release if trim is None else trim:
+        head, tail = release_runs(sel)
+        if head or tail:
+            keep = slice(head, len(pts) - tail)
+            warm = {k: f.row for k, f in sel.fits.items() if f.row is not None}
+            msg = f"dropped {head} leading and {tail} trailing observation(s) off the model"
+            sel = _select(
+                pts[keep],
+                None if ori is None else ori[keep],
+                cfg,
+                rng,
+                warm,
+                iterations,
+                models,
+                [*warnings, msg],
+            )
+            sel.trimmed = (head, tail)
+    best = sel.fits[sel.best]
+    if sel.best != "rigid" and best.explained < cfg.min_explained:
+        sel.status = (
+            f"no model fits: the best ({sel.best}) explains {best.explained:.0%} of the "
+            f"observations within {2.5 * cfg.sigma * 100:.1f} cm (needs {cfg.min_explained:.0%})"
+        )
+    return sel
+
+
+def release_runs(sel: Selection, min_run: int = 3, max_share: float = 0.25) -> tuple[int, int]:
+    """Observations before the first and after the last run of ``min_run`` inliers of the
+    selected model, each counted when at least ``max(min_run, 2 %)`` of the track, both
+    together at most ``max_share`` of it (a release hook; more is a track the model misses)."""
+    f = sel.fits[sel.best]
+    z = np.asarray(f.inliers, bool)
+    n = len(z)
+    if sel.best == "rigid" or n < 4 * min_run:
+        return 0, 0
+    runs = np.convolve(z.astype(int), np.ones(min_run, int), "valid") == min_run
+    if not runs.any():
+        return 0, 0
+    first = int(np.argmax(runs))
+    last = int(len(runs) - 1 - np.argmax(runs[::-1])) + min_run  # exclusive end
+    need = max(min_run, int(0.02 * n))
+    head = first if first >= need else 0
+    tail = n - last if n - last >= need else 0
+    if head + tail > max_share * n:  # not a release hook: the model misses a large part
+        return 0, 0
+    return head, tail
+
+
+def _select(
+    pts: np.ndarray,
+    ori: np.ndarray | None,
+    cfg: ArticulationConfig,
+    rng: np.random.Generator,
+    init: dict[str, np.ndarray] | None,
+    iterations: int | None,
+    models: Sequence[str],
+    warnings: list[str],
+) -> Selection:
+    """Every model fitted to ``pts``; BIC with the log prior; posteriors."""
+    warnings = list(warnings)
     fits: dict[str, FitResult] = {}
     for name in models:
         fits[name] = mlesac(
@@ -139,7 +247,7 @@ def fit_all(
         if fits[name].warning:
             warnings.append(fits[name].warning)
     n = len(pts)
-    bics = {name: bic(f.loglik, f.k, n) for name, f in fits.items()}
+    bics = {name: bic(f.loglik + f.log_prior, f.k, n) for name, f in fits.items()}
     post = posteriors(list(bics.values()))
     if not any(math.isfinite(b) for b in bics.values()):
         raise DoorlogError("no articulation model could be fitted to the observations")
@@ -202,6 +310,7 @@ def prefix_fits(
             rng=rng,
             init=init,
             iterations=cfg.iterations if i == 0 else cfg.incremental_iterations,
+            trim=False,  # a growing track's end is its newest motion, not a release
         )
         init = {k: f.row for k, f in sel.fits.items() if f.row is not None}
         yield sel
