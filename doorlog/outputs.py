@@ -47,17 +47,18 @@ class _Output:
         where = where or cls.FILE
         if not isinstance(data, dict):
             raise OutputError(f"{where}: not a JSON object")
-        names = {f.name for f in fields(cls) if f.name != "extra"}
+        declared = {f.name: f for f in fields(cls)}
+        names = set(declared) - {
+            "extra"
+        }  # ``extra``: the keys no field names (if the class has it)
         known = {k: v for k, v in data.items() if k in names}
-        missing = [
-            f.name for f in fields(cls) if f.name in names and _required(f) and f.name not in known
-        ]
+        missing = [n for n, f in declared.items() if n in names and _required(f) and n not in known]
         if missing:
             raise OutputError(f"{where}: missing field(s) {', '.join(missing)}")
+        if "extra" in declared:
+            known["extra"] = {k: v for k, v in data.items() if k not in names}
         try:
             obj = cls(**known)
-            if "extra" in {f.name for f in fields(cls)}:
-                obj.extra = {k: v for k, v in data.items() if k not in names}  # type: ignore[attr-defined]
             obj._check(where)
         except (TypeError, ValueError) as e:
             raise OutputError(f"{where}: {e}") from None

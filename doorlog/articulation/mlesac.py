@@ -156,7 +156,7 @@ def mlesac(
         if n <= cfg.refine_points
         else np.linspace(0, n - 1, cfg.refine_points).astype(int)
     )
-    share = len(points[sub]) / n
+    share = min(n, cfg.refine_points) / n  # of the observations the refinement sees
     for _ in range(cfg.refine_rounds):
         prior = plaus.direction_prior(name, row, cfg, sigma, share)
         cand = model_cls.refine(points[sub], z[sub], row, max_radius=r_max, prior=prior)
@@ -260,25 +260,18 @@ def position_density(
     name: str, row: np.ndarray, points: np.ndarray, keep: np.ndarray | None = None
 ) -> tuple[int, float]:
     """``(dim, log_extent)`` of a model's density of 3-D positions: a still handle is a 3-D
-    Gaussian about its point (``dim`` 3); a moving one a 2-D Gaussian about the line or circle
-    times a uniform density along the observed travel (``log_extent`` = log of its length, the
-    2nd to 98th percentile of the configurations, at least 1 mm). Models whose errors have
-    different dimensions compare on one footing: a line through a still handle's noise gains
-    a dimension but pays for the length it spreads over."""
-    if name == "rigid":
-        return 3, 0.0
-    row = np.asarray(row, float)
-    d = row[3:6] / max(float(np.linalg.norm(row[3:6])), 1e-12)
-    v = points - row[:3]
-    if name == "prismatic":
-        q = v @ d
-    else:  # revolute: arc length along the circle
-        w = v - np.outer(v @ d, d)
-        ref = w[0] / max(float(np.linalg.norm(w[0])), 1e-12)
-        q = np.unwrap(np.arctan2(w @ np.cross(d, ref), w @ ref)) * float(row[6])
+    Gaussian about its point; a moving one a 2-D Gaussian about the line or circle
+    (``error_dim``) times a uniform density along its travel (``log_extent`` = log of the length
+    of :meth:`travel` over the observations ``keep``, those the model explains; at least 1 mm).
+    Models whose errors have different dimensions compare on one footing: a line through a still
+    handle's noise gains a dimension but pays for the length it spreads over."""
+    cls = m.model_class(name)
+    if cls.dof == 0:
+        return cls.error_dim, 0.0
+    q = cls.from_row(np.asarray(row, float), points, np.ones(len(points))).travel(points)
     if keep is not None and np.count_nonzero(keep) >= 2:
         q = q[keep]
-    return 2, math.log(max(float(np.ptp(q)), 1e-3))
+    return cls.error_dim, math.log(max(float(np.ptp(q)), 1e-3))
 
 
 def final_loglik(

@@ -66,6 +66,7 @@ class ArticulationModel(ABC):
     k: ClassVar[int]  # free parameters (BIC)
     min_samples: ClassVar[int]  # points of a minimal sample (one hypothesis)
     dof: ClassVar[int]  # dimension of the configuration q (0: it cannot move)
+    error_dim: ClassVar[int] = 2  # dimension of an observation's residual (line, circle: 2)
     limited_by_max_radius: ClassVar[bool] = False  # hypotheses/refits bounded by max_radius
     orientation: np.ndarray | None  # quaternion (x, y, z, w) at q = 0, when orientations are used
 
@@ -118,6 +119,10 @@ class ArticulationModel(ABC):
     @abstractmethod
     def configuration(self, points: np.ndarray) -> np.ndarray:
         """The configuration q of each observation."""
+
+    def travel(self, points: np.ndarray) -> np.ndarray:
+        """Each observation's position along the motion, in metres (the configuration)."""
+        return self.configuration(points)
 
     @abstractmethod
     def predict(self, q: np.ndarray) -> np.ndarray:
@@ -190,6 +195,7 @@ class RigidModel(ArticulationModel):
     k: ClassVar[int] = 3
     min_samples: ClassVar[int] = 1
     dof: ClassVar[int] = 0
+    error_dim: ClassVar[int] = 3  # the residual to a point is 3-D
 
     @staticmethod
     def hypotheses(
@@ -414,6 +420,10 @@ class RevoluteModel(ArticulationModel):
         w = v - np.outer(v @ self.axis, self.axis)
         other = np.cross(self.axis, self.ref)
         return np.unwrap(np.arctan2(w @ other, w @ self.ref))
+
+    def travel(self, points: np.ndarray) -> np.ndarray:
+        """Arc length along the circle [m]."""
+        return self.configuration(points) * self.radius
 
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Positions at angles ``q`` [rad]."""

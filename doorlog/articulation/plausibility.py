@@ -10,8 +10,9 @@ through a still handle's noise is no hinge), above it with a Gaussian tail of wi
 ``radius_prior_width``.
 
 Every term is a log density *relative to its most plausible value* (0 there, negative away from
-it, ``-inf`` beyond ``TRUNCATE`` widths: a hinge tilted 20 deg from both vertical and horizontal,
-or of 1.5 m radius, is not a door), so the terms of different models compare directly: the selection score of a model is
+it, ``-inf`` beyond ``TRUNCATE`` widths: with the defaults a hinge tilted more than 15 deg from
+both vertical and horizontal, or of more than 1.35 m radius, is not a door), so the terms of
+different models compare directly: the selection score of a model is
 ``-2 (log L + log prior) + k log N``. ``gravity: null`` turns the direction terms off (a frame
 whose up direction is unknown); ``priors: false`` turns every term off (the thesis's BIC alone).
 """
@@ -110,10 +111,6 @@ def direction_prior(
         return None
     d = np.asarray(row[3:6], float)
     along = abs(float(d @ g)) / max(float(np.linalg.norm(d)), 1e-12)  # cos of angle to g
-    near_g = along > math.cos(math.pi / 4)
-    if name == "revolute":
-        target = "vertical" if near_g else "horizontal"
-    else:  # a slide: horizontal unless it runs nearly along g
-        target = "vertical" if near_g else "horizontal"
+    target = "vertical" if along > math.cos(math.pi / 4) else "horizontal"  # the nearest peak
     scale = sigma / math.radians(cfg.direction_prior_deg) * math.sqrt(max(share, 1e-9))
     return DirectionPrior(g, target, scale)

@@ -29,7 +29,6 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from doorlog.articulation import models as m
-from doorlog.articulation import plausibility as plaus
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.mlesac import em_loglik
 from doorlog.articulation.select import Selection, bic, clean_points, fit_all, prefix_fits
@@ -242,10 +241,9 @@ class PriorStore:
             # the new observations under each stored model (the store's fits: fixed sigma)
             ll, _, _ = em_loglik(errs, cfg.sigma, cfg.e_max, cfg.gamma_init, cfg.em_iterations)
             ll = ll * (n_new / len(scored))
-            lp = plaus.log_prior_rows(name, rows, cfg)
             lls = np.array([stored[i].loglik for i in idx])
             ns = np.array([stored[i].n for i in idx])
-            bic_bound = -2.0 * (lls + ll + lp) + m.model_class(name).k * np.log(ns + n_new)
+            bic_bound = -2.0 * (lls + ll) + m.model_class(name).k * np.log(ns + n_new)
             bics = np.array([stored[i].bic for i in idx])
             gain = own.best_bic + bics - bic_bound
             score[idx] = np.where(keep, gain, -np.inf)
