@@ -110,7 +110,8 @@ def test_json_outputs_load_as_typed_records(runs, scenario):
     summ = TrajectorySummary.load(folder)
     traj = pd.read_parquet(folder / "trajectory.parquet")
     assert summ.n_points == len(traj) or summ.status != "ok"
-    assert summ.source == ("robot_fk" if scenario == "cabinet-left" else summ.source)
+    want = {"robot_fk"} if scenario == "cabinet-left" else {"human_demo", "human_demo_icp", "none"}
+    assert summ.source in want, summ
 
 
 def test_bad_json_outputs_are_one_line_errors(tmp_path):
