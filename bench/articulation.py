@@ -3,7 +3,9 @@
 Run: ``.venv/bin/python bench/articulation.py [--repeats 20] [--json]``. Single-threaded numpy
 is recommended for stable figures (``OMP_NUM_THREADS=1``, set below when unset). Targets
 (issue 6): under 20 ms per fit at 500 observations; under 2 s to merge a new trajectory against
-1000 stored ones.
+1000 stored ones. Also timed: the hinged door's refinement on the hand's orientations
+(``hand_turn.refine_selection``, the pipeline's robot sessions only), against ``fit_all`` on the
+same arcs.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np  # noqa: E402
 
 from doorlog.articulation import simulate as sim  # noqa: E402
 from doorlog.articulation.config import ArticulationConfig  # noqa: E402
+from doorlog.articulation.hand_turn import refine_selection  # noqa: E402
 from doorlog.articulation.prior import PriorEntry, PriorStore  # noqa: E402
 from doorlog.articulation.select import default_steps, fit_all, incremental  # noqa: E402
 
@@ -46,6 +49,29 @@ def bench_fit(n: int, repeats: int, cfg: ArticulationConfig) -> dict[str, float]
         out[f"{kind}_p90_ms"] = float(np.percentile(times, 90))
         out[f"{kind}_cpu_median_ms"] = float(np.median(cpu))
     return out
+
+
+def bench_turn(n: int, repeats: int, cfg: ArticulationConfig) -> dict[str, float]:
+    """Median wall ms of ``fit_all`` and of ``refine_selection`` after it, on arcs whose
+    orientations turn with the door (0.1 deg noise), 5 % outliers."""
+    rng = np.random.default_rng(n + 1)
+    fit_ms, turn_ms, refined = [], [], 0
+    for i in range(repeats):
+        arc = sim.revolute(n, 0.7, 1.2, 0.004, 0.05, orientation_noise=0.002, rng=rng)
+        t0 = time.perf_counter()
+        sel = fit_all(arc.positions, cfg, rng=np.random.default_rng(i))
+        t1 = time.perf_counter()
+        sel = refine_selection(sel, arc.positions, arc.orientations, cfg)
+        t2 = time.perf_counter()
+        fit_ms.append((t1 - t0) * 1e3)
+        turn_ms.append((t2 - t1) * 1e3)
+        refined += bool(sel.refined)
+    return {
+        "fit_median_ms": float(np.median(fit_ms)),
+        "turn_median_ms": float(np.median(turn_ms)),
+        "turn_p90_ms": float(np.percentile(turn_ms, 90)),
+        "refined_share": refined / repeats,
+    }
 
 
 def bench_incremental(n: int, cfg: ArticulationConfig) -> dict[str, float]:
@@ -114,6 +140,7 @@ def main() -> None:
     load0 = " ".join(f"{v:.2f}" for v in os.getloadavg())
     fit_all(sim.revolute(50, rng=np.random.default_rng(0)).positions, cfg)  # warm up imports
     fits = {n: bench_fit(n, args.repeats, cfg) for n in (100, 500, 2000)}
+    turn = {n: bench_turn(n, max(3, args.repeats // 4), cfg) for n in (100, 500)}
     inc = bench_incremental(500, cfg)
     t0 = time.perf_counter()
     store = make_store(args.store_size, cfg)
@@ -127,6 +154,7 @@ def main() -> None:
                     "store_build_s": build_s,
                     "merge": merge,
                     "incremental": inc,
+                    "turn": turn,
                     "load": load0,
                 }
             )
@@ -143,6 +171,13 @@ def main() -> None:
             f"{n:6d} {f['revolute_median_ms']:11.1f} {f['revolute_p90_ms']:8.1f} "
             f"{f['revolute_cpu_median_ms']:8.1f} {f['prismatic_median_ms']:12.1f} "
             f"{f['prismatic_p90_ms']:9.1f} {f['prismatic_cpu_median_ms']:9.1f}"
+        )
+    for n, t in turn.items():
+        print(
+            f"hand-turn refinement, {n} observations: median {t['turn_median_ms']:.0f} ms "
+            f"(p90 {t['turn_p90_ms']:.0f} ms) after fit_all's {t['fit_median_ms']:.1f} ms "
+            f"(ratio {t['turn_median_ms'] / t['fit_median_ms']:.0f}x), "
+            f"refined {t['refined_share']:.0%}"
         )
     print(
         f"incremental, {int(inc['steps'])} prefixes of 500 observations: "

@@ -30,6 +30,16 @@ radius_prior_width: 0.05  # Gaussian tail of the radius prior above that range [
 trim_release: true        # drop leading/trailing runs of outliers (the release hook) and refit
 min_explained: 0.75       # below this share of observations within 2.5 sigma: "no model fits"
 use_orientation: false    # add the orientation error to the likelihood when quaternions exist
+
+# Hinged doors: parameters from the held hand's orientation (doorlog.articulation.hand_turn)
+turn_evidence: true       # the hand's turn about the hinge axis joins each model's score
+turn_refine: true         # refine a selected revolute model on positions and hand orientations
+turn_sigma_floor_deg: 0.1 # least noise of the hand's orientation about the leaf (encoders, odometry) [deg]
+turn_min_rigid: 0.5       # least share of the track the hand holds rigidly to the leaf
+
+# Slides: the direction from the track and the perceived front (doorlog.articulation.front_normal)
+front_normal_refine: true # combine a selected prismatic direction with the front's normal (grasps.parquet)
+front_normal_deg: 1.0     # accuracy of the perceived front normal [deg]
 seed: 0                   # numpy Generator seed (reproducible fits)
 
 # Incremental fitting

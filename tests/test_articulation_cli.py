@@ -122,5 +122,10 @@ def test_fit_with_orientations(cli, tmp_path):
     assert code == 0, err
     d = json.loads(out)[0]
     assert d["model"] == "revolute" and len(d["params"]["orientation"]) == 4
-    code, out, _ = cli("fit", "--json", str(f))  # default: positions only
-    assert "orientation" not in json.loads(out)[0]["params"]
+    code, out, _ = cli("fit", "--json", str(f))  # default: the turn scores and refines
+    d = json.loads(out)[0]
+    assert d["refined"]["by"] == "hand_orientation" and "turn_loglik" in d["terms"]["revolute"]
+    code, out, _ = cli("fit", "--json", "--no-orientation", str(f))  # positions only
+    d = json.loads(out)[0]
+    assert "orientation" not in d["params"] and d["refined"] == {}
+    assert "turn_loglik" not in d["terms"]["revolute"]

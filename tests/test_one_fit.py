@@ -9,7 +9,10 @@ import pandas as pd
 import pytest
 
 from doorlog.articulation.models import model_from_params
+from doorlog.outputs import ArticulationResult
 from doorlog.pipeline import load_pipeline, run_pipeline
+from doorlog.report.scores import articulation_scores
+from doorlog.sim.truth import truth_paths
 
 ROBOT_SCENARIOS = ["drawer", "cabinet-left", "cabinet-right", "refrigerator", "room-door"]
 
@@ -31,6 +34,11 @@ def test_replan_uses_the_articulation_model(sim_log, tmp_path, scenario):
     q = model_from_params(art["model"], art["params"]).configuration(pts)
     assert abs(rep.amount) == pytest.approx(float(np.ptp(q)), rel=1e-9)
     assert rep.kind == art["model"]
+    if art["model"] == "revolute":  # the hand's turn pins the hinge (docs/articulation.md)
+        assert art["refined"]["by"] == "hand_orientation"
+        doors = pd.read_parquet(truth_paths(sim_log(scenario))["doors"])
+        s = articulation_scores(ArticulationResult.from_json(art), doors[doors.is_target].iloc[0])
+        assert s["axis_error_deg"] < 1.0 and s["hinge_error_m"] < 0.015, s
 
 
 def test_replan_follows_the_articulation_config(sim_log, tmp_path):

@@ -44,6 +44,12 @@ class ArticulationConfig:
     trim_release: bool = True
     min_explained: float = 0.75
     use_orientation: bool = False
+    turn_evidence: bool = True
+    turn_refine: bool = True
+    turn_sigma_floor_deg: float = 0.1
+    turn_min_rigid: float = 0.5
+    front_normal_refine: bool = True
+    front_normal_deg: float = 1.0
     seed: int = 0
     incremental_min_n: int = 5
     incremental_iterations: int = 30
@@ -64,13 +70,20 @@ class ArticulationConfig:
             "sigma_floor",
             "direction_prior_deg",
             "radius_prior_width",
+            "turn_sigma_floor_deg",
+            "front_normal_deg",
         )
         for name in positive:
             if not float(getattr(self, name)) > 0:
                 raise ConfigError(f"articulation config: {name} must be > 0")
         if self.sigma_floor > self.sigma:
             raise ConfigError("articulation config: sigma_floor must be <= sigma")
-        for name in ("horizontal_hinge_weight", "vertical_slide_weight", "min_explained"):
+        for name in (
+            "horizontal_hinge_weight",
+            "vertical_slide_weight",
+            "min_explained",
+            "turn_min_rigid",
+        ):
             if not 0.0 <= float(getattr(self, name)) < 1.0:
                 raise ConfigError(f"articulation config: {name} must be in [0, 1)")
         if self.gravity is not None and not np.linalg.norm(self.gravity) > 0:

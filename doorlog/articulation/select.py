@@ -46,6 +46,8 @@ class Selection:
     warnings: list[str] = field(default_factory=list)
     status: str = "ok"  # or why no model fits (too little of the track explained)
     trimmed: tuple[int, int] = (0, 0)  # observations dropped at the start and the end
+    refined: dict[str, Any] = field(default_factory=dict)  # doorlog.articulation.hand_turn
+    turn_loglik: dict[str, float] = field(default_factory=dict)  # hand_turn.turn_evidence
 
     def terms(self) -> dict[str, dict[str, float | None]]:
         """Per model, what makes up its score ``bic = -2 (loglik + log_prior) + penalty``."""
@@ -60,13 +62,16 @@ class Selection:
                 "sigma": float(f.sigma),
                 "explained": float(f.explained),
             }
+            if name in self.turn_loglik:
+                out[name]["turn_loglik"] = float(self.turn_loglik[name])
         return out
 
     @property
     def decided_by(self) -> str | None:
         """The term that most separates the selected model from the runner-up: ``fit`` (the
-        likelihood), ``prior`` (plausibility of the parameters) or ``complexity`` (BIC's
-        parameter penalty); None with a single fitted model."""
+        likelihood), ``prior`` (plausibility of the parameters), ``complexity`` (BIC's
+        parameter penalty) or ``hand_turn`` (the hand's turn, ``hand_turn.turn_evidence``);
+        None with a single fitted model."""
         t = self.terms()
         best = self.best
         rest = [k for k in t if k != best]
@@ -79,6 +84,8 @@ class Selection:
             "prior": -2.0 * (b["log_prior"] - a["log_prior"]),
             "complexity": b["penalty"] - a["penalty"],
         }
+        if "turn_loglik" in a and "turn_loglik" in b:
+            parts["hand_turn"] = -2.0 * (b["turn_loglik"] - a["turn_loglik"])
         return max(parts, key=lambda k: parts[k])
 
     @property
@@ -112,6 +119,7 @@ class Selection:
                 "terms": self.terms(),
                 "decided_by": self.decided_by,
                 "trimmed": list(self.trimmed),
+                "refined": dict(self.refined),
             }
         )
         return out
@@ -190,13 +198,20 @@ def fit_all(
                 [*warnings, msg],
             )
             sel.trimmed = (head, tail)
+    sel.status = fit_status(sel, cfg)
+    return sel
+
+
+def fit_status(sel: Selection, cfg: ArticulationConfig) -> str:
+    """``ok``, or ``no model fits: ...`` when the selected moving model explains less than
+    ``cfg.min_explained`` of the observations."""
     best = sel.fits[sel.best]
     if sel.best != "rigid" and best.explained < cfg.min_explained:
-        sel.status = (
+        return (
             f"no model fits: the best ({sel.best}) explains {best.explained:.0%} of the "
             f"observations within {2.5 * cfg.sigma * 100:.1f} cm (needs {cfg.min_explained:.0%})"
         )
-    return sel
+    return "ok"
 
 
 def release_runs(sel: Selection, min_run: int = 3, max_share: float = 0.25) -> tuple[int, int]:

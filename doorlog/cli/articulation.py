@@ -57,7 +57,9 @@ def fit(
         bool | None,
         typer.Option(
             "--orientation/--no-orientation",
-            help="Use handle orientations in the likelihood when the files have them.",
+            help="--orientation: also score the files' orientations in the likelihood; "
+            "--no-orientation: ignore them. Default: they weigh the hand's turn and refine a "
+            "hinge (docs/articulation.md).",
         ),
     ] = None,
     config: ConfigOpt = None,
@@ -66,8 +68,10 @@ def fit(
 
     Text files have whitespace columns ``x y z [qx qy qz qw] [...]`` (any suffix); Parquet files
     have columns x, y, z[, qx, qy, qz, qw][, stamp_ns]. With --json prints one JSON array, one
-    object per file in input order: file, n, model, posterior, bic, params.
+    object per file in input order: file, n, model, posterior, bic, params. A revolute fit of
+    a file with orientations is refined on them (``refined``; docs/articulation.md).
     """
+    from doorlog.articulation.hand_turn import use_hand
     from doorlog.articulation.select import fit_all
     from doorlog.articulation.trajectory_io import read_trajectory
 
@@ -76,7 +80,9 @@ def fit(
     for f in files:
         traj = read_trajectory(f)
         try:
-            sel = fit_all(traj.positions, cfg, orientations=traj.orientations)
+            ori = None if orientation is False else traj.orientations
+            sel = fit_all(traj.positions, cfg, orientations=ori)
+            sel = use_hand(sel, traj.positions, ori, cfg)
         except DoorlogError as exc:
             raise DoorlogError(f"{f}: {exc}") from exc
         _warn(traj.warnings)

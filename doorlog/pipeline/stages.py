@@ -26,6 +26,7 @@ from doorlog.pipeline.registry import LOG, StageContext, stage
 from doorlog.schemas import (
     ARTICULATION_SERIES,
     FRAMES,
+    GRASPS,
     ROBOT_TRAJECTORY,
     TRAJECTORY,
     UNLATCH,
@@ -262,19 +263,44 @@ def opening_points(out: Path, min_step: float = 0.005) -> tuple[np.ndarray, pd.D
     return pts, traj
 
 
+def hand_orientations(traj: pd.DataFrame) -> np.ndarray | None:
+    """The palm quaternions (x, y, z, w) of a robot trajectory's rows, None for a human demo."""
+    cols = ["palm_qx", "palm_qy", "palm_qz", "palm_qw"]
+    if not len(traj) or traj.source.iloc[0] != "robot_fk":
+        return None
+    return traj[cols].to_numpy(float)
+
+
+def held_front(out: Path, pts: np.ndarray, traj: pd.DataFrame) -> tuple[np.ndarray | None, int]:
+    """The perceived normal of the held handle's door before the opening (``grasps.parquet``),
+    and from how many frames; ``(None, 0)`` without one."""
+    from doorlog.articulation.front_normal import front_normal
+
+    path = out / GRASPS.file
+    if not len(pts) or not path.is_file():
+        return None, 0
+    found = front_normal(read_table(path, GRASPS), pts[0], int(traj.stamp_ns.iloc[0]))
+    return (None, 0) if found is None else found
+
+
 @stage(
     "articulation",
     inputs=("trajectory.parquet", "unlatch.parquet"),
+    optional=("grasps.parquet",),
     outputs=("articulation.json", "articulation_series.parquet"),
     params=ArticulationParams,
 )
 def articulation(ctx: StageContext) -> None:
-    """Model selection on the opening (MLESAC + BIC), and the posterior as observations grow."""
+    """Model selection on the opening (MLESAC + BIC), the selected model's parameters refined
+    on the hand's turn (hinged doors) or the front's normal (slides), and the posterior as
+    observations grow."""
     from doorlog.articulation import fit_all, incremental
+    from doorlog.articulation.front_normal import refine_slide
+    from doorlog.articulation.hand_turn import use_hand
     from doorlog.articulation.select import default_steps
 
     cfg = ctx.params.config
-    pts, _ = opening_points(ctx.out)
+    pts, traj = opening_points(ctx.out)
     if len(pts) < 3:
         write_output(
             ctx.out,
@@ -285,7 +311,9 @@ def articulation(ctx: StageContext) -> None:
         )
         ctx.warn("articulation: too few handle observations to fit a model")
         return
-    sel = fit_all(pts, cfg)
+    sel = use_hand(fit_all(pts, cfg), pts, hand_orientations(traj), cfg)
+    normal, frames = held_front(ctx.out, pts, traj)
+    sel = refine_slide(sel, pts, normal, cfg, frames)
     write_output(
         ctx.out,
         ArticulationResult.from_json({"status": "ok", **sel.to_dict(), "warnings": sel.warnings}),

@@ -1,0 +1,161 @@
+"""Hinged doors from the hand's turn (doorlog.articulation.hand_turn): against generated
+tracks whose hinge is known, with the slowly varying position bias of a held handle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from doorlog.articulation import ArticulationConfig, fit_all
+from doorlog.articulation.hand_turn import refine_selection, use_hand
+
+CFG = ArticulationConfig()
+
+
+def _smooth(rng: np.random.Generator, n: int, sigma: float, width: int) -> np.ndarray:
+    """Gaussian-filtered white noise of standard deviation ``sigma`` per axis."""
+    raw = rng.normal(0.0, 1.0, (n + 4 * width, 3))
+    ker = np.exp(-0.5 * (np.arange(-2 * width, 2 * width + 1) / width) ** 2)
+    ker /= np.sqrt((ker**2).sum())
+    out = np.stack([np.convolve(raw[:, i], ker, mode="same") for i in range(3)], 1)
+    return sigma * out[2 * width : 2 * width + n]
+
+
+def _door(seed: int, lever_share: float = 0.0):
+    """A held handle on a vertical hinge: positions with a 3 mm slow bias, exact hand turns.
+
+    With ``lever_share`` the first part of the track has the hand turned 40 deg about the
+    handle's spindle (a lever held down) and the tracked point 3 cm off the leaf's.
+    """
+    rng = np.random.default_rng(seed)
+    hinge = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), 0.0])
+    radius = rng.uniform(0.35, 0.85)
+    sign = rng.choice([-1.0, 1.0])
+    axis = np.array([0.0, 0.0, sign])
+    phi0 = rng.uniform(0, 2 * np.pi)
+    n = 150
+    q = np.linspace(0.0, rng.uniform(0.9, 1.4), n)
+    turn = Rotation.from_rotvec(q[:, None] * axis)
+    u0 = radius * np.array([np.cos(phi0), np.sin(phi0), 0.0])
+    height = rng.uniform(0.4, 1.1)
+    pts = hinge + np.array([0, 0, height]) + turn.apply(u0)
+    hand0 = Rotation.from_euler("xyz", rng.uniform(-np.pi, np.pi, 3))
+    hand = turn * hand0
+    k = int(lever_share * n)
+    if k:
+        spindle = np.cross(axis, u0) / radius  # horizontal, tangent to the arc
+        lever = Rotation.from_rotvec(np.radians(40) * np.outer(np.ones(k), spindle))
+        hand = Rotation.concatenate([turn[:k] * lever * hand0, hand[k:]])
+        pts[:k] += turn[:k].apply(np.array([0.0, 0.0, 0.03]))
+    pts = pts + _smooth(rng, n, 0.003, 12)
+    return pts, hand.as_quat(), hinge, axis
+
+
+def _errors(sel, hinge, axis):
+    p = sel.model.params()
+    n = np.asarray(p["axis"])
+    ang = np.degrees(np.arccos(min(abs(n @ axis), 1.0)))
+    d = np.asarray(p["center"]) - hinge
+    return ang, float(np.linalg.norm(d - (d @ axis) * axis))
+
+
+@pytest.mark.parametrize(("lever_share", "hinge_tol"), [(0.0, 0.01), (0.15, 0.015)])
+def test_the_hand_turn_pins_hinge_and_axis(lever_share, hinge_tol):
+    """Over 8 generated doors the refined hinge is within 1 cm (1.5 cm when the first 15 % of
+    the track, the lever held down, cannot be used) and the axis within 0.5 deg; the position
+    fit alone misses by more (its worst hinge error is over twice as large)."""
+    before, after, axes = [], [], []
+    for seed in range(8):
+        pts, quats, hinge, axis = _door(seed, lever_share)
+        sel = fit_all(pts, CFG)
+        assert sel.best == "revolute"
+        before.append(_errors(sel, hinge, axis)[1])
+        sel = refine_selection(sel, pts, quats, CFG)
+        assert sel.refined["by"] == "hand_orientation"
+        assert sel.refined["rigid_share"] == pytest.approx(1.0 - lever_share, abs=0.05)
+        ang, err = _errors(sel, hinge, axis)
+        after.append(err)
+        axes.append(ang)
+        assert sel.to_dict()["refined"] == sel.refined
+    assert max(after) < hinge_tol, after
+    assert max(axes) < 0.5, axes
+    assert max(before) > 2 * max(after), (before, after)
+
+
+def test_orientations_of_a_hand_that_does_not_turn_with_the_door_are_not_used():
+    pts, _, hinge, axis = _door(3)
+    rng = np.random.default_rng(0)
+    junk = Rotation.random(len(pts), random_state=rng).as_quat()
+    sel = fit_all(pts, CFG)
+    params = sel.model.params()
+    sel = refine_selection(sel, pts, junk, CFG)
+    assert sel.refined == {}
+    assert sel.model.params() == params
+    assert any("hand orientation not used" in w for w in sel.warnings)
+
+
+def test_nothing_changes_without_valid_orientations_or_a_hinge():
+    pts, quats, _, _ = _door(1)
+    for q in (None, np.full_like(quats, np.nan), quats[:-1]):
+        sel = fit_all(pts, CFG)
+        params = sel.model.params()
+        assert refine_selection(sel, pts, q, CFG).refined == {}
+        assert sel.model.params() == params
+    off = ArticulationConfig(turn_refine=False)
+    assert refine_selection(fit_all(pts, off), pts, quats, off).refined == {}
+    line = np.c_[np.linspace(0, 0.3, 60), np.zeros(60), np.zeros(60)]
+    line += np.random.default_rng(2).normal(0, 0.001, line.shape)
+    still = np.tile(Rotation.identity().as_quat(), (60, 1))
+    sel = refine_selection(fit_all(line, CFG), line, still, CFG)
+    assert sel.best == "prismatic" and sel.refined == {}
+
+
+def test_rows_dropped_by_the_fit_are_dropped_for_the_orientations_too():
+    """NaN positions and the release trim keep positions and orientations aligned."""
+    pts, quats, hinge, axis = _door(5)
+    pts = pts.copy()
+    pts[[10, 40]] = np.nan
+    sel = refine_selection(fit_all(pts, CFG), pts, quats, CFG)
+    assert sel.refined["n"] == len(pts) - 2 - sum(sel.trimmed)
+    assert _errors(sel, hinge, axis)[1] < 0.01
+
+
+def _bowed_slide(seed: int):
+    """A 0.22-0.3 m horizontal slide with a 3 mm slow bias (positions alone call some of these
+    arcs); the hand does not turn (0.1 deg noise)."""
+    rng = np.random.default_rng(seed)
+    yaw = rng.uniform(-np.pi, np.pi)
+    e = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    n = 50
+    s = np.linspace(0.0, rng.uniform(0.22, 0.3), n)
+    pts = rng.uniform(-1, 1, 3) + np.outer(s, e) + _smooth(rng, n, 0.003, 4)
+    hand = Rotation.from_euler("xyz", rng.uniform(-np.pi, np.pi, 3))
+    wobble = Rotation.from_rotvec(rng.normal(0, np.radians(0.1), (n, 3)))
+    return pts, (wobble * hand).as_quat()
+
+
+def test_a_still_hand_makes_a_bowed_slide_a_slide():
+    """Of 30 generated slides, positions alone call several arcs; with the hand's turn every
+    one is prismatic, and the hinged doors of the first test stay revolute."""
+    alone = with_hand = 0
+    for seed in range(30):
+        pts, quats = _bowed_slide(seed)
+        sel = fit_all(pts, CFG)
+        alone += sel.best == "prismatic"
+        sel = use_hand(sel, pts, quats, CFG)
+        with_hand += sel.best == "prismatic"
+        assert set(sel.turn_loglik) == {"rigid", "prismatic", "revolute"}
+        assert sel.refined == {} and sel.status == "ok"
+        assert abs(sum(sel.posterior.values()) - 1) < 1e-9
+        if sel.best == "prismatic":
+            assert "turn_loglik" in sel.to_dict()["terms"]["prismatic"]
+    assert alone <= 25 and with_hand == 30, (alone, with_hand)
+    for seed in range(4):
+        pts, quats, _, _ = _door(seed, 0.15)
+        sel = use_hand(fit_all(pts, CFG), pts, quats, CFG)
+        assert sel.best == "revolute" and sel.posterior["revolute"] > 0.99
+        assert sel.refined["by"] == "hand_orientation"
+    off = ArticulationConfig(turn_evidence=False)
+    pts, quats = _bowed_slide(0)
+    assert use_hand(fit_all(pts, off), pts, quats, off).turn_loglik == {}
