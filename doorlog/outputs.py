@@ -157,7 +157,7 @@ class ArticulationResult(_Output):
     terms: dict[str, dict[str, Any]] = field(default_factory=dict)  # per model: score terms
     decided_by: str | None = None  # fit, prior, complexity or hand_turn (Selection.decided_by)
     trimmed: list[int] = field(default_factory=lambda: [0, 0])  # dropped at start and end
-    refined: dict[str, Any] = field(default_factory=dict)  # by the hand's orientation, or {}
+    refined: dict[str, Any] = field(default_factory=dict)  # hand_orientation/front_normal, or {}
 
     def _check(self, where: str) -> None:
         if self.model not in (*FITTED, "none"):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from tracks import slide
 
 from doorlog.articulation import ArticulationConfig, fit_all
 from doorlog.articulation.front_normal import effective_n, front_normal, refine_slide
@@ -15,14 +16,6 @@ CFG = ArticulationConfig()
 # The direction refinement is tested on the line fit: a short slide whose bias bows it can be
 # called an arc by positions alone (the hand's turn decides those: test_articulation_hand_turn).
 LINE = ("rigid", "prismatic")
-
-
-def _smooth(rng: np.random.Generator, n: int, sigma: float, width: int) -> np.ndarray:
-    raw = rng.normal(0.0, 1.0, (n + 4 * width, 3))
-    ker = np.exp(-0.5 * (np.arange(-2 * width, 2 * width + 1) / width) ** 2)
-    ker /= np.sqrt((ker**2).sum())
-    out = np.stack([np.convolve(raw[:, i], ker, mode="same") for i in range(3)], 1)
-    return sigma * out[2 * width : 2 * width + n]
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -38,13 +31,8 @@ def _tilted(v: np.ndarray, deg: float, rng: np.random.Generator) -> np.ndarray:
 
 
 def _slide(seed: int, along_normal: bool = True):
-    """A horizontal slide of 0.22-0.3 m with a 3 mm slow bias; the front's normal."""
-    rng = np.random.default_rng(seed)
-    yaw = rng.uniform(-np.pi, np.pi)
-    e = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-    n = 50
-    s = np.linspace(0.0, rng.uniform(0.22, 0.3), n)
-    pts = rng.uniform(-1, 1, 3) + np.outer(s, e) + _smooth(rng, n, 0.003, 4)
+    """A generated slide (``tracks.slide``) and its front's normal."""
+    pts, e, rng = slide(seed)
     normal = e if along_normal else np.array([-e[1], e[0], 0.0])
     return pts, e, normal, rng
 

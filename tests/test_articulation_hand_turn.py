@@ -6,20 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from tracks import slide
 
 from doorlog.articulation import ArticulationConfig, fit_all
 from doorlog.articulation.hand_turn import refine_selection, use_hand
+from doorlog.sim.session import smooth_noise
 
 CFG = ArticulationConfig()
-
-
-def _smooth(rng: np.random.Generator, n: int, sigma: float, width: int) -> np.ndarray:
-    """Gaussian-filtered white noise of standard deviation ``sigma`` per axis."""
-    raw = rng.normal(0.0, 1.0, (n + 4 * width, 3))
-    ker = np.exp(-0.5 * (np.arange(-2 * width, 2 * width + 1) / width) ** 2)
-    ker /= np.sqrt((ker**2).sum())
-    out = np.stack([np.convolve(raw[:, i], ker, mode="same") for i in range(3)], 1)
-    return sigma * out[2 * width : 2 * width + n]
 
 
 def _door(seed: int, lever_share: float = 0.0):
@@ -48,7 +41,7 @@ def _door(seed: int, lever_share: float = 0.0):
         lever = Rotation.from_rotvec(np.radians(40) * np.outer(np.ones(k), spindle))
         hand = Rotation.concatenate([turn[:k] * lever * hand0, hand[k:]])
         pts[:k] += turn[:k].apply(np.array([0.0, 0.0, 0.03]))
-    pts = pts + _smooth(rng, n, 0.003, 12)
+    pts = pts + smooth_noise(rng, n, 0.003, 12)
     return pts, hand.as_quat(), hinge, axis
 
 
@@ -122,16 +115,11 @@ def test_rows_dropped_by_the_fit_are_dropped_for_the_orientations_too():
 
 
 def _bowed_slide(seed: int):
-    """A 0.22-0.3 m horizontal slide with a 3 mm slow bias (positions alone call some of these
-    arcs); the hand does not turn (0.1 deg noise)."""
-    rng = np.random.default_rng(seed)
-    yaw = rng.uniform(-np.pi, np.pi)
-    e = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-    n = 50
-    s = np.linspace(0.0, rng.uniform(0.22, 0.3), n)
-    pts = rng.uniform(-1, 1, 3) + np.outer(s, e) + _smooth(rng, n, 0.003, 4)
+    """A generated slide (``tracks.slide``; positions alone call some of these arcs); the hand
+    does not turn (0.1 deg noise)."""
+    pts, _, rng = slide(seed)
     hand = Rotation.from_euler("xyz", rng.uniform(-np.pi, np.pi, 3))
-    wobble = Rotation.from_rotvec(rng.normal(0, np.radians(0.1), (n, 3)))
+    wobble = Rotation.from_rotvec(rng.normal(0, np.radians(0.1), (len(pts), 3)))
     return pts, (wobble * hand).as_quat()
 
 

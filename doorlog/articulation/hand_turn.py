@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
+from scipy.sparse import csr_matrix
 from scipy.spatial.transform import Rotation
 
 from doorlog.articulation.config import ArticulationConfig
@@ -132,10 +132,20 @@ def refine_revolute(
         e1 = _unit(e1_0 - (e1_0 @ n) * n)
         return e1, np.cross(n, e1)
 
-    sparsity = lil_matrix((6 * n_obs, _N_GLOBAL + n_obs), dtype=int)
-    sparsity[:, :_N_GLOBAL] = 1
-    for i in range(n_obs):
-        sparsity[6 * i : 6 * i + 6, _N_GLOBAL + i] = 1
+    # every residual depends on the global parameters, an observation's six on its own angle
+    rows = np.arange(6 * n_obs)
+    sparsity = csr_matrix(
+        (
+            np.ones(6 * n_obs * (_N_GLOBAL + 1), int),
+            (
+                np.repeat(rows, _N_GLOBAL + 1),
+                np.column_stack(
+                    [np.tile(np.arange(_N_GLOBAL), (6 * n_obs, 1)), _N_GLOBAL + rows // 6]
+                ).ravel(),
+            ),
+        ),
+        shape=(6 * n_obs, _N_GLOBAL + n_obs),
+    )
 
     x = np.concatenate([np.zeros(5), [r0], np.zeros(3), q0])
     for _ in range(3):

@@ -46,11 +46,12 @@ class Selection:
     warnings: list[str] = field(default_factory=list)
     status: str = "ok"  # or why no model fits (too little of the track explained)
     trimmed: tuple[int, int] = (0, 0)  # observations dropped at the start and the end
-    refined: dict[str, Any] = field(default_factory=dict)  # doorlog.articulation.hand_turn
+    refined: dict[str, Any] = field(default_factory=dict)  # by hand_turn or front_normal
     turn_loglik: dict[str, float] = field(default_factory=dict)  # hand_turn.turn_evidence
 
     def terms(self) -> dict[str, dict[str, float | None]]:
-        """Per model, what makes up its score ``bic = -2 (loglik + log_prior) + penalty``."""
+        """Per model, what makes up its score ``bic = -2 (loglik + log_prior [+ turn_loglik])
+        + penalty`` (``turn_loglik`` after ``hand_turn.turn_evidence``)."""
         out: dict[str, dict[str, float | None]] = {}
         for name, f in self.fits.items():
             if not f.ok:

@@ -157,7 +157,9 @@ def _phases(n: int, fractions: dict[str, float]) -> dict[str, tuple[int, int]]:
     return {k: (int(idx[i]), int(idx[i + 1])) for i, k in enumerate(fractions)}
 
 
-def _smooth_noise(rng: np.random.Generator, n: int, sigma: float, width: int) -> np.ndarray:
+def smooth_noise(rng: np.random.Generator, n: int, sigma: float, width: int) -> np.ndarray:
+    """(n, 3) Gaussian-filtered white noise, standard deviation ``sigma`` per axis, kernel
+    standard deviation ``width`` samples: the grasp's slowly varying drift."""
     raw = rng.normal(0, 1, (n + 4 * width, 3))
     ker = np.exp(-0.5 * (np.arange(-2 * width, 2 * width + 1) / width) ** 2)
     ker /= np.sqrt((ker**2).sum())
@@ -481,7 +483,7 @@ def robot_session(
     m0 = _probe(tr, door, wc)
     brk = _door_motion(tr, door, m0, hold, wc)
     f_mag = _handle_force_mag(tr, door, m0, brk, 1.0 / sc.control_rate, wc)
-    drift = _smooth_noise(rng, n, wc.drift, int(sc.control_rate * 0.5))
+    drift = smooth_noise(rng, n, wc.drift, int(sc.control_rate * 0.5))
     _follow_door(tr, door, m0, f_mag, drift, wc)
     _wheels(tr.base, tr.joints)
     tl = Timeline(
