@@ -200,5 +200,7 @@ def load_config(cls: type[C], path: str | Path | None = None, section: str | Non
 
 
 def repo_configs_dir() -> Path:
-    """The repository's ``configs/`` folder (present in a source checkout)."""
-    return Path(__file__).resolve().parents[1] / "configs"
+    """The default configuration files' folder (package data, :mod:`doorlog.resources`)."""
+    from doorlog.resources import configs_dir
+
+    return configs_dir()

@@ -47,12 +47,12 @@ def test_fit_bad_inputs(cli, tmp_path):
     bad = tmp_path / "bad.txt"
     bad.write_text("1 2\n")
     code, out, err = cli("fit", "--json", str(bad))
-    assert code == 2 and "bad.txt:1" in err and "Traceback" not in err and out == ""
+    assert code == 3 and "bad.txt:1" in err and "Traceback" not in err and out == ""
     same = _save(tmp_path / "same.txt", np.tile([1.0, 2.0, 3.0], (5, 1)))
     code, out, err = cli("fit", "--json", same)
     assert code == 0 and json.loads(out)[0]["model"] == "rigid" and "warning" in err
     code, out, err = cli("fit", str(tmp_path / "missing.txt"))
-    assert code == 2 and "no such file" in err
+    assert code == 3 and "no such file" in err
 
 
 def test_prior_build_and_eval(cli, tmp_path):
@@ -70,7 +70,7 @@ def test_prior_build_and_eval(cli, tmp_path):
     res = json.loads(out)[0]
     assert res["model_prior"][-1] == "revolute" and any(res["merged"])
     code, _, err = cli("prior", "build", "--store", str(store), "--class", "garage", files[0])
-    assert code == 2 and "door class" in err
+    assert code == 3 and "door class" in err
 
 
 def test_map_commands(cli, tmp_path):
@@ -105,7 +105,7 @@ def test_map_commands(cli, tmp_path):
     assert len(plan["positions"]) == 6
     assert np.allclose(np.loadtxt(plan_file), plan["positions"], atol=1e-6)
     code, _, err = cli("map", "lookup", "--map", m, "--pose", "1,2")
-    assert code == 2 and "pose" in err
+    assert code == 3 and "pose" in err
 
 
 def test_help_texts(cli):

@@ -15,7 +15,7 @@ YAML = Path(__file__).resolve().parents[1] / "configs" / "articulation.yaml"
 
 
 def test_yaml_equals_dataclass_defaults():
-    assert DEFAULT_CONFIG_PATH == YAML
+    assert DEFAULT_CONFIG_PATH.resolve() == YAML
     data = yaml.safe_load(YAML.read_text())
     defaults = dataclasses.asdict(ArticulationConfig())
     assert set(data) == set(defaults)

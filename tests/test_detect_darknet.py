@@ -151,7 +151,7 @@ def test_darknet_bad_inputs(tmp_path, cli):
     with pytest.raises(DoorlogError, match="not supported"):
         DarknetNet(parse_cfg(bad))
     code, _, err = cli("detect", tmp_path, "--out", tmp_path / "o", "--darknet-cfg", cfg)
-    assert code == 2 and "go together" in err
+    assert code == 3 and "go together" in err
 
 
 def test_torch_darknet_matches_opencv_when_available(tmp_path):

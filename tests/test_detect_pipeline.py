@@ -155,9 +155,9 @@ def test_init_fine_tunes_from_weights_with_fresh_schedule(trained, tmp_path, cli
     code, _, err = cli(
         *args, "--out", tmp_path / "x.pt", "--init", root / "w.pt", "--resume", root / "w.pt"
     )
-    assert code == 2 and "exclude each other" in err
+    assert code == 3 and "exclude each other" in err
     code, _, err = cli(*args, "--out", tmp_path / "x.pt", "--lr", "0")
-    assert code == 2 and "--lr must be positive" in err
+    assert code == 3 and "--lr must be positive" in err
 
 
 def test_split_is_deterministic_and_disjoint(trained):
@@ -219,7 +219,7 @@ def test_detect_single_image_and_unreadable(trained, tmp_path, cli):
     code, out, err = cli(
         "detect", bad / "empty.jpg", "--out", tmp_path / "o2", "--weights", root / "w.pt"
     )
-    assert code == 2 and "empty.jpg" in err and "Traceback" not in err
+    assert code == 3 and "empty.jpg" in err and "Traceback" not in err
     (bad / "ok.png").write_bytes((data / "images" / "img1.png").read_bytes())
     code, out, err = cli("detect", bad, "--out", tmp_path / "o3", "--weights", root / "w.pt")
     assert code == 0 and "empty.jpg" in err
@@ -231,12 +231,12 @@ def test_bad_inputs_give_one_line_errors(trained, tmp_path, cli):
     code, _, err = cli(
         "detect", data / "images", "--out", tmp_path / "o", "--weights", tmp_path / "none.pt"
     )
-    assert code == 2 and "does not exist" in err
+    assert code == 3 and "does not exist" in err
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     code, _, err = cli(
         "detect", data / "images", "--out", tmp_path / "o", "--weights", tmp_path / "junk.pt"
     )
-    assert code == 2 and "cannot load weights" in err
+    assert code == 3 and "cannot load weights" in err
     # a checkpoint for another class list cannot be resumed with this one
     other = tmp_path / "other.yaml"
     other.write_text(cfg.read_text() + "class_names: [door, window]\n")
@@ -252,7 +252,7 @@ def test_bad_inputs_give_one_line_errors(trained, tmp_path, cli):
         root / "w.pt",
         "--no-progress",
     )
-    assert code == 2 and "trained for classes" in err
+    assert code == 3 and "trained for classes" in err
     # a bad label line is reported with file and line
     bad = make_dataset(tmp_path / "badset", n=3)
     with open(bad / "labels" / "img1.txt", "a") as f:
@@ -260,7 +260,7 @@ def test_bad_inputs_give_one_line_errors(trained, tmp_path, cli):
     code, _, err = cli(
         "train", "--data", bad, "--out", tmp_path / "w3.pt", "--config", cfg, "--no-progress"
     )
-    assert code == 2 and "img1.txt:3" in err and "Traceback" not in err
+    assert code == 3 and "img1.txt:3" in err and "Traceback" not in err
     # an unreadable training image is skipped with a warning
     (bad / "labels" / "img1.txt").write_text("0 0.5 0.5 0.2 0.2\n")
     (bad / "images" / "img2.png").write_bytes(b"")
@@ -278,7 +278,7 @@ def test_bad_inputs_give_one_line_errors(trained, tmp_path, cli):
     )
     assert code == 0 and "img2.png" in err
     code, _, err = cli("evaluate", "--labels", data, "--pred", tmp_path / "missing")
-    assert code == 2 and "does not exist" in err
+    assert code == 3 and "does not exist" in err
 
 
 def test_boxes_outside_image_are_clipped_with_warning(tmp_path):

@@ -102,19 +102,24 @@ def test_cli_grasp_and_ik(cli, small_log, tmp_path):
     assert r["reachable"] and r["position_error_m"] < 1e-3 and "arm_lift_joint" in r["joints"]
     code, out, err = cli("ik", "--", "1.2", "0.0", "3.0", "0.5", "0.5", "0.5", "0.5")
     assert code == 0 and out.startswith("unreachable")
+    # negative numbers are values without "--"; the same pose either way
+    pose = ("2.1", "0.86", "0.72", "-0.707", "0", "0", "0.707")
+    code, out, err = cli("ik", "--json", *pose)
+    assert code == 0, err
+    assert json.loads(out)["joints"] == json.loads(cli("ik", "--json", "--", *pose)[1])["joints"]
 
 
 def test_cli_bad_inputs(cli, small_log, tmp_path):
     o = tmp_path / "o"
     code, _, err = cli("grasp", small_log, "--out", o, "--detections", tmp_path / "none.parquet")
-    assert code == 2 and "not found" in err
+    assert code == 3 and "not found" in err
     pd.DataFrame({"stamp_ns": [1], "class": ["door"]}).to_parquet(tmp_path / "bad.parquet")
     code, _, err = cli("grasp", small_log, "--out", o, "--detections", tmp_path / "bad.parquet")
-    assert code == 2 and "missing column" in err
+    assert code == 3 and "missing column" in err
     code, _, err = cli("grasp", small_log, "--out", o, "--weights", tmp_path / "w.pt")
-    assert code == 2 and "not found" in err
+    assert code == 3 and "not found" in err
     code, _, err = cli("ik", "--", "1", "2", "3")
-    assert code == 2
+    assert code == 3
 
 
 def test_table_source_matches_nearby_stamps(tmp_path):

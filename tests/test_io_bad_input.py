@@ -1,4 +1,4 @@
-"""Bad input: one clear line on stderr, exit code 2, no traceback."""
+"""Bad input: one clear line on stderr, exit code 3, no traceback."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from mcap.writer import Writer
 
 
 def _one_line_error(code, out, err):
-    assert code == 2
+    assert code == 3
     lines = [ln for ln in err.strip().splitlines() if not ln.startswith("WARNING")]
     assert len(lines) == 1, err
     assert lines[0].startswith("doorlog: error:")

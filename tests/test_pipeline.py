@@ -54,13 +54,13 @@ def test_bad_pipeline_and_config(tmp_path, cli, bag):
     p = tmp_path / "p.yaml"
     p.write_text("stages:\n  - name: nosuchstage\n")
     code, _, err = cli("run", bag, "--out", tmp_path / "o", "--pipeline", p)
-    assert code == 2 and "unknown stage" in err
+    assert code == 3 and "unknown stage" in err
     c = tmp_path / "c.yaml"
     c.write_text("notastage: {}\n")
     code, _, err = cli("run", bag, "--out", tmp_path / "o", "--config", c)
-    assert code == 2 and "notastage" in err
+    assert code == 3 and "notastage" in err
     code, _, err = cli("run", bag, "--out", tmp_path / "o", "--from", "nope")
-    assert code == 2
+    assert code == 3
 
 
 def _tables(out):

@@ -65,10 +65,10 @@ def test_human_demo_moving_camera_moves_and_tf_can_be_dropped(tmp_path):
     assert np.ptp(cams, axis=0).max() > 0.02
 
 
-def test_unknown_scenario_is_one_line_exit_2(tmp_path):
+def test_unknown_scenario_is_one_line_exit_3(tmp_path):
     out = tmp_path / "x.mcap"
     r = _run(["simulate", "--scenario", "garage", "--out", str(out)])
-    assert r.returncode == 2
+    assert r.returncode == 3
     assert len(r.stderr.strip().splitlines()) == 1 and "unknown scenario" in r.stderr
     assert not out.exists()
 
@@ -79,12 +79,12 @@ def test_unknown_scenario_is_one_line_exit_2(tmp_path):
     ("scene:\n  revolute_radius: [0.9, 0.3]\n", "low > high"),
     ("session: [1, 2\n", "not valid YAML"),
 ])  # fmt: skip
-def test_bad_config_is_one_line_exit_2(tmp_path, text, words):
+def test_bad_config_is_one_line_exit_3(tmp_path, text, words):
     cfg = tmp_path / "bad.yaml"
     cfg.write_text(text)
     out = tmp_path / "x.mcap"
     r = _run(["simulate", "--scenario", "drawer", "--out", str(out), "--config", str(cfg)])
-    assert r.returncode == 2, r.stderr
+    assert r.returncode == 3, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and words in r.stderr
     assert not out.exists()
 

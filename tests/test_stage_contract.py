@@ -166,7 +166,7 @@ def test_failed_run_removes_old_outputs(session, tmp_path, cli):
     assert cli("run", session, "--out", out)[0] == 0
     assert (out / "report.md").is_file()
     code, stdout, err = cli("run", no_images(tmp_path / "x.bag"), "--out", out)
-    assert code == 1
+    assert code == 4  # doorlog.cli.exitcodes.FAILED
     assert "report" not in stdout and not (out / "report.md").exists()
     assert "ingest" in err and "failed" in err
     pipe = load_pipeline("default")
@@ -218,7 +218,7 @@ def test_second_run_into_a_busy_folder_is_refused(session, tmp_path, cli):
     try:
         wait_for_stall(proc)
         code, _, err = cli("run", no_images(tmp_path / "x.bag"), "--out", out)
-        assert code == 2
+        assert code == 3
         assert f"pid {proc.pid}" in err and "in use" in err
         assert len(err.strip().splitlines()) == 1
         with pytest.raises(Exception, match="in use"):
@@ -257,7 +257,7 @@ def test_bad_parameters_are_rejected_up_front(config, message, tmp_path, cli, se
     c.write_text(yaml.safe_dump(config))
     out = tmp_path / "out"
     code, _, err = cli("run", session, "--out", out, "--config", c)
-    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert code == 3 and message in err and len(err.strip().splitlines()) == 1
     assert not out.exists()  # nothing ran
     with pytest.raises(ConfigError):
         run_batch([session], tmp_path / "batch", overrides=config)
@@ -320,5 +320,14 @@ def test_out_that_is_a_file(session, tmp_path, cli):
     f = tmp_path / "afile"
     f.write_text("x")
     code, _, err = cli("run", session, "--out", f)
-    assert code == 2 and "not a folder" in err and "Traceback" not in err
+    assert code == 3 and "not a folder" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_batch_with_a_failed_log_exits_failed_and_says_how_many(tmp_path, cli):
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "empty.mcap").write_bytes(b"")
+    code, out, err = cli("batch", logs, "--out", tmp_path / "b")
+    assert code == 4  # doorlog.cli.exitcodes.FAILED
+    assert "0 of 1 logs ok" in out and "1 of 1 logs failed" in err and "Traceback" not in err

@@ -5,15 +5,15 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from doorlog.config import from_dict, load_yaml
 from doorlog.errors import ConfigError
+from doorlog.resources import configs_dir
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "configs" / "articulation.yaml"
+DEFAULT_CONFIG_PATH = configs_dir() / "articulation.yaml"
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,8 @@ from doorlog.util.progress import progress
 
 def register(app: typer.Typer) -> None:
     app.command("grasp")(grasp)
-    app.command("ik")(ik)
+    # negative numbers are values, not options: doorlog ik 2.1 0.86 0.72 -0.707 0 0 0.707
+    app.command("ik", context_settings={"ignore_unknown_options": True})(ik)
 
 
 def grasp(
@@ -32,7 +33,7 @@ def grasp(
         help="Simulator truth Parquet (LOG.truth.parquet) whose boxes to use as detections.",
     ),
     weights: Path | None = typer.Option(
-        None, "--weights", "-w", help="Detector checkpoint to run on each RGB image."
+        None, "--weights", help="Detector checkpoint to run on each RGB image."
     ),
     min_score: float = typer.Option(0.25, "--min-score", help="Detector boxes below are dropped."),
     urdf: Path | None = typer.Option(

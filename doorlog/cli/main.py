@@ -12,9 +12,9 @@ import os
 import sys
 
 import typer
-from typer._click.exceptions import ClickException
 
 from doorlog import __version__
+from doorlog.cli import exitcodes
 from doorlog.errors import DoorlogError
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -62,28 +62,33 @@ for _name in COMMAND_MODULES:
 
 
 def main() -> None:
-    """Entry point: user errors become one line on stderr and exit code 2, never a traceback."""
+    """Entry point: errors become one line on stderr and an exit code of
+    :mod:`doorlog.cli.exitcodes`, never a traceback."""
     try:
         code = app(standalone_mode=False)
         if isinstance(code, int) and code:  # typer returns e.g. 130 after Ctrl-C
-            if code == 130:
+            if code == exitcodes.INTERRUPTED:
                 print("doorlog: interrupted", file=sys.stderr)
             sys.exit(code)
 
     except DoorlogError as exc:
         print(f"doorlog: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        sys.exit(exitcodes.BAD_INPUT)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:
         print("doorlog: aborted", file=sys.stderr)
-        sys.exit(130)
+        sys.exit(exitcodes.INTERRUPTED)
     except KeyboardInterrupt:
         print("doorlog: interrupted", file=sys.stderr)
-        sys.exit(130)
-    except ClickException as exc:  # usage errors: typer's own message, exit 2
-        exc.show()
-        sys.exit(exc.exit_code)
+        sys.exit(exitcodes.INTERRUPTED)
+    except typer.TyperException as exc:  # usage errors: typer's own message
+        show = getattr(exc, "show", None)
+        if callable(show):
+            show()
+        else:
+            print(f"doorlog: usage error: {exc}", file=sys.stderr)
+        sys.exit(getattr(exc, "exit_code", exitcodes.USAGE))
     except Exception as exc:  # noqa: BLE001 - last line of defence against tracebacks
         if os.environ.get("DOORLOG_DEBUG"):
             raise
@@ -91,4 +96,4 @@ def main() -> None:
             f"doorlog: internal error: {type(exc).__name__}: {exc} (set DOORLOG_DEBUG=1 for a traceback)",
             file=sys.stderr,
         )
-        sys.exit(1)
+        sys.exit(exitcodes.INTERNAL)

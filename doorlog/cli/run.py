@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from doorlog.cli import exitcodes
+
 DEFAULT_SCENARIO = "cabinet-left"
 
 
@@ -71,7 +73,9 @@ def run(
             typer.echo(f"{what}: {out / name}")
 
     if not result.ok:
-        raise typer.Exit(1)
+        failed = [r.stage for r in result.records if r.status not in ("done", "cached")]
+        typer.echo(f"doorlog: {len(failed)} stage(s) did not finish: {', '.join(failed)}", err=True)
+        raise typer.Exit(exitcodes.FAILED)
 
 
 def batch(
@@ -117,8 +121,12 @@ def batch(
     per_log = summary[summary.stage == "(log)"]
     ok = int((per_log.status == "ok").sum())
     typer.echo(f"{ok} of {len(per_log)} logs ok; summary: {out / 'summary.parquet'}")
-    for _, r in per_log[per_log.status != "ok"].iterrows():
+    failed = per_log[per_log.status != "ok"]
+    for _, r in failed.iterrows():
         typer.echo(f"  failed: {r.log}: {r.reason}", err=True)
+    if len(failed):
+        typer.echo(f"doorlog: {len(failed)} of {len(per_log)} logs failed", err=True)
+        raise typer.Exit(exitcodes.FAILED)
 
 
 def view(

@@ -33,6 +33,7 @@ from typing import Any
 
 import yaml
 
+from doorlog import resources
 from doorlog.config import LogConfig, from_dict
 from doorlog.errors import ConfigError, DoorlogError
 from doorlog.pipeline.codehash import code_digest
@@ -82,7 +83,8 @@ class RunResult:
 
 
 def pipelines_dir() -> Path:
-    return Path(__file__).resolve().parents[2] / "pipelines"
+    """The named pipelines' folder (package data, :mod:`doorlog.resources`)."""
+    return resources.pipelines_dir()
 
 
 def _import_stages() -> None:

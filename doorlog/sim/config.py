@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from doorlog.config import from_dict, load_yaml
 from doorlog.errors import ConfigError
+from doorlog.resources import configs_dir
 
 
 @dataclass
@@ -130,7 +130,7 @@ class SimConfig:
     scene: SceneConfig = field(default_factory=SceneConfig)
 
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "configs" / "simulator.yaml"
+DEFAULT_CONFIG_PATH = configs_dir() / "simulator.yaml"
 
 
 def config_from_dict(data: dict[str, Any] | None) -> SimConfig:
