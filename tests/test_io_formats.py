@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import struct
+from pathlib import Path
 
 import logfactory as lf
 import numpy as np
@@ -32,6 +33,16 @@ def _check(info, exp, fmt):
     assert info["start_ns"] == lf.T0
     assert info["end_ns"] == lf.T0 + 1_000_000_000
     assert info["duration_s"] == pytest.approx(1.0)
+    # what mcap info / ros2 bag info show
+    assert info["messages"] == sum(exp.counts.values())
+    for t, v in info["topics"].items():
+        assert v["rate_hz"] == pytest.approx(exp.counts[t] / 1.0)
+    assert info["start_utc"].endswith("Z") and info["start_utc"] < info["end_utc"]
+    path = Path(info["path"])
+    files = [p for p in path.rglob("*") if p.is_file()] if path.is_dir() else [path]
+    assert info["size_bytes"] == sum(p.stat().st_size for p in files) > 0
+    assert info["compression"] in ({"none", "zstd", "lz4", "zstd+none", "lz4+none"} if fmt == "mcap"
+                                   else {"none"} if fmt == "rosbag2" else {"unknown"})  # fmt: skip
 
 
 def test_info_ros2_mcap_written_by_rosbags(tmp_path, cli):

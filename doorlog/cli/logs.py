@@ -19,7 +19,8 @@ def info(
     log: Path = typer.Argument(..., help="MCAP file, ROS 1 .bag, or ROS 2 bag folder."),
     as_json: bool = typer.Option(False, "--json", help="Print exactly one JSON object."),
 ) -> None:
-    """Format, time span and per-topic message type and count of a log."""
+    """Format, size, compression, time span, message total, and per topic the message type,
+    count and rate of a log (what ``mcap info`` and ``ros2 bag info`` show)."""
     from doorlog.io import open_log
 
     with open_log(log) as reader:
@@ -27,15 +28,29 @@ def info(
     if as_json:
         typer.echo(json.dumps(s.to_json()))
         return
-    typer.echo(f"path:     {s.path}")
-    typer.echo(f"format:   {s.format}")
-    typer.echo(f"start:    {s.start_ns} ns")
-    typer.echo(f"end:      {s.end_ns} ns")
-    typer.echo(f"duration: {s.duration_s:.3f} s")
+    from doorlog.io.base import utc
+
+    typer.echo(f"path:        {s.path}")
+    typer.echo(f"format:      {s.format}")
+    typer.echo(f"size:        {_size(s.size_bytes)}")
+    typer.echo(f"compression: {s.compression}")
+    typer.echo(f"start:       {utc(s.start_ns)} ({s.start_ns} ns)")
+    typer.echo(f"end:         {utc(s.end_ns)} ({s.end_ns} ns)")
+    typer.echo(f"duration:    {s.duration_s:.3f} s")
+    typer.echo(f"messages:    {s.messages}")
     width = max((len(t) for t in s.topics), default=5)
-    typer.echo(f"{'topic':<{width}}  {'type':<34} count")
+    typer.echo(f"{'topic':<{width}}  {'type':<34} {'count':>7} {'rate':>9}")
     for topic, t in sorted(s.topics.items()):
-        typer.echo(f"{topic:<{width}}  {t.type:<34} {t.count}")
+        typer.echo(f"{topic:<{width}}  {t.type:<34} {t.count:7d} {s.rate_hz(topic):6.2f} Hz")
+
+
+def _size(n: int) -> str:
+    """Bytes in B, KiB, MiB or GiB."""
+    for unit in ("B", "KiB", "MiB"):
+        if n < 1024:
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} GiB"
 
 
 def frames(

@@ -17,6 +17,7 @@ import logging
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -46,29 +47,62 @@ class TopicSummary:
 
 @dataclass
 class LogSummary:
+    """What ``doorlog info`` shows (the figures of ``mcap info`` and ``ros2 bag info``)."""
+
     path: str
     format: str
     start_ns: int
     end_ns: int
     topics: dict[str, TopicSummary]
     warnings: list[str] = field(default_factory=list)
+    size_bytes: int = 0  # the file, or every file of a bag folder
+    compression: str = "unknown"  # chunk or file compression: none, zstd, lz4, bz2, ...
 
     @property
     def duration_s(self) -> float:
         return max(0, self.end_ns - self.start_ns) / 1e9
 
+    @property
+    def messages(self) -> int:
+        """Messages of every topic."""
+        return sum(t.count for t in self.topics.values())
+
+    def rate_hz(self, topic: str) -> float:
+        """Mean message rate of ``topic`` over the log's span (0 when it has no span)."""
+        d = self.duration_s
+        return self.topics[topic].count / d if d > 0 else 0.0
+
     def to_json(self) -> dict[str, Any]:
         return {
             "path": self.path,
             "format": self.format,
+            "size_bytes": int(self.size_bytes),
+            "compression": self.compression,
             "start_ns": int(self.start_ns),
             "end_ns": int(self.end_ns),
+            "start_utc": utc(self.start_ns),
+            "end_utc": utc(self.end_ns),
             "duration_s": float(self.duration_s),
+            "messages": int(self.messages),
             "topics": {
-                t: {"type": s.type, "count": int(s.count)} for t, s in sorted(self.topics.items())
+                t: {"type": s.type, "count": int(s.count), "rate_hz": self.rate_hz(t)}
+                for t, s in sorted(self.topics.items())
             },
             "warnings": list(self.warnings),
         }
+
+
+def utc(stamp_ns: int) -> str:
+    """ISO 8601 UTC time of a nanosecond stamp, to the microsecond."""
+    t = datetime.fromtimestamp(int(stamp_ns) // 1000 / 1e6, tz=UTC)
+    return t.isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
+def path_size(path: Path) -> int:
+    """Bytes of a file, or of every file under a folder."""
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size if path.exists() else 0
 
 
 class LogReader:

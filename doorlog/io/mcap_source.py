@@ -28,6 +28,7 @@ from doorlog.io.base import (
     LogSummary,
     TopicSummary,
     check_encoding,
+    path_size,
     reorder,
     ros2_type_name,
 )
@@ -243,9 +244,24 @@ class McapReader(LogReader):
         if not any(counts.values()):
             self.warn("log holds no messages")
         self._cached_summary = LogSummary(
-            str(self.path), self.format, start, end, topics, self.warnings
+            str(self.path),
+            self.format,
+            start,
+            end,
+            topics,
+            self.warnings,
+            path_size(self.path),
+            self._compression(),
         )
         return self._cached_summary
+
+    def _compression(self) -> str:
+        """The chunks' compression (``none`` when uncompressed, several joined by ``+``), or
+        ``unknown`` without a summary section."""
+        if self._summary is None:
+            return "unknown"
+        kinds = sorted({c.compression or "none" for c in self._summary.chunk_indexes})
+        return "+".join(kinds) if kinds else "none"
 
     def topic_types(self) -> dict[str, str]:
         if self._summary is None and not self._channels:

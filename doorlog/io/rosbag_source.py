@@ -9,7 +9,7 @@ from typing import Any
 from rosbags.highlevel import AnyReader
 
 from doorlog.errors import DecodeError, LogFormatError
-from doorlog.io.base import LogReader, LogSummary, TopicSummary
+from doorlog.io.base import LogReader, LogSummary, TopicSummary, path_size
 from doorlog.io.records import Message  # noqa: F401 - re-exported for type users
 
 
@@ -46,7 +46,28 @@ class RosbagReader(LogReader):
             end -= 1  # rosbags reports the end as exclusive (last stamp + 1)
         if not total:
             self.warn("log holds no messages")
-        return LogSummary(str(self.path), self.format, start, end, topics, self.warnings)
+        return LogSummary(
+            str(self.path),
+            self.format,
+            start,
+            end,
+            topics,
+            self.warnings,
+            path_size(self.path),
+            self._compression(),
+        )
+
+    def _compression(self) -> str:
+        """A ROS 2 bag's ``compression_format`` (per file or message), ``none``; ``unknown``
+        for ROS 1 bags (rosbags keeps each chunk's compression to itself)."""
+        reader = self._reader.readers[0] if self._reader.readers else None
+        fmt = getattr(reader, "compression_format", None)
+        if self.format != "rosbag2":
+            return "unknown"
+        if not fmt:
+            return "none"
+        mode = getattr(reader, "compression_mode", None)
+        return f"{fmt} ({mode.lower()})" if mode else str(fmt)
 
     def _raw_messages(
         self, topics: Sequence[str] | None = None
