@@ -5,7 +5,12 @@ orientation ``R_i = R(n, q_i) R_0`` is the orientation at angle 0 turned about t
 the opening angle. Positions alone fix the radius only through the arc's curvature (a 3 mm bias
 of a 0.8 m door's track over 50 deg moves the fitted hinge by centimetres) and leave the axis's
 lean towards the arc poorly conditioned; the hand's turn measures the opening angle and the axis
-directly, so the radius follows from arc length over angle.
+directly, so the radius follows from arc length over angle. Two uses:
+
+* :func:`turn_evidence`: the hand's twist about the fitted hinge axis joins every model's score
+  (a hinge predicts the arc's angle, a slide or a still handle a constant), so a short slide
+  bowed by the grasp's bias is not called an arc;
+* :func:`refine_revolute` (through :func:`refine_selection`): the selected hinge's parameters.
 
 :func:`refine_revolute` is a joint weighted least-squares fit over the centre, the axis, the
 radius, ``R_0`` and one angle per observation:
