@@ -29,7 +29,7 @@ import pandas as pd
 
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.models import PrismaticModel, _unit
-from doorlog.articulation.select import Selection
+from doorlog.articulation.select import Selection, fitted_rows
 
 TRUNCATE = 3.0  # widths within which the track's direction counts as along / across the front
 
@@ -89,10 +89,7 @@ def refine_slide(
     model = fit.model
     if not isinstance(model, PrismaticModel):
         return sel
-    pts = np.asarray(points, float)
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
-    head, tail = sel.trimmed
-    pts = pts[head : len(pts) - tail]
+    pts = np.asarray(points, float)[fitted_rows(sel, points)]
     w = np.asarray(fit.inliers, bool)
     if len(w) != len(pts):
         return sel

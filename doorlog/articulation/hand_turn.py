@@ -40,8 +40,9 @@ from scipy.sparse import csr_matrix
 from scipy.spatial.transform import Rotation
 
 from doorlog.articulation.config import ArticulationConfig
+from doorlog.articulation.mlesac import max_loglik_sigma
 from doorlog.articulation.models import RevoluteModel, _orthonormal, _unit
-from doorlog.articulation.select import Selection, bic, fit_status, posteriors
+from doorlog.articulation.select import Selection, bic, fit_status, fitted_rows, posteriors
 
 _N_GLOBAL = 9  # centre (3), axis tilt (2), radius (1), R_0 perturbation (3)
 
@@ -181,7 +182,6 @@ def refine_revolute(
     rigid = float(w_ori.mean())
     if rigid < cfg.turn_min_rigid or not 0.0 < r < np.inf:
         return None
-    c, n, r, r_0, q = unpack(x)
     out = RevoluteModel.from_row(np.concatenate([c, n, [r]]), pts, w_pos)
     # the hand's orientation at the refined model's angle 0
     qm = out.configuration(pts)
@@ -207,9 +207,7 @@ def aligned(
             f"hand orientation not used: {quats.shape} quaternions for {len(pts)} observations"
         )
         return None
-    ok = np.all(np.isfinite(pts), axis=1)
-    head, tail = sel.trimmed
-    keep = np.flatnonzero(ok)[head : int(ok.sum()) - tail]
+    keep = fitted_rows(sel, pts)
     q = valid_quaternions(quats[keep], len(keep))
     if q is None or len(keep) != sel.n:
         return None
@@ -224,20 +222,12 @@ def hand_twist(quats: np.ndarray, axis: np.ndarray) -> np.ndarray:
     return np.unwrap(2.0 * np.arctan2(rel[:, :3] @ _unit(axis), rel[:, 3]))
 
 
-def twist_loglik(residuals: np.ndarray, floor: float, iterations: int = 20) -> float:
+def twist_loglik(residuals: np.ndarray, floor: float) -> float:
     """Log-likelihood of twist residuals [rad]: a Gaussian (sigma by EM, at least ``floor``)
-    plus outliers uniform on [-pi, pi], the mixture weight by EM."""
+    plus outliers uniform on [-pi, pi], the mixture weight at its maximum
+    (:func:`~doorlog.articulation.mlesac.max_loglik_sigma` in one dimension)."""
     e = np.asarray(residuals, float)
-    p_out = 1.0 / (2.0 * math.pi)
-    gamma, sigma = 0.8, max(float(np.std(e)), floor)
-    for _ in range(iterations):
-        p_in = np.exp(-0.5 * (e / sigma) ** 2) / (math.sqrt(2.0 * math.pi) * sigma)
-        z = gamma * p_in / (gamma * p_in + (1.0 - gamma) * p_out)
-        gamma = float(np.clip(z.mean(), 1e-6, 1.0 - 1e-6))
-        if z.sum() > 0:
-            sigma = max(float(np.sqrt((z * e * e).sum() / z.sum())), floor)
-    p_in = np.exp(-0.5 * (e / sigma) ** 2) / (math.sqrt(2.0 * math.pi) * sigma)
-    return float(np.log(gamma * p_in + (1.0 - gamma) * p_out).sum())
+    return max_loglik_sigma(e, math.pi, floor, math.pi, dim=1, out_dim=1)[0]
 
 
 def turn_evidence(

@@ -235,14 +235,15 @@ def max_loglik_sigma(
     dim: int = 1,
     log_extent: float = 0.0,
     rounds: int = 20,
+    out_dim: int = 3,
 ) -> tuple[float, float, np.ndarray, float]:
-    """:func:`max_loglik` of 3-D positions with the inlier sigma estimated too (EM: ``sigma^2 =
-    sum z e^2 / (dim sum z)``), kept in ``[sigma_floor, sigma_max]``: the noise of the data,
+    """:func:`max_loglik` (of 3-D positions by default: ``out_dim``) with the inlier sigma
+    estimated too (EM: ``sigma^2 = sum z e^2 / (dim sum z)``), kept in ``[sigma_floor, sigma_max]``: the noise of the data,
     never below the tracker's bias floor nor above the most the model allows. Returns
     ``(loglik, gamma, z, sigma)``."""
     e = np.asarray(errors, float)
     sigma = float(sigma_max)
-    kw = {"dim": dim, "log_extent": log_extent, "out_dim": 3}
+    kw = {"dim": dim, "log_extent": log_extent, "out_dim": out_dim}
     ll, g, z = max_loglik(e, sigma, e_max, gamma_init, iterations, **kw)
     for _ in range(rounds):
         zs = float(z.sum())

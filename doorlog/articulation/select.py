@@ -203,6 +203,14 @@ def fit_all(
     return sel
 
 
+def fitted_rows(sel: Selection, points: np.ndarray) -> np.ndarray:
+    """Indices of the rows of ``points`` (as given to :func:`fit_all`) that ``sel`` was fitted
+    on: those with finite positions, less the release trim (``sel.trimmed``)."""
+    ok = np.all(np.isfinite(np.asarray(points, float)), axis=1)
+    head, tail = sel.trimmed
+    return np.flatnonzero(ok)[head : int(ok.sum()) - tail]
+
+
 def fit_status(sel: Selection, cfg: ArticulationConfig) -> str:
     """``ok``, or ``no model fits: ...`` when the selected moving model explains less than
     ``cfg.min_explained`` of the observations."""

@@ -73,7 +73,7 @@ def run(
             typer.echo(f"{what}: {out / name}")
 
     if not result.ok:
-        failed = [r.stage for r in result.records if r.status not in ("done", "cached")]
+        failed = [r.stage for r in result.unfinished]
         typer.echo(f"doorlog: {len(failed)} stage(s) did not finish: {', '.join(failed)}", err=True)
         raise typer.Exit(exitcodes.FAILED)
 

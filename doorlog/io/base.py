@@ -116,6 +116,23 @@ class LogReader:
         self._duplicates: dict[str, int] = {}  # topic -> duplicates dropped (most seen in a pass)
         self._late = 0  # messages still out of log-time order after reordering (most in a pass)
 
+    def _compression(self) -> str:
+        """The log's compression for :class:`LogSummary` (readers override it)."""
+        return "unknown"
+
+    def _make_summary(self, start: int, end: int, topics: dict[str, TopicSummary]) -> LogSummary:
+        """The summary of this log: the given span and topics, its size and compression."""
+        return LogSummary(
+            str(self.path),
+            self.format,
+            start,
+            end,
+            topics,
+            self.warnings,
+            path_size(self.path),
+            self._compression(),
+        )
+
     def warn(self, text: str) -> None:
         if text not in self.warnings:
             self.warnings.append(text)

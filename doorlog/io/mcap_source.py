@@ -28,7 +28,6 @@ from doorlog.io.base import (
     LogSummary,
     TopicSummary,
     check_encoding,
-    path_size,
     reorder,
     ros2_type_name,
 )
@@ -243,16 +242,7 @@ class McapReader(LogReader):
         topics = {t: TopicSummary(types[t], counts.get(t, 0)) for t in types}
         if not any(counts.values()):
             self.warn("log holds no messages")
-        self._cached_summary = LogSummary(
-            str(self.path),
-            self.format,
-            start,
-            end,
-            topics,
-            self.warnings,
-            path_size(self.path),
-            self._compression(),
-        )
+        self._cached_summary = self._make_summary(start, end, topics)
         return self._cached_summary
 
     def _compression(self) -> str:

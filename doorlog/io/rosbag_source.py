@@ -9,7 +9,7 @@ from typing import Any
 from rosbags.highlevel import AnyReader
 
 from doorlog.errors import DecodeError, LogFormatError
-from doorlog.io.base import LogReader, LogSummary, TopicSummary, path_size
+from doorlog.io.base import LogReader, LogSummary, TopicSummary
 from doorlog.io.records import Message  # noqa: F401 - re-exported for type users
 
 
@@ -46,16 +46,7 @@ class RosbagReader(LogReader):
             end -= 1  # rosbags reports the end as exclusive (last stamp + 1)
         if not total:
             self.warn("log holds no messages")
-        return LogSummary(
-            str(self.path),
-            self.format,
-            start,
-            end,
-            topics,
-            self.warnings,
-            path_size(self.path),
-            self._compression(),
-        )
+        return self._make_summary(start, end, topics)
 
     def _compression(self) -> str:
         """A ROS 2 bag's ``compression_format`` (per file or message), ``none``; ``unknown``

@@ -132,7 +132,7 @@ def run_job(job: LogJob) -> list[dict[str, Any]]:
         }
         for r in res.records
     ]
-    failed = [f"{r.stage}: {r.reason}" for r in res.records if r.status not in ("done", "cached")]
+    failed = [f"{r.stage}: {r.reason}" for r in res.unfinished]
     rows.append(
         {
             **base,

@@ -78,8 +78,13 @@ class RunResult:
     records: list[StageRecord]
 
     @property
+    def unfinished(self) -> list[StageRecord]:
+        """The stages that neither ran nor came from the cache (failed or skipped)."""
+        return [r for r in self.records if r.status not in ("done", "cached")]
+
+    @property
     def ok(self) -> bool:
-        return all(r.status in ("done", "cached") for r in self.records)
+        return not self.unfinished
 
 
 def pipelines_dir() -> Path:
