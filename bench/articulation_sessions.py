@@ -3,7 +3,7 @@
 For each robot scenario of ``doorlog.sim.scene.SCENARIOS`` (the ``human-demo*`` ones are left
 out) and each scene seed, a session is simulated into a temporary folder, the pipeline is run
 up to and including ``articulation`` (ingest, detect, grasp, unlatch, trajectories,
-articulation; grasp uses the simulator's truth boxes with the default ``boxes: auto``) and
+articulation; grasp uses the detector's boxes, as the default pipeline does) and
 ``articulation.json`` is scored against the target door of the truth doors table with
 ``doorlog.report.scores.articulation_scores``.
 

@@ -6,7 +6,9 @@ to memory first; then, timed: per-box features (ROI, outlier removal, voxel grid
 handle-door assignment, TF lookups, self-occlusion check) and the grasp poses in odom, as in
 ``doorlog grasp``. IK: solves of random
 reachable gripper poses (forward kinematics of random joint values) and of the stage's grasp
-poses. Also times the literal filter order on a few door boxes. Targets: >= 50 frames/s, IK < 5 ms.
+poses. Also times the literal filter order on a few door boxes. The geometry is timed with the
+fallbacks (``fallbacks.ring``, ``fallbacks.proposals``) off (the baseline, same process) and on,
+with all boxes, door boxes only and handle boxes only. Targets: >= 50 frames/s, IK < 5 ms.
 
     .venv/bin/python bench/grasp.py [--cache /tmp/doorlog-bench] [--repeat 3]
 """
@@ -90,23 +92,42 @@ def main() -> None:
     rng = np.random.default_rng(0)
     grasps: list[dict] = []
     h, w = frames[0][1].shape
-    for with_tf in (False, True):
+
+    def timed(cfg: GraspConfig, keep, with_tf: bool) -> float:
+        """Best frames/s over ``repeat`` passes, boxes filtered by ``keep``."""
         best = np.inf
         for _ in range(a.repeat):
             t0 = time.perf_counter()
             for stamp, depth, k, dets, t, tf, cam in frames:
                 if with_tf:  # as the stage does per frame: camera pose, arm for self-occlusion
                     t = tf.lookup("odom", cam, stamp)
-                feats = frame_features(dets, depth, k, cfg, rng)
+                feats = frame_features([d for d in dets if keep(d)], depth, k, cfg, rng)
                 if with_tf and (pts := robot_points(tf, cam, stamp, cfg)) is not None:
                     mark_self_occlusion(feats, pts, k, cfg)
                 _, g = frame_rows(stamp, feats, t, "", cfg)
-                grasps += g
+                grasps.extend(g)
             best = min(best, time.perf_counter() - t0)
-        what = "+ TF lookups and self-occlusion" if with_tf else "(features and grasp poses)"
-        print(f"geometry+grasp {what}: {len(frames)} frames {w}x{h}, "
-              f"{n_boxes / len(frames):.1f} boxes/frame (3-6): {len(frames) / best:.1f} frames/s, "
-              f"{best / n_boxes * 1e3:.2f} ms/box (target >= 50 frames/s)")  # fmt: skip
+        return len(frames) / best
+
+    off = dataclasses.replace(
+        cfg, fallbacks=dataclasses.replace(cfg.fallbacks, ring=False, proposals=False)
+    )
+    every = lambda d: True  # noqa: E731
+    base = timed(off, every, True)
+    print(f"{len(frames)} frames {w}x{h}, {n_boxes / len(frames):.1f} boxes/frame (3-6); "
+          f"target >= 50 frames/s")  # fmt: skip
+    runs = [
+        ("fallbacks off (baseline)", off, every, False),
+        ("fallbacks off (baseline), + TF lookups and self-occlusion", off, every, True),
+        ("fallbacks on (ring + proposals), all boxes", cfg, every, True),
+        ("fallbacks on, door boxes only (proposals find the handles)", cfg,
+         lambda d: d.cls in DOOR_CLASSES, True),
+        ("fallbacks on, handle boxes only (ring planes)", cfg,
+         lambda d: d.cls not in DOOR_CLASSES, True),
+    ]  # fmt: skip
+    for name, c, keep, with_tf in runs:
+        fps = base if (c is off and with_tf) else timed(c, keep, with_tf)
+        print(f"geometry+grasp, {name}: {fps:.1f} frames/s ({fps / base:.2f}x baseline with TF)")
 
     lit = dataclasses.replace(cfg, filters=dataclasses.replace(cfg.filters, order="literal"))
     door_frames = [

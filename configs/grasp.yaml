@@ -33,11 +33,30 @@ handle:
   robot_frames: [arm_flex_link, arm_roll_link, hand_palm_link]  # the arm in TF ([]: no check)
   robot_radius: 0.055      # m, arm as balls along it; over a handle box or this near: "occluded
                            # by the robot"
+fallbacks:                 # geometry that does not depend on one box
+  ring: true               # handle box without a door box: door plane from a ring of depth around it
+  ring_margin: 0.08        # m, ring width at the handle's depth
+  ring_max_points: 600     # ring pixels kept (pixel stride as for ROIs)
+  proposals: true          # door boxes: connected points in front of the plane are handle proposals
+  proposal_max_points: 6000  # door box pixels looked at (pixel stride chosen to keep about these)
+  proposal_min_height: 0.02  # m in front of the door plane, at least
+  proposal_max_height: 0.10  # m, at most
+  proposal_min_points: 6   # pixels of a proposal (at that stride)
+  proposal_min_length: 0.03  # m, longest extent along the door plane
+  proposal_max_length: 0.45  # m
+  proposal_max_width: 0.08 # m, extent across the longest
+  proposal_support_tol: 0.015  # m, the pixels around a proposal this near the door plane ...
+  proposal_min_support: 0.6    # ... at least this part of them (a handle is mounted on the panel)
+  proposal_score: 0.3      # score of a proposal in the tables
 grasp:
   standoff: 0.07           # m, gripper goal this far back along the handle z
   horizontal_roll_deg: 90.0
 tracks:
   gate: 0.1                # m, farther from every track's latest position: a new handle
+  duplicate_radius: 0.04   # m, two ok handles of one frame this near are one handle: the better box
+                           # (detector before proposal, then score) kept, the other "duplicate"
+  min_proposal_frames: 3   # a track of geometric proposals only, seen in fewer frames: its rows
+                           # "unconfirmed proposal", no track
   outlier_mad: 3.0         # track average drops samples beyond this many robust deviations
 ik:
   frame: hand_palm_link

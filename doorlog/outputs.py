@@ -1,6 +1,6 @@
 """The JSON outputs of a processed log, as typed records: ``info.json`` (:class:`LogInfo`),
-``articulation.json`` (:class:`ArticulationResult`) and ``trajectory_summary.json``
-(:class:`TrajectorySummary`).
+``grasp_summary.json`` (:class:`GraspSummary`), ``articulation.json``
+(:class:`ArticulationResult`) and ``trajectory_summary.json`` (:class:`TrajectorySummary`).
 
 Writers build the record and call :func:`write_output`; readers call :meth:`load` on the class,
 which names the file and the field when the JSON is not what the stage writes. (The Parquet
@@ -138,6 +138,34 @@ class LogInfo(_Output):
 
 
 FITTED = ("rigid", "prismatic", "revolute")
+
+
+@dataclass
+class GraspSummary(_Output):
+    """``grasp_summary.json``: which boxes the grasp stage used (``boxes``: ``detections`` or
+    ``truth``), what it got from them and, when no handle could be grasped, why (``status``
+    ``ok``, ``no detections`` or ``no handle grasps``, with a ``reason``)."""
+
+    FILE: ClassVar[str] = "grasp_summary.json"
+    boxes: str
+    status: str
+    frames: int = 0  # RGB-D frames looked at
+    frames_with_boxes: int = 0
+    boxes_by_source: dict[str, int] = field(default_factory=dict)  # detector, proposal, truth
+    handle_rows: int = 0
+    ok_grasps: int = 0
+    handle_tracks: int = 0
+    ring_plane: int = 0  # handle rows segmented on a depth ring (no door box)
+    reason: str | None = None
+
+    BOXES: ClassVar[tuple[str, ...]] = ("detections", "truth")
+    STATUSES: ClassVar[tuple[str, ...]] = ("ok", "no detections", "no handle grasps")
+
+    def _check(self, where: str) -> None:
+        if self.boxes not in self.BOXES:
+            raise ValueError(f"unknown boxes {self.boxes!r}")
+        if self.status not in self.STATUSES:
+            raise ValueError(f"unknown status {self.status!r}")
 
 
 @dataclass

@@ -207,6 +207,7 @@ class | string | `door`, `handle`, `cabinet_door` or `refrigerator_door`
 score | float64 | detector confidence (1 for truth boxes)
 x1 y1 x2 y2 | float64 | the box, pixels (x right, y down)
 object_id | string | the true object's id for truth boxes, else empty
+source | string | where the box came from: `detector`, `truth` (the simulator's boxes, an ablation) or `proposal` (a geometric handle proposal in a door box)
 stride | int64 | pixel stride used for the ROI (1: every pixel)
 n_roi | int64 | ROI pixels looked at (after the stride)
 n_finite | int64 | of those, with valid depth
@@ -219,11 +220,12 @@ normal_odom_x normal_odom_y normal_odom_z | float64 | the normal in odom (TF at 
 centroid_odom_x centroid_odom_y centroid_odom_z | float64 | the centroid in odom, m; NaN without TF
 orientation | string | handles: `horizontal` (box wider than tall) or `vertical`; empty for doors
 door_index | int64 | handles: `det_index` of the assigned door box, -1 if none
-handle_plane | string | handles: `door` (segmented on the door's plane) or `roi` (on the handle box's own plane)
+handle_plane | string | handles: `door` (segmented on the door's plane), `roi` (on the handle box's own plane) or `ring` (no door box: on the plane of a depth ring around the handle box)
 n_handle | int64 | handles: number of handle points (off the plane)
 handle_cam_x handle_cam_y handle_cam_z | float64 | handles: the handle position, optical frame, m
 handle_odom_x handle_odom_y handle_odom_z | float64 | handles: the handle position in odom, m
-status | string | `ok` or why not (`docs/grasp.md`, Statuses)
+status | string | `ok` or why not, a short fixed phrase (`docs/grasp.md`, Statuses)
+detail | string | the figures behind a status that is not `ok` (e.g. `12 < 30`), else empty
 """,
 )
 
@@ -235,16 +237,18 @@ stamp_ns | int64 | {STAMP}
 det_index | int64 | index of the box among the frame's detections
 handle_id | int64 | track id of the physical handle (0, 1, ...); -1 for rows not ok
 object_id | string | the true object's id for truth boxes, else empty
-score | float64 | detector confidence (1 for truth boxes)
+source | string | `detector`, `truth` or `proposal` (as in features)
+score | float64 | detector confidence (1 for truth boxes, `fallbacks.proposal_score` for proposals)
 door_index | int64 | `det_index` of the assigned door box (-1: none)
-door_class | string | class of the assigned door box (empty: none)
+door_class | string | class of the assigned door box (empty: none, e.g. a handle segmented on a depth ring)
 orientation | string | `horizontal` or `vertical`
 handle_x handle_y handle_z | float64 | handle centroid in odom, m (also on some non-ok rows, e.g. occluded, when a position was computed)
 normal_x normal_y normal_z | float64 | inward door normal in odom (unprojected)
 handle_qx handle_qy handle_qz handle_qw | float64 | handle frame {QUAT} in odom (METHOD's R; origin = `handle_x..z`)
 grasp_x grasp_y grasp_z | float64 | gripper goal position in odom, m (7 cm back along the handle z)
 grasp_qx grasp_qy grasp_qz grasp_qw | float64 | gripper goal {QUAT} in odom (handle frame, rolled 90 deg about z if horizontal)
-status | string | `ok` or why not
+status | string | `ok` for a good grasp, else why not (a short fixed phrase, as in features)
+detail | string | the figures behind a status that is not `ok`, else empty
 """,
 )
 
@@ -429,6 +433,7 @@ cls | string | `door`, `handle`, `cabinet_door`, `refrigerator_door`
 x0 y0 x1 y1 | float64 | box of the object's projected mesh, clipped to the image (pixels, x right, y down, pixel edges: a pixel `i` spans `[i, i+1)`); a door's box includes its handle
 vx0 vy0 vx1 vy1 | int64 | box of the object's visible pixels (`x1`/`y1` exclusive); 0 when not visible
 visible_px | int64 | number of pixels where the object is the first surface hit
+visible_fraction | float64 | `visible_px` over the area of the convex hull of the object's projected mesh (not clipped to the image), 0..1: occlusion and truncation together; under 0.3 the object is `difficult` for detection scores
 truncated | bool | the projection leaves the image (or the object is partly behind the camera)
 cx cy cz | float64 | 3-D centroid: the handle's grip centroid (handles) or the panel's centre (doors) at that frame
 nx ny nz | float64 | unit door normal at that frame, pointing into the door (away from the side the handle is on), as METHOD.md's handle z

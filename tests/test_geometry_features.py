@@ -7,67 +7,11 @@ import math
 
 import numpy as np
 import pytest
+from depth_scene import HANDLES, N_IN, P0, H, K, W, scene  # noqa: F401
 
 from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import Detection
 from doorlog.geometry.features import OK, frame_features
-
-W, H = 640, 480
-K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
-A = math.radians(20.0)
-P0 = np.array([-0.1, 0.0, 2.0])  # door centre (camera frame)
-U = np.array([math.cos(A), 0.0, math.sin(A)])  # door plane, horizontal axis
-V = np.array([0.0, 1.0, 0.0])  # door plane, downwards
-N_IN = np.cross(U, V)  # into the door, away from the camera
-DOOR = (-0.4, 0.4, -0.6, 0.6)  # u0, u1, v0, v1 (m)
-# handles: (u centre, v centre, half width u, half height v, height in front of the door)
-HANDLES = {"h_bar": (0.25, 0.05, 0.06, 0.015, 0.05), "v_bar": (-0.25, 0.0, 0.015, 0.08, 0.04)}
-
-
-def _rays() -> np.ndarray:
-    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
-    return np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
-
-
-def _project(p: np.ndarray) -> np.ndarray:
-    q = p @ K.T
-    return q[:, :2] / q[:, 2:] + 0.5  # pixel (x, y) covers [x, x + 1)
-
-
-def _rect(uc, vc, hu, hv, h) -> np.ndarray:
-    c = P0 + uc * U + vc * V - h * N_IN
-    return np.array([c + su * hu * U + sv * hv * V for su in (-1, 1) for sv in (-1, 1)])
-
-
-def scene(noise: float = 0.001, seed: int = 0) -> tuple[np.ndarray, list[Detection], dict]:
-    """Depth image (wall at 4 m, door plane, box-shaped handles), boxes and truth."""
-    rng = np.random.default_rng(seed)
-    r = _rays()
-    depth = np.full((H, W), 4.0)
-    t = (N_IN @ P0) / (r @ N_IN)
-    hit = P0 + 0  # noqa: F841 - readability
-    pts = r * t[..., None]
-    du, dv = (pts - P0) @ U, (pts - P0) @ V
-    on_door = (du >= DOOR[0]) & (du <= DOOR[1]) & (dv >= DOOR[2]) & (dv <= DOOR[3])
-    depth[on_door] = t[on_door]
-    truth: dict = {}
-    dets = []
-    for name, (uc, vc, hu, hv, h) in HANDLES.items():
-        th = (N_IN @ P0 - h) / (r @ N_IN)
-        p = r * th[..., None]
-        c = P0 + uc * U + vc * V - h * N_IN
-        on = (np.abs((p - c) @ U) <= hu) & (np.abs((p - c) @ V) <= hv)
-        depth[on] = th[on]
-        truth[name] = c
-        xy = _project(_rect(uc, vc, hu, hv, h))
-        dets.append(Detection(0, "handle", 0.9, *(xy.min(0) - 2), *(xy.max(0) + 2), name))
-    xy = _project(_rect(0.0, 0.0, 0.4, 0.6, 0.0))
-    dets.insert(0, Detection(0, "door", 0.95, *xy.min(0), *xy.max(0), "door"))
-    depth += rng.normal(0, noise, depth.shape)
-    fly = rng.random(depth.shape) < 0.005  # flying pixels
-    depth[fly] = rng.uniform(0.5, 4.0, fly.sum())
-    depth[rng.random(depth.shape) < 0.02] = np.nan  # dropouts
-    return depth.astype(np.float32), dets, truth
 
 
 def _cfg(**handle) -> GraspConfig:
@@ -143,14 +87,8 @@ def test_bad_boxes_get_a_status_and_the_others_go_on():
     assert status[3] == "box outside image"
     assert status[4] == "no valid depth in box"
     assert status[5].startswith("too few points in box")
-    assert status[6] == "no door for handle" or status[7].startswith("no handle points")
-
-
-def test_handle_without_any_door():
-    depth, dets, _ = scene()
-    feats = frame_features(dets[1:], depth, K, GraspConfig())  # the door box is missing
-    assert [f.status for f in feats] == ["no door for handle"] * 2
-    assert np.isfinite(feats[0].position_cam).all()  # from the handle box's own plane
+    assert status[6].startswith("no handle points")  # the ring plane is the wall: nothing on it
+    assert status[7] == "handle cut by the image border"
 
 
 def test_all_nan_depth():

@@ -89,7 +89,7 @@ def test_stage_killed_mid_write_is_redone(session, tmp_path, sig):
     run_pipeline(load_pipeline("default"), session, clean)
     run_pipeline(load_pipeline("default"), session, out)
     cfg = tmp_path / "detections.yaml"
-    cfg.write_text("grasp: {boxes: detections}\n")
+    cfg.write_text("grasp: {boxes: truth}\n")
     proc = start_run(session, out, "--config", cfg, stall="after:features.parquet")
     wait_for_stall(proc)
     partial = pd.read_parquet(out / "features.parquet")  # the detections run's, already renamed
@@ -238,7 +238,7 @@ def test_second_run_into_a_busy_folder_is_refused(session, tmp_path, cli):
         ({"detect": {"conf": -1}}, "detect.conf: -1.0 is out of range (must be >= 0.0)"),
         ({"view": {"every": -3}}, "view.every: -3 is out of range (must be >= 1)"),
         ({"detect": {"stride": "two"}}, "detect.stride: expected an integer, got 'two'"),
-        ({"grasp": {"boxes": "mine"}}, "grasp.boxes: 'mine' is not one of auto, truth, detections"),
+        ({"grasp": {"boxes": "mine"}}, "grasp.boxes: 'mine' is not one of detections, truth"),
         ({"grasp": {"config": {"plane": {"nope": 1}}}}, "grasp.config.plane: unknown key(s) nope"),
         ({"log": {"topics": {"rgb": [3]}}}, "log.topics.rgb[0]: expected a string, got 3"),
         (

@@ -233,6 +233,7 @@ def detect_cmd(
             batch=batch,
             detector=det,
             class_names=list(names),
+            warn=lambda w: typer.echo(f"warning: {w}", err=True),
         )
         typer.echo(f"{len(df)} detections in {out / 'detections.parquet'}")
         return

@@ -30,7 +30,7 @@ def grasp(
     truth_boxes: Path | None = typer.Option(
         None,
         "--truth-boxes",
-        help="Simulator truth Parquet (LOG.truth.parquet) whose boxes to use as detections.",
+        help="Simulator truth Parquet (LOG.truth.parquet) whose boxes to use (an ablation).",
     ),
     weights: Path | None = typer.Option(
         None, "--weights", help="Detector checkpoint to run on each RGB image."
@@ -49,10 +49,10 @@ def grasp(
 ) -> None:
     """Door planes, handle positions, grasp poses in odom and whole-body IK per handle.
 
-    Boxes come from --detections, else --weights (the detector), else --truth-boxes, else the
-    simulator truth beside LOG (LOG.truth.parquet) when present, else the default detector.
-    Writes OUT/features.parquet (per box), OUT/grasps.parquet (per handle per frame) and
-    OUT/ik.parquet (per handle track); columns in docs/grasp.md.
+    Boxes come from --detections, else --truth-boxes (the simulator's, only when asked for),
+    else the detector (--weights, or the default model). Writes OUT/features.parquet (per box),
+    OUT/grasps.parquet (per handle per frame), OUT/ik.parquet (per handle track) and
+    OUT/grasp_summary.json; columns in docs/grasp.md.
     """
     from doorlog.config import LogConfig, load_config
     from doorlog.geometry.config import load_grasp_config
@@ -61,24 +61,24 @@ def grasp(
         load_detections,
         load_truth_boxes,
         table_source,
-        truth_path,
     )
     from doorlog.geometry.stage import run_stage, validate, write_outputs
+    from doorlog.outputs import write_output
 
     cfg = load_grasp_config(config)
     validate(cfg)
     lcfg = load_config(LogConfig, log_config)
     if urdf is not None and not urdf.is_file():
         raise DoorlogError(f"{urdf}: URDF not found")
+    kind = "truth" if truth_boxes is not None and detections is None else "detections"
     if detections is not None:
         source, what = table_source(load_detections(detections)), str(detections)
+    elif truth_boxes is not None:
+        source, what = table_source(load_truth_boxes(truth_boxes)), f"truth boxes {truth_boxes}"
     elif weights is not None:
         if not weights.is_file():
             raise DoorlogError(f"{weights}: weights file not found")
         source, what = detector_source(weights, min_score), f"detector {weights}"
-    elif truth_boxes is not None or truth_path(log).is_file():
-        tp = truth_boxes or truth_path(log)
-        source, what = table_source(load_truth_boxes(tp)), f"truth boxes {tp}"
     else:
         source, what = detector_source(None, min_score), "the default detector"
     typer.echo(f"detections from {what}", err=True)
@@ -90,6 +90,10 @@ def grasp(
     with progress(total=total, desc="grasp", unit="frame") as bar:
         res = run_stage(log, source, cfg, lcfg, urdf, not no_ik, on_frame=lambda: bar.update(1))
     write_outputs(res, out)
+    summary = res.summary(kind)
+    write_output(out, summary)
+    if summary.status != "ok":
+        typer.echo(f"warning: {summary.status}: {summary.reason}", err=True)
     g = res.grasps
     ok = int((g["status"] == "ok").sum()) if len(g) else 0
     reach = int(res.ik["reachable"].sum()) if len(res.ik) else 0

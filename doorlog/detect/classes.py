@@ -24,3 +24,23 @@ def read_names(path: str) -> tuple[str, ...]:
     if not names:
         raise DoorlogError(f"class names file {path} is empty")
     return names
+
+
+def check_model_classes(names: list[str] | tuple[str, ...], where: str) -> list[str]:
+    """Warnings about a detector's class list against :data:`CLASS_NAMES`; a
+    :class:`DoorlogError` when it holds none of them (a checkpoint for another task)."""
+    canon = [canonical_name(n) for n in names]
+    known = [n for n in CLASS_NAMES if n in canon]
+    if not known:
+        raise DoorlogError(
+            f"{where}: the detector's classes ({', '.join(names) or 'none'}) include none of "
+            f"{', '.join(CLASS_NAMES)}: a checkpoint for another class list"
+        )
+    out = []
+    other = [n for n, c in zip(names, canon, strict=True) if c not in CLASS_NAMES]
+    if other:
+        out.append(f"{where}: boxes of class(es) {', '.join(other)} are dropped")
+    missing = [n for n in CLASS_NAMES if n not in canon]
+    if missing:
+        out.append(f"{where}: the detector has no class {', '.join(missing)}")
+    return out

@@ -40,11 +40,17 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 @dataclass
 class ImageBoxes:
     """Ground truth or detections of one image: xyxy ``boxes (K, 4)``, ``classes (K,)`` and
-    ``scores (K,)`` (ignored for ground truth)."""
+    ``scores (K,)`` (ignored for ground truth); ground truth may flag boxes ``difficult (K,)``
+    (VOC: a detection matching one is neither a hit nor a miss; empty: none is)."""
 
     boxes: np.ndarray
     classes: np.ndarray
     scores: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    difficult: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+
+    def difficult_mask(self) -> np.ndarray:
+        d = np.asarray(self.difficult, bool)
+        return d if len(d) == len(self.boxes) else np.zeros(len(self.boxes), bool)
 
     @staticmethod
     def from_labels(lab: Labels) -> ImageBoxes:
@@ -67,13 +73,16 @@ class ClassResult:
 def match_detections(
     gts: list[ImageBoxes], dets: list[ImageBoxes], cls: int, iou_thr: float
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """VOC matching for class ``cls``; returns (scores sorted decreasing, TP flags, n_gt)."""
+    """VOC matching for class ``cls``; returns (scores sorted decreasing, TP flags, n_gt).
+    Detections whose best match is a ``difficult`` truth box are dropped (neither TP nor FP),
+    and difficult boxes do not count in ``n_gt``."""
     n_gt = 0
-    gt_per_img = []
+    gt_per_img, hard_per_img = [], []
     for g in gts:
-        gb = g.boxes[g.classes == cls]
-        gt_per_img.append(gb)
-        n_gt += len(gb)
+        m = g.classes == cls
+        gt_per_img.append(g.boxes[m])
+        hard_per_img.append(g.difficult_mask()[m])
+        n_gt += int((~hard_per_img[-1]).sum())
     all_scores, all_img, all_box = [], [], []
     for i, d in enumerate(dets):
         m = d.classes == cls
@@ -89,6 +98,7 @@ def match_detections(
     order = np.argsort(-scores, kind="stable")
     scores, img, box = scores[order], img[order], box[order]
     tp = np.zeros(len(scores), bool)
+    keep = np.ones(len(scores), bool)
     matched = [np.zeros(len(g), bool) for g in gt_per_img]
     ious_cache: dict[int, np.ndarray] = {}
     img_pos: dict[int, int] = {}
@@ -104,10 +114,12 @@ def match_detections(
         if row.size == 0:
             continue
         j = int(np.argmax(row))
-        if row[j] >= iou_thr and not matched[i][j]:
+        if row[j] >= iou_thr and hard_per_img[i][j]:
+            keep[k] = False
+        elif row[j] >= iou_thr and not matched[i][j]:
             tp[k] = True
             matched[i][j] = True
-    return scores, tp, n_gt
+    return scores[keep], tp[keep], n_gt
 
 
 def pr_curve(tp: np.ndarray, n_gt: int) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,7 @@ def detect_log(
     detector: Callable[[list[np.ndarray]], list] | None = None,
     class_names: list[str] | None = None,
     topics: TopicConfig | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> pd.DataFrame:
     """Run the detector (default: the shipped model) on every ``stride``-th RGB image of ``log``;
     write the boxes with score >= ``conf`` to ``out`` (a parquet file) and return them.
@@ -40,7 +41,10 @@ def detect_log(
     ``detector`` (called on lists of BGR images, returning objects with ``boxes``, ``scores`` and
     ``classes``) and ``class_names`` replace the model built from ``weights``/``conf``; ``batch``
     is the number of images per call. The RGB topic is the first of ``topics.rgb`` in the log.
+    Class names are made canonical; boxes of classes doorlog does not know are dropped (``warn``
+    says so), and a model with none of its classes is a :class:`DoorlogError`.
     """
+    from doorlog.detect.classes import CLASS_NAMES, canonical_name, check_model_classes
     from doorlog.errors import DecodeError
     from doorlog.io import open_log, pick_topic
 
@@ -54,13 +58,17 @@ def detect_log(
         # onnxruntime when installed (several times faster on a CPU), else torch
         pred = predictor_for(weights, "auto", conf=conf)
         detector, class_names = pred, list(pred.class_names)
-    names = class_names or []
+    names = [canonical_name(n) for n in class_names or []]
+    if class_names is not None:
+        for w in check_model_classes(list(class_names), f"detector {weights or '(default)'}"):
+            if warn:
+                warn(w)
     rows: list[tuple] = []
 
     def flush(stamps: list[int], imgs: list[np.ndarray]) -> None:
         for t, d in zip(stamps, detector(imgs), strict=True):
             for (x1, y1, x2, y2), s, c in zip(d.boxes, d.scores, d.classes, strict=True):
-                if s >= conf:
+                if s >= conf and int(c) < len(names) and names[int(c)] in CLASS_NAMES:
                     rows.append(
                         (
                             int(t),

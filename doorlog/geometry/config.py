@@ -64,6 +64,27 @@ class HandleConfig:
 
 
 @dataclass(frozen=True)
+class FallbackConfig:
+    """Geometry that does not depend on one box: a door plane for a handle box without a door box
+    (a ring of depth around it), and handles no detector box holds (geometric proposals)."""
+
+    ring: bool = True  # handle box without a door box: door plane from a ring around the box
+    ring_margin: float = 0.08  # m, ring width at the handle's depth
+    ring_max_points: int = 600  # ring pixels kept (pixel stride as for ROIs)
+    proposals: bool = True  # door boxes: connected points in front of the plane are handles
+    proposal_max_points: int = 6000  # door box pixels looked at (pixel stride chosen to keep these)
+    proposal_min_height: float = 0.02  # m in front of the door plane, at least
+    proposal_max_height: float = 0.10  # m, at most
+    proposal_min_points: int = 6  # pixels of a proposal (at the stride)
+    proposal_min_length: float = 0.03  # m, longest extent along the door plane
+    proposal_max_length: float = 0.45  # m
+    proposal_max_width: float = 0.08  # m, extent across the longest
+    proposal_support_tol: float = 0.015  # m, pixels around a proposal this near the plane ...
+    proposal_min_support: float = 0.6  # ... at least this part of them: mounted on the panel
+    proposal_score: float = 0.3  # score of a proposal in the tables
+
+
+@dataclass(frozen=True)
 class GraspPoseConfig:
     """Gripper goal relative to the handle frame."""
 
@@ -76,6 +97,10 @@ class TrackConfig:
     """Association of handles across frames (odom)."""
 
     gate: float = 0.10  # m, a handle farther than this from every track starts a new track
+    duplicate_radius: float = (
+        0.04  # m, two handles of one frame this near are one (the better kept)
+    )
+    min_proposal_frames: int = 3  # a track of geometric proposals only needs this many frames
     outlier_mad: float = 3.0  # robust average: drop samples beyond this many MADs
 
 
@@ -102,6 +127,7 @@ class GraspConfig:
     filters: FilterConfig = field(default_factory=FilterConfig)
     plane: PlaneConfig = field(default_factory=PlaneConfig)
     handle: HandleConfig = field(default_factory=HandleConfig)
+    fallbacks: FallbackConfig = field(default_factory=FallbackConfig)
     grasp: GraspPoseConfig = field(default_factory=GraspPoseConfig)
     tracks: TrackConfig = field(default_factory=TrackConfig)
     ik: IKConfig = field(default_factory=IKConfig)

@@ -18,12 +18,13 @@ import pandas as pd
 
 from doorlog.detect.classes import CLASS_NAMES
 from doorlog.errors import DoorlogError
-from doorlog.schemas import DETECTIONS, TRUTH_BOXES, read_table
+from doorlog.schemas import DETECTIONS, read_table
 
 
 @dataclass(frozen=True, slots=True)
 class Detection:
-    """One box of one RGB image (pixels); ``object_id`` names the true object when known."""
+    """One box of one RGB image (pixels); ``object_id`` names the true object when known;
+    ``source``: ``detector``, ``truth`` (the simulator's boxes) or ``proposal`` (geometric)."""
 
     stamp_ns: int
     cls: str
@@ -33,12 +34,15 @@ class Detection:
     x2: float
     y2: float
     object_id: str = ""
+    source: str = "detector"
 
 
 DetectionSource = Callable[[int, np.ndarray], list[Detection]]
 
 
-def _from_frame(df: pd.DataFrame, where: str) -> dict[int, list[Detection]]:
+def _from_frame(
+    df: pd.DataFrame, where: str, source: str = "detector"
+) -> dict[int, list[Detection]]:
     bad = sorted(set(df["class"]) - set(CLASS_NAMES))
     if bad:
         raise DoorlogError(f"{where}: unknown class(es) {', '.join(map(str, bad))}")
@@ -56,7 +60,7 @@ def _from_frame(df: pd.DataFrame, where: str) -> dict[int, list[Detection]]:
         strict=True,
     )
     for s, c, sc, a, b, x, y, o in cols:
-        out.setdefault(int(s), []).append(Detection(int(s), c, sc, a, b, x, y, o))
+        out.setdefault(int(s), []).append(Detection(int(s), c, sc, a, b, x, y, o, source))
     return out
 
 
@@ -83,7 +87,9 @@ def load_truth_boxes(
     p = Path(path)
     if not p.is_file():
         raise DoorlogError(f"{p}: truth file not found")
-    df = read_table(p, TRUTH_BOXES)
+    from doorlog.sim.truth import read_truth_boxes
+
+    df = read_truth_boxes(p)
     df = df[df["visible_px"] >= min_visible_px]
     k = ("vx0", "vy0", "vx1", "vy1") if visible else ("x0", "y0", "x1", "y1")
     out = pd.DataFrame(
@@ -98,7 +104,7 @@ def load_truth_boxes(
             "object_id": df["object_id"],
         }
     )
-    return _from_frame(out, str(p))
+    return _from_frame(out, str(p), "truth")
 
 
 def table_source(
@@ -123,7 +129,7 @@ def table_source(
 
 
 def _fields(d: Detection) -> tuple:
-    return (d.cls, d.score, d.x1, d.y1, d.x2, d.y2, d.object_id)
+    return (d.cls, d.score, d.x1, d.y1, d.x2, d.y2, d.object_id, d.source)
 
 
 def detector_source(weights: str | Path | None, min_score: float = 0.25) -> DetectionSource:

@@ -45,7 +45,7 @@ class Feature:
     # handles only
     orientation: str = ""
     door: int = -1  # index of the assigned door feature in the frame
-    handle_plane: str = ""  # the plane the handle was segmented against: door | roi
+    handle_plane: str = ""  # the plane the handle was segmented against: door | roi | ring
     n_handle: int = 0
     position_cam: np.ndarray = field(default_factory=lambda: _NAN3.copy())
 
@@ -185,6 +185,42 @@ def assign_doors(feats: list[Feature], cfg: GraspConfig) -> None:
                 hf.door = j
 
 
+def _proposals(
+    feats: list[Feature], depth: np.ndarray, k: np.ndarray, cfg: GraspConfig
+) -> list[Feature]:
+    """Features of the geometric handle proposals of every door with a plane (those that pass
+    the ROI filters), none overlapping a detected handle box or each other."""
+    from doorlog.geometry.fallbacks import fuse_proposals, handle_proposals
+
+    cands = []
+    for f in feats:
+        if f.is_door and f.plane is not None:
+            cands += handle_proposals(f.det, *_oriented(f.plane), depth, k, cfg)
+    out = []
+    for det in fuse_proposals(cands, [f.det for f in feats if not f.is_door]):
+        pf = Feature(det, orientation=orientation_from_box(det.x1, det.y1, det.x2, det.y2))
+        if _filtered(pf, depth, k, cfg):
+            out.append(pf)
+    return out
+
+
+def _ring(
+    f: Feature, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig, rng: np.random.Generator
+) -> bool:
+    """A handle without a door: segment it against the plane of the depth ring around its box
+    (:func:`doorlog.geometry.fallbacks.ring_plane`); False when the ring gives no plane."""
+    from doorlog.geometry.fallbacks import ring_plane
+
+    fit = ring_plane(f.det, depth, k, cfg, rng)
+    if fit is None:
+        return False
+    f.plane, f.handle_plane = fit, "ring"
+    n, dd = _oriented(fit)
+    _handle_points(f, n, dd, cfg)
+    f.normal_cam = inward_normal_cam(fit.normal, fit.centroid)
+    return True
+
+
 def frame_features(
     dets: list[Detection],
     depth: np.ndarray,
@@ -192,7 +228,8 @@ def frame_features(
     cfg: GraspConfig,
     rng: np.random.Generator | None = None,
 ) -> list[Feature]:
-    """Features of all detections of one RGB-D frame (depth in metres, NaN invalid)."""
+    """Features of all detections of one RGB-D frame (depth in metres, NaN invalid), with the
+    geometric handle proposals of ``fallbacks.proposals`` appended after them."""
     rng = rng or np.random.default_rng(cfg.plane.seed)
     feats = [Feature(d) for d in dets]
     for f in feats:
@@ -200,9 +237,13 @@ def frame_features(
             f.orientation = orientation_from_box(f.det.x1, f.det.y1, f.det.x2, f.det.y2)
         if _filtered(f, depth, k, cfg) and f.is_door:
             _plane(f, cfg, rng)
+    if cfg.fallbacks.proposals:
+        feats += _proposals(feats, depth, k, cfg)
     assign_doors(feats, cfg)
     for f in feats:
         if f.is_door or f.status != OK:
+            continue
+        if f.door < 0 and cfg.fallbacks.ring and _ring(f, depth, k, cfg, rng):
             continue
         own = f.door < 0 or cfg.handle.segmentation == "roi"
         if not own:

@@ -24,7 +24,8 @@ from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import DetectionSource
 from doorlog.geometry.features import OK, Feature, frame_features
 from doorlog.geometry.grasp import grasp_from_camera, gripper_pose, handle_frame
-from doorlog.geometry.tracks import associate, robust_average
+from doorlog.geometry.tracks import associate, duplicates, robust_average
+from doorlog.outputs import GraspSummary
 from doorlog.schemas import FEATURES, GRASPS, IK, write_table
 from doorlog.util.geometry import matrix_to_quat
 
@@ -50,6 +51,36 @@ class StageResult:
     ik: pd.DataFrame
     frames: int  # frames with at least one detection
     geometry_seconds: float  # features + grasps, without decoding or detection
+    frames_seen: int = 0  # RGB-D frames of the log
+
+    def summary(self, boxes: str) -> GraspSummary:
+        """The stage's :class:`~doorlog.outputs.GraspSummary` (``boxes``: where boxes came from)."""
+        f, g = self.features, self.grasps
+        ok = int((g["status"] == OK).sum())
+        status, reason = OK, None
+        if not len(f):
+            status = "no detections"
+            reason = f"no door or handle box in any of the {self.frames_seen} RGB-D frames"
+        elif not ok:
+            status = "no handle grasps"
+            top = g["status"].value_counts()
+            reason = (
+                "no handle box or proposal in any frame"
+                if not len(g)
+                else "; ".join(f"{n} x {s}" for s, n in top.head(3).items())
+            )
+        return GraspSummary(
+            boxes=boxes,
+            status=status,
+            frames=self.frames_seen,
+            frames_with_boxes=self.frames,
+            boxes_by_source={str(k): int(v) for k, v in f["source"].value_counts().items()},
+            handle_rows=int(len(g)),
+            ok_grasps=ok,
+            handle_tracks=int(g.loc[g["handle_id"] >= 0, "handle_id"].nunique()),
+            ring_plane=int((f["handle_plane"] == "ring").sum()),
+            reason=reason,
+        )
 
 
 def validate(cfg: GraspConfig) -> None:
@@ -75,6 +106,19 @@ def _quat(m: np.ndarray | None, prefix: str) -> dict[str, float]:
     return {f"{prefix}{a}": float(x) for a, x in zip(_Q, q, strict=True)}
 
 
+def split_status(status: str) -> tuple[str, str]:
+    """A status as its short fixed phrase and the figures behind it:
+    ``"too few points in box (12 < 30)"`` -> ``("too few points in box", "12 < 30")``,
+    ``"no tf: <why>"`` -> ``("no tf", "<why>")``."""
+    if status.endswith(")") and " (" in status:
+        i = status.index(" (")
+        return status[:i], status[i + 2 : -1]
+    if ": " in status:
+        code, detail = status.split(": ", 1)
+        return code, detail
+    return status, ""
+
+
 def frame_rows(
     stamp_ns: int,
     feats: list[Feature],
@@ -95,6 +139,7 @@ def frame_rows(
         status = f.status
         if status == OK and t_odom_cam is None:
             status = f"no tf: {tf_error}"
+        code, detail = split_status(status)
         row = {
             "stamp_ns": stamp_ns,
             "det_index": i,
@@ -105,6 +150,7 @@ def frame_rows(
             "x2": d.x2,
             "y2": d.y2,
             "object_id": d.object_id,
+            "source": d.source,
             "stride": f.stride,
             "n_roi": f.n_roi,
             "n_finite": f.n_finite,
@@ -121,7 +167,8 @@ def frame_rows(
             "n_handle": f.n_handle,
             **_vec(f.position_cam, "handle_cam_"),
             **_vec(to_odom(f.position_cam), "handle_odom_"),
-            "status": status,
+            "status": code,
+            "detail": detail,
         }
         frows.append(row)
         if f.is_door:
@@ -147,6 +194,7 @@ def frame_rows(
                 "det_index": i,
                 "handle_id": -1,
                 "object_id": d.object_id,
+                "source": d.source,
                 "score": d.score,
                 "door_index": f.door,
                 "door_class": feats[f.door].det.cls if f.door >= 0 else "",
@@ -156,10 +204,29 @@ def frame_rows(
                 **_quat(h, "handle_"),
                 **_vec(None if g is None else g[:3, 3], "grasp_"),
                 **_quat(g, "grasp_"),
-                "status": status,
+                **dict(zip(("status", "detail"), split_status(status), strict=True)),
             }
         )
     return frows, grows
+
+
+def _unconfirmed_proposals(grasps: pd.DataFrame, min_frames: int) -> None:
+    """Tracks made of geometric proposals only, seen in fewer than ``min_frames`` frames, are
+    not handles yet: their rows get ``unconfirmed proposal`` and no track (ids renumbered)."""
+    tracked = grasps[grasps["handle_id"] >= 0]
+    by = tracked["handle_id"]
+    n_detected = (tracked["source"] != "proposal").groupby(by).sum()
+    n = tracked["stamp_ns"].groupby(by).nunique()
+    drop = n.index[(n_detected.to_numpy() == 0) & (n.to_numpy() < min_frames)]
+    if len(drop):
+        rows = grasps["handle_id"].isin(drop)
+        grasps.loc[rows, "detail"] = [
+            f"{n[h]} frame(s) < {min_frames}" for h in grasps.loc[rows, "handle_id"]
+        ]
+        grasps.loc[rows, "status"] = "unconfirmed proposal"
+        grasps.loc[rows, "handle_id"] = -1
+    ids = sorted(set(grasps["handle_id"]) - {-1})
+    grasps["handle_id"] = grasps["handle_id"].map({**{h: i for i, h in enumerate(ids)}, -1: -1})
 
 
 def _typed(df: pd.DataFrame, ints: list[str]) -> pd.DataFrame:
@@ -242,6 +309,23 @@ def robot_points(tf, cam_frame: str, stamp_ns: int, cfg: GraspConfig) -> np.ndar
     return np.array(out)
 
 
+def grip_point(tf, log_cfg: LogConfig, stamp_ns: int, cfg: GraspConfig) -> np.ndarray | None:
+    """Where the hand (``ik.frame``) holds a handle at ``stamp_ns``, in odom: ``grasp.standoff``
+    along its z (the grasp pose is the handle frame moved back along z); None without TF."""
+    try:
+        t = tf.lookup(log_cfg.frames.odom_frame, cfg.ik.frame, stamp_ns)
+    except TFLookupError:
+        return None
+    return t[:3, 3] + cfg.grasp.standoff * t[:3, 2]
+
+
+def _carrier(grips: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    if not grips:
+        return None
+    s = np.array(sorted(grips), dtype=np.int64)
+    return s, np.array([grips[int(t)] for t in s])
+
+
 def mark_self_occlusion(
     feats: list[Feature], pts: np.ndarray, k: np.ndarray, cfg: GraspConfig
 ) -> None:
@@ -285,12 +369,16 @@ def run_stage(
     rng = np.random.default_rng(cfg.plane.seed)
     frows: list[dict] = []
     grows: list[dict] = []
-    n_frames, secs = 0, 0.0
+    n_frames, n_seen, secs = 0, 0, 0.0
+    grips: dict[int, np.ndarray] = {}  # per frame: where the hand would hold a handle (odom)
     with open_log(log_path) as reader:
         tf = load_tf(reader, log_cfg)
         for fr in iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames):
+            n_seen += 1
             if on_frame:
                 on_frame()
+            if tf is not None and (g := grip_point(tf, log_cfg, fr.stamp_ns, cfg)) is not None:
+                grips[fr.stamp_ns] = g
             dets = source(fr.stamp_ns, fr.rgb)
             if not dets:
                 continue
@@ -334,20 +422,30 @@ def run_stage(
         ["stamp_ns", "det_index", "handle_id", "door_index"],
     )
     if len(grasps):
-        valid = (grasps["status"] == OK).to_numpy()
-        grasps["handle_id"] = associate(
-            grasps["stamp_ns"].to_numpy(),
-            grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float),
-            valid,
-            cfg.tracks.gate,
+        valid = (grasps["status"] == OK).to_numpy().copy()
+        pos = grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
+        rank = grasps["score"].to_numpy(float) + (grasps["source"] != "proposal").to_numpy()
+        dup = duplicates(
+            grasps["stamp_ns"].to_numpy(), pos, rank, valid, cfg.tracks.duplicate_radius
         )
+        is_dup = dup >= 0
+        if is_dup.any():
+            grasps.loc[is_dup, "status"] = "duplicate"
+            grasps.loc[is_dup, "detail"] = [
+                f"same handle as box {int(grasps['det_index'].iat[k])}" for k in dup[is_dup]
+            ]
+            valid &= ~is_dup
+        grasps["handle_id"] = associate(
+            grasps["stamp_ns"].to_numpy(), pos, valid, cfg.tracks.gate, _carrier(grips)
+        )
+        _unconfirmed_proposals(grasps, cfg.tracks.min_proposal_frames)
     solver = None
     if solve_ik and len(grasps):
         from doorlog.geometry.ik import WholeBodyIK
 
         solver = WholeBodyIK(urdf, cfg.ik)
     ik = track_table(grasps, cfg, solver)
-    return StageResult(features, grasps, ik, n_frames, secs)
+    return StageResult(features, grasps, ik, n_frames, secs, n_seen)
 
 
 def write_outputs(res: StageResult, out: str | Path) -> dict[str, Path]:

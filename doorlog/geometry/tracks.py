@@ -3,7 +3,8 @@
 Frames are taken in time order; the handles of a frame are matched one-to-one to the existing
 tracks (Hungarian assignment on the odom distance to each track's latest position, gated at
 ``tracks.gate``, so a handle that moves with its door keeps its id); unmatched handles start new
-tracks. Each track's pose is a robust average: the
+tracks. A handle the robot's hand holds is hidden by it while the door moves: a track last seen
+at the hand's grip point may match anywhere the grip point went since. Each track's pose is a robust average: the
 median position, samples farther than ``outlier_mad`` robust deviations dropped, the mean of the
 rest; the normal the renormalised mean of the kept samples' normals.
 """
@@ -16,23 +17,67 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 
-def associate(
-    stamps: np.ndarray, positions: np.ndarray, valid: np.ndarray, gate: float
+def duplicates(
+    stamps: np.ndarray, positions: np.ndarray, rank: np.ndarray, valid: np.ndarray, radius: float
 ) -> np.ndarray:
-    """Track ids (0, 1, ...; -1 where not ``valid``) of handle positions ``(N, 3)`` in odom."""
+    """Index of the row each ``valid`` row duplicates (-1: none): within one frame, a handle
+    position closer than ``radius`` to a better-ranked one (higher ``rank``) is the same
+    physical handle seen by two boxes."""
+    out = np.full(len(stamps), -1, dtype=np.int64)
+    order = np.argsort(stamps, kind="stable")
+    bounds = np.flatnonzero(np.diff(stamps[order])) + 1
+    for group in np.split(order, bounds):
+        rows = group[valid[group]]
+        if len(rows) < 2:
+            continue
+        rows = rows[np.argsort(-rank[rows], kind="stable")]
+        kept: list[int] = []
+        for r in rows:
+            near = [k for k in kept if np.linalg.norm(positions[r] - positions[k]) < radius]
+            if near:
+                out[r] = near[0]
+            else:
+                kept.append(int(r))
+    return out
+
+
+def associate(
+    stamps: np.ndarray,
+    positions: np.ndarray,
+    valid: np.ndarray,
+    gate: float,
+    carrier: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """Track ids (0, 1, ...; -1 where not ``valid``) of handle positions ``(N, 3)`` in odom.
+
+    ``carrier`` (stamps ``(M,)`` sorted, points ``(M, 3)``): where the robot's hand would hold a
+    handle (its grip point) at each frame. Once the grip point came within ``gate`` of a track's
+    last position, the hand may have carried that handle: a later handle also matches the track
+    when within ``gate`` of the grip point at any frame since (the door's handle, hidden by the
+    hand while it opens the door, keeps its track)."""
     n = len(stamps)
     ids = np.full(n, -1, dtype=np.int64)
     last: list[np.ndarray] = []
+    last_t: list[int] = []
     order = np.argsort(stamps, kind="stable")
     s_sorted = stamps[order]
     bounds = np.flatnonzero(np.diff(s_sorted)) + 1
+    cs, cp = carrier if carrier is not None else (np.zeros(0, np.int64), np.zeros((0, 3)))
+
     for group in np.split(order, bounds):
         rows = group[valid[group]]
         if not len(rows):
             continue
+        now = int(stamps[group[0]])
         matched: dict[int, int] = {}
         if last:
             cost = np.linalg.norm(positions[rows][:, None, :] - np.array(last)[None], axis=2)
+            for t in range(len(last)):
+                span = cp[(cs >= last_t[t]) & (cs <= now)]
+                reach = np.flatnonzero(np.linalg.norm(span - last[t], axis=1) <= gate)
+                if len(reach):  # the hand came to the handle: it may have carried it since
+                    d = np.linalg.norm(positions[rows][:, None, :] - span[reach[0] :][None], axis=2)
+                    cost[:, t] = np.minimum(cost[:, t], d.min(axis=1))
             big = np.where(cost <= gate, cost, 1e6)
             ri, ci = linear_sum_assignment(big)
             matched = {int(r): int(c) for r, c in zip(ri, ci, strict=True) if big[r, c] < 1e6}
@@ -41,8 +86,9 @@ def associate(
             if t is None:
                 t = len(last)
                 last.append(positions[r])
+                last_t.append(now)
             ids[r] = t
-            last[t] = positions[r]
+            last[t], last_t[t] = positions[r], now
     return ids
 
 

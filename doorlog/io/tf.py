@@ -8,6 +8,7 @@ raises :class:`~doorlog.errors.TFLookupError` saying which: failures are reporte
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -49,12 +50,16 @@ class TFBuffer:
         self._static: dict[str, tuple[str, np.ndarray]] = {}
         self.warnings: list[str] = []
         self._frames: set[str] | None = None  # cache of every frame name
+        # single-stamp edge poses of the latest stamps: the lookups of one frame (camera, arm)
+        # share most edges; cleared on every add
+        self._memo: dict[tuple[str, int], np.ndarray] = {}
 
     # -- filling -------------------------------------------------------------------------------
     def add(self, tr: Transform, static: bool = False) -> None:
         child, parent = tr.child_frame_id.lstrip("/"), tr.header.frame_id.lstrip("/")
         if not child or not parent or child == parent:
             return
+        self._memo.clear()
         if static:
             self._static[child] = (parent, matrix_from_pose(tr.translation, tr.rotation))
             self._frames = None
@@ -119,6 +124,45 @@ class TFBuffer:
         """``(N, 4, 4)`` poses of ``child`` in its parent at ``stamps``."""
         if child in self._static:
             return np.broadcast_to(self._static[child][1], (len(stamps), 4, 4))
+        if len(stamps) == 1:
+            key = (child, int(stamps[0]))
+            m = self._memo.get(key)
+            if m is None:
+                if len(self._memo) > 512:
+                    self._memo.clear()
+                m = self._memo[key] = self._interpolate_one(child, key[1])
+            return m
+        return self._interpolate(child, stamps)
+
+    def _interpolate_one(self, child: str, stamp: int) -> np.ndarray:
+        """:meth:`_interpolate` for one stamp without the array machinery (same numbers)."""
+        edge = self._dynamic[child]
+        s, t, q = edge.arrays()
+        if len(s) < 2 or not (s[0] - self.tolerance_ns <= stamp <= s[-1] + self.tolerance_ns):
+            return self._interpolate(child, np.array([stamp], dtype=np.int64))  # errors, 1 sample
+        i1 = min(max(int(np.searchsorted(s, stamp, side="right")), 1), len(s) - 1)
+        i0 = i1 - 1
+        s0, s1 = int(s[i0]), int(s[i1])
+        gap = s1 - s0
+        if gap > self.max_gap_ns and stamp not in (s0, s1):
+            return self._interpolate(child, np.array([stamp], dtype=np.int64))  # the gap error
+        a = min(max((stamp - s0) / max(gap, 1), 0.0), 1.0)
+        q0, q1 = q[i0], q[i1]
+        dot = float(q0 @ q1)
+        if dot < 0:
+            q1, dot = -q1, -dot
+        theta = math.acos(min(dot, 1.0))
+        sin = math.sin(theta)
+        if sin < 1e-8:
+            r = (1 - a) * q0 + a * q1
+        else:
+            r = (math.sin((1 - a) * theta) / sin) * q0 + (math.sin(a * theta) / sin) * q1
+        out = np.eye(4)[None]
+        out[0, :3, :3] = quat_to_matrix(r / np.linalg.norm(r))
+        out[0, :3, 3] = t[i0] + a * (t[i1] - t[i0])
+        return out
+
+    def _interpolate(self, child: str, stamps: np.ndarray) -> np.ndarray:
         edge = self._dynamic[child]
         s, t, q = edge.arrays()
         lo, hi = s[0] - self.tolerance_ns, s[-1] + self.tolerance_ns

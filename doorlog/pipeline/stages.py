@@ -57,8 +57,8 @@ class DetectParams:
 
 @dataclass(frozen=True)
 class GraspParams:
-    # detections: the detector's boxes; truth: the simulator's (ablations); auto: truth if present
-    boxes: str = bounded("auto", choices=("auto", "truth", "detections"))
+    # detections: the detector's boxes (default); truth: the simulator's, for ablations only
+    boxes: str = bounded("detections", choices=("detections", "truth"))
     config: GraspConfig = field(default_factory=GraspConfig)
     urdf: str | None = None  # robot model for IK (None: doorlog's HSR model)
 
@@ -147,6 +147,7 @@ def detect(ctx: StageContext) -> None:
         stride=p.stride,
         conf=p.conf,
         topics=ctx.log_config.topics,
+        warn=ctx.warn,
     )
 
 
@@ -158,9 +159,8 @@ def _box_source(ctx: StageContext):
         truth_path,
     )
 
-    mode = ctx.params.boxes
     truth = truth_path(ctx.log)
-    if mode == "truth" or (mode == "auto" and truth.is_file()):
+    if ctx.params.boxes == "truth":
         if not truth.is_file():
             raise DoorlogError(f"grasp.boxes: truth, but the log has no {truth.name}")
         return table_source(load_truth_boxes(truth)), "truth"
@@ -169,13 +169,13 @@ def _box_source(ctx: StageContext):
 
 def _grasp_files(p: GraspParams, log: Path | None) -> list[Path]:
     files = [Path(p.urdf)] if p.urdf else []
-    return files + (_truth_files(log) if p.boxes != "detections" else [])
+    return files + (_truth_files(log) if p.boxes == "truth" else [])
 
 
 @stage(
     "grasp",
     inputs=(LOG, "detections.parquet"),
-    outputs=("features.parquet", "grasps.parquet", "ik.parquet"),
+    outputs=("features.parquet", "grasps.parquet", "ik.parquet", "grasp_summary.json"),
     params=GraspParams,
     key_files=_grasp_files,
 )
@@ -189,6 +189,10 @@ def grasp(ctx: StageContext) -> None:
     p: GraspParams = ctx.params
     res = run_stage(ctx.log, source, p.config, ctx.log_config, p.urdf)
     write_outputs(res, ctx.out)
+    summary = res.summary(kind)
+    if summary.status != "ok":
+        ctx.warn(f"grasp: {summary.status}: {summary.reason}")
+    write_output(ctx.out, summary)
 
 
 @stage(

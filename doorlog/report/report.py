@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from doorlog.outputs import ArticulationResult, LogInfo, TrajectorySummary
+from doorlog.outputs import ArticulationResult, GraspSummary, LogInfo, TrajectorySummary
 from doorlog.report.scores import score_folder
 from doorlog.report.tables import table_or_none
 from doorlog.report.view import model_polyline
@@ -183,6 +183,16 @@ def _trajectory_line(summary: TrajectorySummary | None) -> str:
     return f"Handle trajectory: {summary.source}: {summary.status}, {summary.n_points} points."
 
 
+def _boxes_line(summary: GraspSummary | None) -> str:
+    """Which boxes the grasp stage used: ``boxes: detections`` (the default) or ``boxes: truth``."""
+    if summary is None:
+        return "Grasp boxes: (grasp stage not run)."
+    n = ", ".join(f"{v} {k}" for k, v in sorted(summary.boxes_by_source.items())) or "none"
+    what = "the detector's" if summary.boxes == "detections" else "the simulator's ground truth"
+    line = f"Grasp boxes: `boxes: {summary.boxes}` ({what}; {n}); {summary.status}"
+    return line + (f": {summary.reason}." if summary.reason else ".")
+
+
 def write_report(folder: Path, log: Path | None) -> dict:
     folder = Path(folder)
     info = LogInfo.load_or_none(folder)
@@ -196,6 +206,8 @@ def write_report(folder: Path, log: Path | None) -> dict:
         f"# doorlog report: {Path(name).name}",
         "",
         f"Log: `{name}` ({fmt}, {secs:.1f} s).",
+        "",
+        _boxes_line(GraspSummary.load_or_none(folder)),
         "",
         _trajectory_line(TrajectorySummary.load_or_none(folder)),
         "",

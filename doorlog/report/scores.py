@@ -10,7 +10,12 @@ import pandas as pd
 from doorlog.detect.classes import CLASS_NAMES
 from doorlog.outputs import ArticulationResult
 from doorlog.report.tables import table_or_none
-from doorlog.schemas import TRUTH_BOXES, TRUTH_DOORS, TRUTH_EVENTS, TRUTH_TRAJECTORY, read_table
+from doorlog.schemas import TRUTH_DOORS, TRUTH_EVENTS, TRUTH_TRAJECTORY, read_table
+
+OK = "ok"
+MATCH_GATE_M = 0.1  # an estimated handle farther than this from every true one matches none
+DIFFICULT_BELOW = 0.3  # visible fraction under which a truth box is difficult (VOC)
+IN_VIEW_PX = 50  # visible pixels of a handle the detector can be asked to find
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -20,7 +25,10 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def detection_scores(dets: pd.DataFrame, boxes: pd.DataFrame) -> dict:
-    """VOC AP at IoU 0.5 of the detector's boxes against the visible truth boxes, per class."""
+    """VOC all-point AP at IoU 0.5 of the detector's boxes (as the detect stage kept them, at the
+    pipeline's confidence threshold) against the visible truth boxes, per class; truth boxes of
+    objects under :data:`DIFFICULT_BELOW` visible (``visible_fraction``) are ``difficult``:
+    neither a hit nor a miss."""
     from doorlog.detect.evaluate import ImageBoxes, evaluate
 
     stamps = sorted(set(boxes.stamp_ns))
@@ -32,7 +40,9 @@ def detection_scores(dets: pd.DataFrame, boxes: pd.DataFrame) -> dict:
         d = dets[dets.stamp_ns == t]
         gts.append(
             ImageBoxes(
-                g[["vx0", "vy0", "vx1", "vy1"]].to_numpy(float), g.cls.map(cid).to_numpy(int)
+                g[["vx0", "vy0", "vx1", "vy1"]].to_numpy(float),
+                g.cls.map(cid).to_numpy(int),
+                difficult=(g.visible_fraction < DIFFICULT_BELOW).to_numpy(),
             )
         )
         ds.append(
@@ -46,34 +56,107 @@ def detection_scores(dets: pd.DataFrame, boxes: pd.DataFrame) -> dict:
     return {
         "mAP": res.mAP,
         "ap": {k: v.ap for k, v in res.classes.items()},
+        "n_gt": {k: v.n_gt for k, v in res.classes.items()},
+        "n_difficult": int((vis.visible_fraction < DIFFICULT_BELOW).sum()),
         "n_images": len(stamps),
     }
 
 
-def grasp_scores(grasps: pd.DataFrame, boxes: pd.DataFrame) -> dict:
-    """Handle position and door normal errors (ok rows whose truth object is known)."""
-    ok = grasps[(grasps.status == "ok") & (grasps.object_id.astype(str) != "")]
-    truth = boxes[boxes.cls == "handle"][
-        ["stamp_ns", "object_id", "cx", "cy", "cz", "nx", "ny", "nz"]
-    ]
-    m = ok.merge(truth, on=["stamp_ns", "object_id"])
-    if not len(m):
-        return {"n": 0}
-    pos = np.linalg.norm(
-        m[["handle_x", "handle_y", "handle_z"]].to_numpy() - m[["cx", "cy", "cz"]].to_numpy(),
-        axis=1,
-    )
-    ang = _angle_deg(
-        m[["normal_x", "normal_y", "normal_z"]].to_numpy(), m[["nx", "ny", "nz"]].to_numpy()
-    )
-    frames = grasps.groupby("stamp_ns").size()
-    return {
-        "n": int(len(m)),
-        "median_position_error_m": float(np.median(pos)),
-        "median_normal_error_deg": float(np.median(ang)),
-        "p90_position_error_m": float(np.percentile(pos, 90)),
-        "max_handles_in_a_frame": int(frames.max()),
+def match_handles(
+    grasps: pd.DataFrame, boxes: pd.DataFrame, gate_m: float = MATCH_GATE_M
+) -> pd.Series:
+    """The true handle (``object_id``) each grasp row stands for, by position: per frame, the
+    rows with a finite handle position are assigned one-to-one (Hungarian, odom distance) to the
+    true handles of that frame; farther than ``gate_m``: no match (""). The box a row came from
+    plays no part, so truth-box and detector-driven runs are scored alike."""
+    from scipy.optimize import linear_sum_assignment
+
+    out = pd.Series("", index=grasps.index, dtype=object)
+    truth = boxes[boxes.cls == "handle"]
+    by_stamp = {int(s): g for s, g in truth.groupby("stamp_ns")}
+    pos = grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
+    finite = np.isfinite(pos).all(axis=1)
+    for s, idx in grasps.groupby("stamp_ns").indices.items():
+        t = by_stamp.get(int(s))
+        rows = idx[finite[idx]]
+        if t is None or not len(rows):
+            continue
+        cost = np.linalg.norm(pos[rows][:, None] - t[["cx", "cy", "cz"]].to_numpy()[None], axis=2)
+        ri, ci = linear_sum_assignment(np.where(cost <= gate_m, cost, 1e6))
+        for r, c in zip(ri, ci, strict=True):
+            if cost[r, c] <= gate_m:
+                out.iloc[rows[r]] = t.object_id.iloc[c]
+    return out
+
+
+def handles_in_view(
+    boxes: pd.DataFrame, min_px: int = IN_VIEW_PX, min_frames: int = 3
+) -> list[str]:
+    """True handles seen whole (not cut by the border) with at least ``min_px`` visible pixels in
+    at least ``min_frames`` frames (or in every frame of a shorter log)."""
+    h = boxes[(boxes.cls == "handle") & (boxes.visible_px >= min_px) & ~boxes.truncated]
+    need = min(min_frames, max(boxes.stamp_ns.nunique(), 1))
+    n = h.groupby("object_id").stamp_ns.nunique()
+    return sorted(n[n >= need].index)
+
+
+def grasp_scores(grasps: pd.DataFrame, boxes: pd.DataFrame, doors: pd.DataFrame) -> dict:
+    """Handles found, missed and spurious, position and normal errors, orientation: estimated
+    handles matched to true handles by position in odom (:func:`match_handles`)."""
+    ok = grasps[grasps.status == OK].copy()
+    ok["truth"] = match_handles(ok, boxes)
+    view = handles_in_view(boxes)
+    target = doors[doors.is_target]
+    target_h = f"{target.door_id.iloc[0]}/handle" if len(target) else ""
+    orient = {
+        f"{d}/handle": o for d, o in zip(doors.door_id, doors.handle_orientation, strict=True)
     }
+    out: dict = {"n_ok": int(len(ok)), "handles_in_view": len(view)}
+    # per track: the true handle most of its rows match ("" when most match none: spurious)
+    tracks = ok[ok.handle_id >= 0].groupby("handle_id")
+    track_obj = tracks.truth.agg(lambda s: s.value_counts().index[0])
+    track_orient = tracks.orientation.agg(lambda s: s.value_counts().index[0])
+    found = sorted(set(track_obj[track_obj != ""]))
+    out.update(
+        tracks=int(len(track_obj)),
+        found=len([h for h in view if h in found]),
+        missed=len([h for h in view if h not in found]),
+        spurious=int((track_obj == "").sum()),
+        duplicate=int((track_obj != "").sum() - len(found)),
+        target_found=target_h in found,
+    )
+    right = [track_orient[t] == orient.get(o) for t, o in track_obj.items() if o]
+    out["orientation_correct"] = float(np.mean(right)) if right else None
+    tt = [t for t, o in track_obj.items() if o == target_h]
+    if tt:
+        biggest = max(tt, key=lambda t: len(tracks.get_group(t)))
+        out["target_orientation"] = track_orient[biggest]
+        out["target_orientation_correct"] = track_orient[biggest] == orient.get(target_h)
+    m = ok[ok.truth != ""].merge(
+        boxes[boxes.cls == "handle"][["stamp_ns", "object_id", "cx", "cy", "cz", "nx", "ny", "nz"]],
+        left_on=["stamp_ns", "truth"],
+        right_on=["stamp_ns", "object_id"],
+        suffixes=("", "_truth"),
+    )
+    out["n"] = int(len(m))
+    if len(m):
+        pos = np.linalg.norm(
+            m[["handle_x", "handle_y", "handle_z"]].to_numpy() - m[["cx", "cy", "cz"]].to_numpy(),
+            axis=1,
+        )
+        ang = _angle_deg(
+            m[["normal_x", "normal_y", "normal_z"]].to_numpy(), m[["nx", "ny", "nz"]].to_numpy()
+        )
+        tgt = (m.truth == target_h).to_numpy()
+        out.update(
+            median_position_error_m=float(np.median(pos)),
+            p90_position_error_m=float(np.percentile(pos, 90)),
+            median_normal_error_deg=float(np.nanmedian(ang)),
+            target_median_position_error_m=float(np.median(pos[tgt])) if tgt.any() else None,
+        )
+    if len(grasps):
+        out["max_handles_in_a_frame"] = int(grasps.groupby("stamp_ns").size().max())
+    return out
 
 
 def articulation_scores(art: ArticulationResult, door: pd.Series) -> dict:
@@ -146,22 +229,27 @@ def score_folder(folder: Path, log: Path | None) -> dict:
     """Scores of every stage output in ``folder`` against the truth beside ``log`` ({} without)."""
     if log is None:
         return {}
-    from doorlog.sim.truth import truth_paths
+    from doorlog.sim.truth import read_truth_boxes, truth_paths
 
     tp = truth_paths(log)
     if not all(p.is_file() for p in tp.values()):
         return {}
-    boxes, doors = read_table(tp["boxes"], TRUTH_BOXES), read_table(tp["doors"], TRUTH_DOORS)
+    boxes, notes = read_truth_boxes(tp["boxes"]), []
+    if "visible_fraction" not in boxes.attrs.get("had", ()):
+        notes.append("truth without visible_fraction (an older simulator): no box is difficult")
+    doors = read_table(tp["doors"], TRUTH_DOORS)
     events = read_table(tp["events"], TRUTH_EVENTS)
     truth_traj = read_table(tp["trajectory"], TRUTH_TRAJECTORY)
     door = doors[doors.is_target].iloc[0]
     scores: dict = {"target_door": door.door_id, "door_class": door.cls}
+    if notes:
+        scores["notes"] = notes
     dets = table_or_none(folder, "detections.parquet")
     if dets is not None:
         scores["detection"] = detection_scores(dets, boxes)
     grasps = table_or_none(folder, "grasps.parquet")
     if grasps is not None:
-        scores["grasp"] = grasp_scores(grasps, boxes)
+        scores["grasp"] = grasp_scores(grasps, boxes, doors)
     ik = table_or_none(folder, "ik.parquet")
     if ik is not None and len(ik):
         scores["ik"] = {"tracks": int(len(ik)), "reachable": int(ik.reachable.sum())}

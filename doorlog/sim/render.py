@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from doorlog.sim.config import CameraConfig, DepthNoiseConfig, RGBNoiseConfig
@@ -48,6 +49,12 @@ class Box2D:
     vy1: int
     visible_px: int
     truncated: bool
+    projected_px: float = 0.0  # area of the convex hull of the projected mesh (not clipped)
+
+    @property
+    def visible_fraction(self) -> float:
+        """Visible pixels over the projected area (approximate: the hull of the mesh), 0..1."""
+        return min(1.0, self.visible_px / self.projected_px) if self.projected_px > 0 else 0.0
 
 
 @dataclass
@@ -416,6 +423,8 @@ class Renderer:
                     continue
                 uu = cam.fx * pc[front, 0] / pc[front, 2] + cam.cx + 0.5
                 vv = cam.fy * pc[front, 1] / pc[front, 2] + cam.cy + 0.5
+                hull = cv2.convexHull(np.column_stack([uu, vv]).astype(np.float32))
+                area = float(cv2.contourArea(hull))
                 x0, x1, y0, y1 = uu.min(), uu.max(), vv.min(), vv.max()
                 if x1 < 0 or y1 < 0 or x0 > w or y0 > h:
                     continue
@@ -448,6 +457,7 @@ class Renderer:
                         *vb,
                         npx,
                         truncated,
+                        area,
                     )
                 )
         return out

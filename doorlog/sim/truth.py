@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from doorlog.schemas import TRUTH_BOXES, read_table
 from doorlog.sim.render import Box2D
 from doorlog.sim.scene import Scene
 
@@ -89,9 +90,26 @@ def box_rows(
             "frame": frame, "stamp_ns": stamp_ns, "object_id": b.object_id, "door_id": b.door_id,
             "cls": b.cls, "x0": b.x0, "y0": b.y0, "x1": b.x1, "y1": b.y1,
             "vx0": b.vx0, "vy0": b.vy0, "vx1": b.vx1, "vy1": b.vy1,
-            "visible_px": b.visible_px, "truncated": b.truncated,
+            "visible_px": b.visible_px, "visible_fraction": b.visible_fraction,
+            "truncated": b.truncated,
             "cx": c[0], "cy": c[1], "cz": c[2], "nx": n[0], "ny": n[1], "nz": n[2],
             "cam_x": cam_pose[0, 3], "cam_y": cam_pose[1, 3], "cam_z": cam_pose[2, 3],
             "cam_qx": cq[0], "cam_qy": cq[1], "cam_qz": cq[2], "cam_qw": cq[3],
         })  # fmt: skip
     return out
+
+
+def read_truth_boxes(path: str | Path) -> pd.DataFrame:
+    """The ``X.truth.parquet`` table (schema-checked); one written before ``visible_fraction``
+    existed gets 1.0 there (``attrs["had"]`` lists the columns the file had)."""
+    import pyarrow.parquet as pq
+
+    names = pq.read_schema(path).names
+    if "visible_fraction" in names:
+        df = read_table(path, TRUTH_BOXES)
+    else:
+        df = pd.read_parquet(path).assign(visible_fraction=1.0)
+        TRUTH_BOXES.check_columns(list(df.columns), str(path))
+        df = df[TRUTH_BOXES.names]
+    df.attrs["had"] = tuple(names)
+    return df

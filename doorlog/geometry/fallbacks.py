@@ -1,0 +1,180 @@
+"""Geometry that does not depend on one box.
+
+- :func:`ring_plane`: a handle box without a door box. The door plane is fitted on a ring of depth
+  around the handle box (``fallbacks.ring_margin`` wide at the handle's depth, the box itself left
+  out), with the stage's filters and RANSAC.
+- :func:`handle_proposals`: a door box without (all of) its handle boxes. The door box's pixels
+  (every ``s``-th, ``s`` keeping about ``fallbacks.proposal_max_points``) that lie 2-10 cm in front
+  of the door plane are grouped into 8-connected components of the organized image; a component
+  is a handle proposal when its extent along the plane is handle-sized (3-45 cm long, at most
+  8 cm across), it does not touch the door box's border, and most of the pixels around it lie on
+  the door plane (it is mounted on the panel, unlike a door edge or frame).
+- :func:`fuse_proposals`: proposals overlapping a detector's handle box are dropped (the detector's
+  box is kept), and proposals of one handle (seen from two door boxes) become one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from doorlog.geometry.cloud import PixelBox, pixel_box, stride_for
+from doorlog.geometry.config import GraspConfig
+from doorlog.geometry.detections import Detection
+from doorlog.geometry.filters import statistical_outlier_mask, voxel_grid
+from doorlog.geometry.plane import PlaneFit, ransac_plane
+
+PROPOSAL = "proposal"
+
+
+def _grid(depth: np.ndarray, k: np.ndarray, box: PixelBox, s: int) -> np.ndarray:
+    """``(h, w, 3)`` camera-frame points of the box's pixels every ``s`` pixels (NaN invalid)."""
+    sl = depth[box.y0 : box.y1 + 1 : s, box.x0 : box.x1 + 1 : s].astype(np.float64)
+    fx, fy, cx, cy = float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2])
+    xs = (np.arange(sl.shape[1]) * s + box.x0 - cx) / fx
+    ys = (np.arange(sl.shape[0]) * s + box.y0 - cy) / fy
+    return np.stack([xs[None, :] * sl, ys[:, None] * sl, sl], axis=-1)
+
+
+def ring_plane(
+    det: Detection, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig, rng: np.random.Generator
+) -> PlaneFit | None:
+    """RANSAC plane of the depth ring around a handle box (None: too few points or no plane)."""
+    h, w = depth.shape
+    inner = pixel_box(det.x1, det.y1, det.x2, det.y2, w, h)
+    if inner is None:
+        return None
+    z = depth[inner.y0 : inner.y1 + 1, inner.x0 : inner.x1 + 1]
+    z = z[np.isfinite(z)]
+    if not len(z):
+        return None
+    m = float(k[0, 0]) * cfg.fallbacks.ring_margin / float(np.median(z))
+    outer = pixel_box(det.x1 - m, det.y1 - m, det.x2 + m, det.y2 + m, w, h)
+    if outer is None:
+        return None
+    s = stride_for(outer, cfg.fallbacks.ring_max_points)
+    g = _grid(depth, k, outer, s)
+    cols = np.arange(g.shape[1]) * s + outer.x0
+    rows = np.arange(g.shape[0]) * s + outer.y0
+    in_box = ((rows >= inner.y0) & (rows <= inner.y1))[:, None] & (
+        (cols >= inner.x0) & (cols <= inner.x1)
+    )[None, :]
+    pts = g[~in_box]
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) < cfg.roi.min_points:
+        return None
+    f, pc = cfg.filters, cfg.plane
+    kk = max(f.sor_min_k, round(f.sor_k / s**2)) if s > 1 else f.sor_k
+    pts = voxel_grid(pts[statistical_outlier_mask(pts, kk, f.sor_std_ratio)], f.voxel_size)
+    if len(pts) < pc.min_inliers:
+        return None
+    fit = ransac_plane(
+        pts,
+        pc.distance_threshold,
+        pc.probability,
+        pc.outlier_ratio,
+        pc.max_iterations,
+        pc.refine,
+        rng,
+        pts[:, 2] ** 2 if s > 1 and pc.area_weighted else None,
+    )
+    if fit is None or int(fit.inliers.sum()) < pc.min_inliers:
+        return None
+    return fit
+
+
+def _overlaps(a: Detection, b: Detection, margin: float = 0.0) -> bool:
+    ix = min(a.x2, b.x2) - max(a.x1, b.x1) + margin
+    iy = min(a.y2, b.y2) - max(a.y1, b.y1) + margin
+    return ix > 0 and iy > 0
+
+
+def fuse_proposals(
+    candidates: list[Detection], handles: list[Detection], margin: float = 4.0
+) -> list[Detection]:
+    """Proposals fused with the detector's ``handles`` and with each other: one overlapping a
+    detected handle box is dropped (the detector's box is kept); proposals that overlap or touch
+    (within ``margin`` pixels: one handle seen from two door boxes, or split by a dropout) become
+    one, their union box."""
+    out: list[Detection] = []
+    for c in candidates:
+        if any(_overlaps(c, h) for h in handles):
+            continue
+        for i, o in enumerate(out):
+            if _overlaps(c, o, margin):
+                out[i] = Detection(
+                    o.stamp_ns, o.cls, o.score, min(o.x1, c.x1), min(o.y1, c.y1),
+                    max(o.x2, c.x2), max(o.y2, c.y2), source=PROPOSAL,
+                )  # fmt: skip
+                break
+        else:
+            out.append(c)
+    return out
+
+
+def handle_proposals(
+    door: Detection,
+    plane_n: np.ndarray,
+    plane_d: float,
+    depth: np.ndarray,
+    k: np.ndarray,
+    cfg: GraspConfig,
+) -> list[Detection]:
+    """Handle boxes found geometrically in a door box whose plane is ``n . p = d`` (``n`` away
+    from the camera, ``d > 0``); :func:`fuse_proposals` fuses them with the detector's."""
+    fc = cfg.fallbacks
+    h, w = depth.shape
+    box = pixel_box(door.x1, door.y1, door.x2, door.y2, w, h)
+    if box is None:
+        return []
+    s = stride_for(box, fc.proposal_max_points)
+    g = _grid(depth, k, box, s)
+    with np.errstate(invalid="ignore"):
+        height = plane_d - g @ plane_n
+        mask = (height >= fc.proposal_min_height) & (height <= fc.proposal_max_height)
+    # a closing bridges one-pixel gaps (dropouts along a bar), so one handle is one component
+    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    closed &= np.isfinite(height).astype(np.uint8)
+    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(closed, connectivity=8)
+    # two in-plane axes to measure a component's extent along the door
+    a = np.cross(plane_n, [0.0, 1.0, 0.0] if abs(plane_n[1]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(plane_n, a)
+    gh, gw = mask.shape
+    out = []
+    for i in range(1, n_lab):
+        x, y, bw, bh, area = (int(v) for v in stats[i])
+        if area < fc.proposal_min_points or x == 0 or y == 0 or x + bw >= gw or y + bh >= gh:
+            continue
+        p = g[(lab == i) & mask]
+        uv = np.column_stack([p @ a, p @ b])
+        uv -= uv.mean(axis=0)
+        ev, evec = np.linalg.eigh(uv.T @ uv)
+        proj = uv @ evec[:, ::-1]  # longest axis first
+        length, width = np.ptp(proj, axis=0) + s * float(np.median(p[:, 2])) / float(k[0, 0])
+        if not (fc.proposal_min_length <= length <= fc.proposal_max_length):
+            continue
+        if width > fc.proposal_max_width:
+            continue
+        # a handle is mounted on the panel: the pixels around it lie on the door plane (a door
+        # edge, a frame or the next cabinet has a depth jump on one side)
+        y0, y1, x0, x1 = max(y - 2, 0), min(y + bh + 2, gh), max(x - 2, 0), min(x + bw + 2, gw)
+        comp = (lab[y0:y1, x0:x1] == i).astype(np.uint8)
+        ring = cv2.dilate(comp, np.ones((5, 5), np.uint8)).astype(bool) & ~comp.astype(bool)
+        hr = height[y0:y1, x0:x1][ring]
+        hr = hr[np.isfinite(hr)]
+        if not len(hr) or np.mean(np.abs(hr) <= fc.proposal_support_tol) < fc.proposal_min_support:
+            continue
+        pb = (
+            box.x0 + x * s - 0.5 * s + 0.5,
+            box.y0 + y * s - 0.5 * s + 0.5,
+            box.x0 + (x + bw - 1) * s + 0.5 * s + 0.5,
+            box.y0 + (y + bh - 1) * s + 0.5 * s + 0.5,
+        )
+        pb = (max(pb[0], 0.0), max(pb[1], 0.0), min(pb[2], float(w)), min(pb[3], float(h)))
+        if not all(map(math.isfinite, pb)):
+            continue
+        out.append(Detection(door.stamp_ns, "handle", fc.proposal_score, *pb, source=PROPOSAL))
+    return out

@@ -1,0 +1,122 @@
+"""Geometry without one of the boxes, on the hand-built scene of ``depth_scene``: a handle box
+without a door box (the door plane from a ring of depth), and a door box without handle boxes
+(geometric handle proposals, fused with the detector's)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from depth_scene import N_IN, P0, K, _rays, scene
+
+from doorlog.geometry.config import GraspConfig
+from doorlog.geometry.features import OK, frame_features
+
+
+def _angle(a, b) -> float:
+    return math.degrees(math.acos(min(1.0, abs(float(a @ b)))))
+
+
+def _cfg(**fallbacks) -> GraspConfig:
+    c = GraspConfig()
+    return dataclasses.replace(c, fallbacks=dataclasses.replace(c.fallbacks, **fallbacks))
+
+
+def test_handle_box_without_door_box_uses_a_ring_of_depth():
+    depth, dets, truth = scene(seed=1)
+    feats = frame_features(dets[1:], depth, K, GraspConfig())  # no door box
+    assert [f.status for f in feats] == [OK, OK]
+    for f, name in zip(feats, ("h_bar", "v_bar"), strict=True):
+        assert f.handle_plane == "ring" and f.door == -1
+        assert np.linalg.norm(f.position_cam - truth[name]) < 0.015, name
+        assert _angle(f.normal_cam, N_IN) < 1.0
+        assert f.normal_cam[2] > 0  # into the door, away from the camera
+
+
+def test_ring_off_gives_the_old_status():
+    depth, dets, _ = scene()
+    feats = frame_features(dets[1:], depth, K, _cfg(ring=False, proposals=False))
+    assert [f.status for f in feats] == ["no door for handle"] * 2
+    assert np.isfinite(feats[0].position_cam).all()  # from the box's own plane (thesis step)
+
+
+def test_door_box_without_handle_boxes_gets_proposals():
+    depth, dets, truth = scene(seed=2)
+    feats = frame_features(dets[:1], depth, K, GraspConfig())  # the door box only
+    door, *props = feats
+    assert door.status == OK and len(props) == 2
+    by_pos = {
+        name: min(props, key=lambda f, c=c: np.linalg.norm(f.position_cam - c))
+        for name, c in truth.items()
+    }
+    assert by_pos["h_bar"] is not by_pos["v_bar"]
+    for name, f in by_pos.items():
+        assert f.status == OK and f.det.source == "proposal" and f.door == 0
+        assert np.linalg.norm(f.position_cam - truth[name]) < 0.015, name
+    assert by_pos["h_bar"].orientation == "horizontal"
+    assert by_pos["v_bar"].orientation == "vertical"
+
+
+def test_proposals_do_not_duplicate_a_detected_handle():
+    depth, dets, truth = scene(seed=3)
+    feats = frame_features(dets[:2], depth, K, GraspConfig())  # door + h_bar's box
+    assert [f.det.source for f in feats] == ["detector", "detector", "proposal"]
+    assert np.linalg.norm(feats[2].position_cam - truth["v_bar"]) < 0.015
+
+
+def test_proposal_size_limits():
+    # a 30 x 30 cm box (not a handle) and a 1 cm speck, both 5 cm in front of the door
+    depth, dets, _ = scene(
+        handles={"slab": (0.1, -0.3, 0.15, 0.15, 0.05), "speck": (-0.3, 0.4, 0.005, 0.005, 0.05)}
+    )
+    feats = frame_features(dets[:1], depth, K, GraspConfig())
+    assert len(feats) == 1
+    assert len(frame_features(dets[:1], depth, K, _cfg(proposal_max_width=0.5))) == 2
+
+
+def test_proposals_off():
+    depth, dets, _ = scene()
+    assert len(frame_features(dets[:1], depth, K, _cfg(proposals=False))) == 1
+
+
+def test_proposals_need_the_door_plane_around_them():
+    # a bar 5 cm in front of the door; then the panel cut away right up to the bar's pixels
+    # (the wall 2 m behind shows there, as beside a door edge or a frame piece): a third of its
+    # surroundings is off the plane; with the panel whole, all of it is on the plane
+    depth, dets, _ = scene(handles={"edge": (-0.3, 0.0, 0.015, 0.1, 0.05)})
+    r = _rays()
+    plane = (N_IN @ P0) / (r @ N_IN) * r[..., 2]  # depth of the door plane at each pixel
+    rows, cols = np.nonzero(np.abs(depth - (plane - 0.05)) < 0.01)  # the bar (and a few flyers)
+    r0, r1, c0 = (int(np.percentile(v, q)) for v, q in ((rows, 5), (rows, 95), (cols, 5)))
+    whole = depth.copy()
+    depth[r0 - 20 : r1 + 20, :c0] = 4.0
+    strict = _cfg(proposal_min_support=0.75)
+    assert len(frame_features(dets[:1], whole, K, strict)) == 2
+    assert len(frame_features(dets[:1], depth, K, strict)) == 1
+    assert len(frame_features(dets[:1], depth, K, _cfg(proposal_min_support=0.0))) == 2
+
+
+def test_fuse_proposals():
+    from doorlog.geometry.detections import Detection
+    from doorlog.geometry.fallbacks import PROPOSAL, fuse_proposals
+
+    def box(x1, y1, x2, y2, source=PROPOSAL):
+        return Detection(0, "handle", 0.3, x1, y1, x2, y2, source=source)
+
+    detected = [box(100, 100, 120, 160, "detector")]
+    cands = [box(105, 110, 118, 150), box(200, 10, 215, 40), box(201, 42, 214, 80)]
+    out = fuse_proposals(cands, detected)
+    assert len(out) == 1  # the first overlaps the detector's box, the other two touch: one bar
+    assert (out[0].x1, out[0].y1, out[0].x2, out[0].y2) == (200, 10, 215, 80)
+    assert out[0].source == PROPOSAL
+
+
+def test_duplicate_handles_of_one_frame():
+    from doorlog.geometry.tracks import duplicates
+
+    stamps = np.array([1, 1, 1, 2, 2])
+    pos = np.array([[0, 0, 0], [0.02, 0, 0], [0.3, 0, 0], [0, 0, 0], [0.01, 0, 0]], float)
+    rank = np.array([0.5, 0.9, 0.9, 0.9, 0.5])
+    valid = np.array([True, True, True, True, False])
+    assert duplicates(stamps, pos, rank, valid, 0.04).tolist() == [1, -1, -1, -1, -1]
