@@ -5,8 +5,9 @@ pipeline is run on it (everything but ``view``; the detector's boxes unless ``--
 ``grasp: {boxes: truth}``), and its ``scores.json`` (``doorlog.report.scores``: estimated
 handles matched to the true ones by position in odom) is gathered into one scoreboard: per
 scenario and overall, detector mAP on the session's frames, handles found / missed / spurious,
-the target handle found and its orientation right, grasp position error, trajectory RMS,
-model right, axis and hinge errors, unlatch right.
+the target handle found and its orientation right, extra tracks (spurious plus duplicate: tracks
+beyond one per true handle), grasp position error, trajectory RMS, model right, axis and hinge
+errors, unlatch right.
 
     .venv/bin/python bench/accuracy.py --seeds 3 --first-seed 7100
     .venv/bin/python bench/accuracy.py --scenarios drawer,room-door --seeds 5 --fps 5 \\
@@ -105,7 +106,7 @@ def board(df: pd.DataFrame) -> pd.DataFrame:
     groups = [(sc, g) for sc, g in df.groupby("scenario", sort=False)] + [("all", df)]
     for sc, g in groups:
         c = lambda n, g=g: _col(g, n)  # noqa: E731
-        extra = (c("grasp.tracks") - c("grasp.handles_in_view")).dropna()
+        extra = (c("grasp.spurious") + c("grasp.duplicate")).dropna()
         rows.append(
             {
                 "scenario": sc,
@@ -114,8 +115,9 @@ def board(df: pd.DataFrame) -> pd.DataFrame:
                 "target found": _frac(c("grasp.target_found")),
                 "found/in view": f"{int(c('grasp.found').sum())}/{int(c('grasp.handles_in_view').sum())}",
                 "spurious": int(c("grasp.spurious").fillna(0).sum()),
-                "tracks-in view max": int(extra.max()) if len(extra) else "-",
+                "extra tracks max": int(extra.max()) if len(extra) else "-",
                 "grasp err cm med/max": _med_max(c("grasp.median_position_error_m"), 100),
+                "target err cm med/max": _med_max(c("grasp.target_median_position_error_m"), 100),
                 "target orient": _frac(c("grasp.target_orientation_correct")),
                 "traj RMS mm med/max": _med_max(c("trajectory.rms_m"), 1000),
                 "model": _frac(c("articulation.model_correct")),
@@ -127,6 +129,33 @@ def board(df: pd.DataFrame) -> pd.DataFrame:
                 "failed": int((g["failed"] != "").sum()),
             }
         )
+    return pd.DataFrame(rows)
+
+
+def pooled_ap(df: pd.DataFrame, work: Path, tag: str) -> pd.DataFrame:
+    """Per-class VOC AP over the frames of all sessions of a scenario (and of all), the scores.json
+    definition (IoU 0.5, truth under 30 % visible difficult, boxes at the pipeline's threshold)."""
+    from doorlog.report.scores import detection_scores
+    from doorlog.sim.truth import read_truth_boxes, truth_paths
+
+    parts: dict[str, list[tuple[pd.DataFrame, pd.DataFrame]]] = {}
+    for k, r in enumerate(df.itertuples()):
+        name = f"{r.scenario}-{r.seed}"
+        det = work / tag / name / "detections.parquet"
+        if not det.is_file():
+            continue
+        shift = k * 10**12  # sessions share their start time: keep their frames apart
+        d = pd.read_parquet(det).assign(stamp_ns=lambda x, s=shift: x.stamp_ns + s)
+        b = read_truth_boxes(truth_paths(work / "logs" / f"{name}.mcap")["boxes"])
+        parts.setdefault(r.scenario, []).append((d, b.assign(stamp_ns=b.stamp_ns + shift)))
+    parts["all"] = [p for v in list(parts.values()) for p in v]
+    rows = []
+    for sc, ps in parts.items():
+        if not ps:
+            continue
+        res = detection_scores(pd.concat([p[0] for p in ps]), pd.concat([p[1] for p in ps]))
+        rows.append({"scenario": sc, "frames": res["n_images"], "mAP": round(res["mAP"], 3),
+                     **{k: round(v, 3) for k, v in res["ap"].items()}})  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -179,6 +208,8 @@ def main() -> None:
     print(f"# accuracy: {len(df)} sessions, scene seeds {seeds}, config {tag}, "
           f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
     print(markdown_table(board(df)))
+    print("\n# detector AP per class, frames pooled per scenario (scores.json definition)")
+    print(markdown_table(pooled_ap(df, a.work, tag).fillna("-")))
 
 
 if __name__ == "__main__":

@@ -97,6 +97,8 @@ def main() -> None:
         """Best frames/s over ``repeat`` passes, boxes filtered by ``keep``."""
         best = np.inf
         for _ in range(a.repeat):
+            for tf in {id(f[5]): f[5] for f in frames}.values():
+                tf._memo.clear()  # as in the stage: every frame's stamp is new to the TF cache
             t0 = time.perf_counter()
             for stamp, depth, k, dets, t, tf, cam in frames:
                 if with_tf:  # as the stage does per frame: camera pose, arm for self-occlusion

@@ -257,7 +257,7 @@ IK = _table(
     "one row per handle track",
     f"""
 handle_id | int64 | the track
-door_class orientation | string | most frequent over the track's rows
+door_class orientation | string | most frequent over the track's rows (the class: over rows with a door box; empty if none had one)
 n_frames | int64 | ok rows in the track
 n_used | int64 | rows kept by the robust average
 first_stamp_ns last_stamp_ns | int64 | first and last RGB stamp of the track (ns)

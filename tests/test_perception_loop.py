@@ -57,3 +57,70 @@ def test_a_log_without_detections_says_so(sim_log, tmp_path):
     s = GraspSummary.load(tmp_path / "out")
     assert s.status == "no detections" and s.frames > 0 and s.ok_grasps == 0
     assert "no detections" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_a_detector_for_another_class_list(sim_log, tmp_path):
+    import numpy as np
+    import pytest
+
+    from doorlog.detect.logs import detect_log
+    from doorlog.errors import DoorlogError
+
+    log = sim_log("drawer", seed=3, duration=6.0, fps=1.0)
+
+    class Boxes:  # one box of each of the model's classes in every image
+        def __init__(self, n):
+            self.boxes = np.tile([10.0, 10.0, 50.0, 60.0], (n, 1))
+            self.scores = np.full(n, 0.9)
+            self.classes = np.arange(n)
+
+    def detector(names):
+        return lambda imgs: [Boxes(len(names)) for _ in imgs]
+
+    other = ["person", "car"]
+    with pytest.raises(DoorlogError, match="none of door, handle"):
+        detect_log(log, tmp_path / "a.parquet", detector=detector(other), class_names=other)
+    warned: list[str] = []
+    mixed = ["Cabinet Door", "person"]
+    df = detect_log(log, tmp_path / "b.parquet", detector=detector(mixed), class_names=mixed,
+                    warn=warned.append)  # fmt: skip
+    assert set(df["class"]) == {"cabinet_door"}  # canonical names; the unknown class dropped
+    assert any("person" in w and "dropped" in w for w in warned)
+    assert any("no class door, handle" in w for w in warned)
+
+
+def test_six_frames_of_doors_and_drawers_from_the_default_detector(tmp_path):
+    """A 6-frame log (cabinet doors and drawers, a scene no training data came from): every
+    handle in view gets ok grasps from the default detector and the geometry alone; with the
+    door boxes taken away, the handles still get them (door planes from depth rings)."""
+    from doorlog.geometry.detections import load_detections, table_source
+    from doorlog.geometry.stage import run_stage
+    from doorlog.report.scores import grasp_scores, match_handles
+    from doorlog.schemas import DETECTIONS, TRUTH_DOORS, read_table, write_table
+    from doorlog.sim.simulate import SimOptions, simulate
+    from doorlog.sim.truth import read_truth_boxes, truth_paths
+
+    log = tmp_path / "six.mcap"
+    simulate(SimOptions("drawer", seed=40001, duration=5.0, fps=1.0), out=log)
+    tp = truth_paths(log)
+    boxes, doors = read_truth_boxes(tp["boxes"]), read_table(tp["doors"], TRUTH_DOORS)
+    assert boxes.stamp_ns.nunique() == 6
+    res = run_pipeline(_cut(load_pipeline("default"), {"ingest", "detect", "grasp"}), log,
+                       tmp_path / "out")  # fmt: skip
+    assert all(r.status == "done" for r in res.records), res.records
+    g = pd.read_parquet(tmp_path / "out" / "grasps.parquet")
+    s = grasp_scores(g, boxes, doors)
+    assert s["handles_in_view"] >= 2 and s["missed"] == 0, s
+    assert s["median_position_error_m"] < 0.02, s
+    # the same detections without any door box: the handles are segmented on depth rings
+    det = pd.read_parquet(tmp_path / "out" / "detections.parquet")
+    no_doors = write_table(det[det["class"] == "handle"], tmp_path / "handles.parquet", DETECTIONS)
+    r = run_stage(log, table_source(load_detections(no_doors)), solve_ik=False)
+    ok = r.grasps[r.grasps.status == "ok"].copy()
+    ok["truth"] = match_handles(ok, boxes)
+    feats = r.features.set_index(["stamp_ns", "det_index"])
+    keys = zip(ok.stamp_ns, ok.det_index, strict=True)
+    planes = {feats.loc[k, "handle_plane"] for k in keys}
+    assert planes == {"ring"}
+    found = set(ok.truth) - {""}
+    assert len(found) >= 2 and not ok.door_class.astype(bool).any()

@@ -72,6 +72,9 @@ def test_recording_reads_back_with_rerun(processed):
     dets = pd.read_parquet(out / "detections.parquet")
 
     assert rows["/camera/rgb/boxes"] == dets.stamp_ns.nunique()
+    feats = pd.read_parquet(out / "features.parquet")
+    props = feats[feats.source == "proposal"]
+    assert rows.get("/camera/rgb/proposals", 0) == props.stamp_ns.nunique()
 
 
 def test_view_command_writes_a_recording(processed, cli, tmp_path):

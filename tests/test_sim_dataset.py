@@ -52,3 +52,37 @@ def test_convert_log_writes_yolo_labels(tmp_path):
     px = np.column_stack([(lab[:, 1] - lab[:, 3] / 2) * 320, (lab[:, 2] - lab[:, 4] / 2) * 240])
     px = px[np.lexsort((px[:, 1], px[:, 0]))]
     np.testing.assert_allclose(px, first[["vx0", "vy0"]].to_numpy(float), atol=1e-3)
+
+
+def test_dataset_job_mixed_with_real_images_trains_and_evaluates(tmp_path, cli, monkeypatch):
+    """The dataset job on a tiny mix, as for the default model: simulated frames rendered by the
+    job and a (synthetic stand-in for a) DoorDetect folder, a short training run on both, the
+    evaluation of the result on the simulated frames."""
+    import json
+    import subprocess
+    import sys
+
+    from detect_synth import make_dataset, write_config
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    sim = tmp_path / "sim"
+    cmd = [sys.executable, str(SCRIPT), "--out", str(sim), "--sessions", "1",
+           "--per-session", "3", "--duration", "3", "--seed", "5"]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (sim / "obj.names").read_text().split("\n")[:2] == ["door", "handle"]
+    n_sim = len(list((sim / "images").glob("*.jpg")))
+    assert n_sim >= 3 and len(list((sim / "labels").glob("*.txt"))) == n_sim
+    real = make_dataset(tmp_path / "real")
+    code, _, err = cli("train", "--data", sim, "--data", real, "--out", tmp_path / "w.pt",
+                       "--config", write_config(tmp_path / "tiny.yaml"), "--work-dir",
+                       tmp_path / "work", "--max-steps", "2", "--no-progress")  # fmt: skip
+    assert code == 0, err
+    code, _, err = cli("detect", sim / "images", "--out", tmp_path / "pred", "--weights",
+                       tmp_path / "w.pt", "--conf", "0.001")  # fmt: skip
+    assert code == 0, err
+    code, out, err = cli("evaluate", "--labels", sim, "--pred", tmp_path / "pred", "--json",
+                         "--no-coco")  # fmt: skip
+    assert code == 0, err
+    res = json.loads(out)
+    assert 0.0 <= res["mAP"] <= 1.0 and sum(c["n_gt"] for c in res["classes"].values()) > 0

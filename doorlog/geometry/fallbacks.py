@@ -148,10 +148,11 @@ def handle_proposals(
         x, y, bw, bh, area = (int(v) for v in stats[i])
         if area < fc.proposal_min_points or x == 0 or y == 0 or x + bw >= gw or y + bh >= gh:
             continue
-        p = g[(lab == i) & mask]
+        sl = np.s_[y : y + bh, x : x + bw]
+        p = g[sl][(lab[sl] == i) & mask[sl]]
         uv = np.column_stack([p @ a, p @ b])
         uv -= uv.mean(axis=0)
-        ev, evec = np.linalg.eigh(uv.T @ uv)
+        _, evec = np.linalg.eigh(uv.T @ uv)
         proj = uv @ evec[:, ::-1]  # longest axis first
         length, width = np.ptp(proj, axis=0) + s * float(np.median(p[:, 2])) / float(k[0, 0])
         if not (fc.proposal_min_length <= length <= fc.proposal_max_length):

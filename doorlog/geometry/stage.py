@@ -242,7 +242,8 @@ def track_table(grasps: pd.DataFrame, cfg: GraspConfig, ik_solver=None) -> pd.Da
         nrm = g[["normal_x", "normal_y", "normal_z"]].to_numpy(float)
         s = robust_average(pos, nrm, cfg.tracks.outlier_mad)
         orient = Counter(g["orientation"]).most_common(1)[0][0]
-        dcls = Counter(g["door_class"]).most_common(1)[0][0]
+        classes = Counter(c for c in g["door_class"] if c)  # ring rows have no door box
+        dcls = classes.most_common(1)[0][0] if classes else ""
         row = {
             "handle_id": int(hid),
             "door_class": dcls,

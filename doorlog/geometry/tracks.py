@@ -2,8 +2,8 @@
 
 Frames are taken in time order; the handles of a frame are matched one-to-one to the existing
 tracks (Hungarian assignment on the odom distance to each track's latest position, gated at
-``tracks.gate``, so a handle that moves with its door keeps its id); unmatched handles start new
-tracks. A handle the robot's hand holds is hidden by it while the door moves: a track last seen
+``tracks.gate``, or to its constant-velocity prediction, so a handle that moves with its door
+keeps its id); unmatched handles start new tracks. A handle the robot's hand holds is hidden by it while the door moves: a track last seen
 at the hand's grip point may match anywhere the grip point went since. Each track's pose is a robust average: the
 median position, samples farther than ``outlier_mad`` robust deviations dropped, the mean of the
 rest; the normal the renormalised mean of the kept samples' normals.
@@ -47,8 +47,12 @@ def associate(
     valid: np.ndarray,
     gate: float,
     carrier: tuple[np.ndarray, np.ndarray] | None = None,
+    max_dt_ns: int = 1_000_000_000,
 ) -> np.ndarray:
     """Track ids (0, 1, ...; -1 where not ``valid``) of handle positions ``(N, 3)`` in odom.
+
+    A handle matches a track within ``gate`` of its last position or of its constant-velocity
+    prediction (velocity from its last two positions, when at most ``max_dt_ns`` apart).
 
     ``carrier`` (stamps ``(M,)`` sorted, points ``(M, 3)``): where the robot's hand would hold a
     handle (its grip point) at each frame. Once the grip point came within ``gate`` of a track's
@@ -59,6 +63,7 @@ def associate(
     ids = np.full(n, -1, dtype=np.int64)
     last: list[np.ndarray] = []
     last_t: list[int] = []
+    vel: list[np.ndarray] = []  # m/ns, from a track's last two positions (0 if far apart in time)
     order = np.argsort(stamps, kind="stable")
     s_sorted = stamps[order]
     bounds = np.flatnonzero(np.diff(s_sorted)) + 1
@@ -72,6 +77,9 @@ def associate(
         matched: dict[int, int] = {}
         if last:
             cost = np.linalg.norm(positions[rows][:, None, :] - np.array(last)[None], axis=2)
+            # a moving handle (a door swinging open): its constant-velocity prediction matches too
+            ahead = np.array([p + v * (now - t) for p, v, t in zip(last, vel, last_t, strict=True)])
+            cost = np.minimum(cost, np.linalg.norm(positions[rows][:, None] - ahead[None], axis=2))
             for t in range(len(last)):
                 span = cp[(cs >= last_t[t]) & (cs <= now)]
                 reach = np.flatnonzero(np.linalg.norm(span - last[t], axis=1) <= gate)
@@ -87,6 +95,11 @@ def associate(
                 t = len(last)
                 last.append(positions[r])
                 last_t.append(now)
+                vel.append(np.zeros(3))
+            elif 0 < now - last_t[t] <= max_dt_ns:
+                vel[t] = (positions[r] - last[t]) / (now - last_t[t])
+            else:
+                vel[t] = np.zeros(3)
             ids[r] = t
             last[t], last_t[t] = positions[r], now
     return ids

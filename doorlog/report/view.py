@@ -218,6 +218,27 @@ def _log_detections(rec, dets: pd.DataFrame | None, counts: dict[str, int]) -> N
         _count(counts, "camera/rgb/boxes")
 
 
+def _log_proposals(rec, feats: pd.DataFrame | None, counts: dict[str, int]) -> None:
+    """The grasp stage's geometric handle proposals of each frame, labelled with their status."""
+    import rerun as rr
+
+    if feats is None or "source" not in feats:
+        return
+    props = feats[feats["source"] == "proposal"]
+    for t, g in props.groupby("stamp_ns"):
+        _time(rec, int(t))
+        rec.log(
+            "camera/rgb/proposals",
+            rr.Boxes2D(
+                array=g[["x1", "y1", "x2", "y2"]].to_numpy(),
+                array_format=rr.Box2DFormat.XYXY,
+                labels=[f"proposal: {s}" for s in g["status"]],
+                colors=[0, 200, 255],
+            ),
+        )
+        _count(counts, "camera/rgb/proposals")
+
+
 def _log_grasps(rec, grasps: pd.DataFrame | None, counts: dict[str, int]) -> None:
     """Handles, door normals and gripper goals per frame; each handle track's goal frame."""
     import rerun as rr
@@ -357,7 +378,8 @@ def build_recording(
         rec.save(str(tmp))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         frames = table_or_none(folder, "frames.parquet")
-        doors = _door_rows(table_or_none(folder, "features.parquet"))
+        feats = table_or_none(folder, "features.parquet")
+        doors = _door_rows(feats)
         poses = _camera_poses(frames)
         dets = table_or_none(folder, "detections.parquet")
         log = _find_log(folder, log, warn)
@@ -366,6 +388,7 @@ def build_recording(
             _log_images(rec, log, cfg, image_every, roi_every, doors, poses, counts)
         _log_camera(rec, frames, counts)
         _log_detections(rec, dets, counts)
+        _log_proposals(rec, feats, counts)
         _log_grasps(rec, table_or_none(folder, "grasps.parquet"), counts)
         _log_trajectory(rec, table_or_none(folder, "trajectory.parquet"), counts)
         _log_model(rec, ArticulationResult.load_or_none(folder), counts)
