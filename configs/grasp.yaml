@@ -38,6 +38,8 @@ fallbacks:                 # geometry that does not depend on one box
   ring_margin: 0.08        # m, ring width at the handle's depth
   ring_max_points: 600     # ring pixels kept (pixel stride as for ROIs)
   proposals: true          # door boxes: connected points in front of the plane are handle proposals
+  proposal_min_inlier_ratio: 0.6  # only door boxes whose plane holds this part of their points
+                           # (a box seen at a grazing angle or over two surfaces: no proposals)
   proposal_max_points: 6000  # door box pixels looked at (pixel stride chosen to keep about these)
   proposal_min_height: 0.02  # m in front of the door plane, at least
   proposal_max_height: 0.10  # m, at most
@@ -55,8 +57,8 @@ tracks:
   gate: 0.1                # m, farther from every track's latest position: a new handle
   duplicate_radius: 0.04   # m, two ok handles of one frame this near are one handle: the better box
                            # (detector before proposal, then score) kept, the other "duplicate"
-  min_proposal_frames: 3   # a track of geometric proposals only, seen in fewer frames: its rows
-                           # "unconfirmed proposal", no track
+  min_frames: 3            # a track seen in fewer frames is no handle (false detections, mostly):
+                           # its rows "unconfirmed track", no track
   outlier_mad: 3.0         # track average drops samples beyond this many robust deviations
 ik:
   frame: hand_palm_link

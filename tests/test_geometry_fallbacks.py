@@ -120,3 +120,32 @@ def test_duplicate_handles_of_one_frame():
     rank = np.array([0.5, 0.9, 0.9, 0.9, 0.5])
     valid = np.array([True, True, True, True, False])
     assert duplicates(stamps, pos, rank, valid, 0.04).tolist() == [1, -1, -1, -1, -1]
+
+
+def test_a_box_on_part_of_a_bar_duplicates_the_whole_bar():
+    from doorlog.geometry.tracks import duplicates
+
+    stamps = np.array([1, 1, 1])
+    # a bar's centre, a box on its end, and a third box 1 cm from that one (same handle)
+    pos = np.array([[0, 0, 0], [0.06, 0, 0], [0.07, 0.0, 0.0]], float)
+    rank = np.array([0.9, 0.5, 0.4])
+    boxes = np.array([[100, 100, 200, 120], [160, 100, 200, 120], [300, 100, 340, 120]], float)
+    valid = np.ones(3, bool)
+    assert duplicates(stamps, pos, rank, valid, 0.04, boxes).tolist() == [-1, 0, 0]
+    # far apart in space, overlapping only in the image: two handles
+    far = pos * [5, 1, 1]
+    assert duplicates(stamps, far, rank, valid, 0.04, boxes).tolist() == [-1, -1, -1]
+
+
+def test_pieces_of_one_bar_are_one_proposal():
+    from doorlog.geometry.detections import Detection
+    from doorlog.geometry.fallbacks import PROPOSAL, fuse_proposals
+
+    def box(x1, y1, x2, y2):
+        return Detection(0, "handle", 0.3, x1, y1, x2, y2, source=PROPOSAL)
+
+    # a vertical bar split by a 12 px dropout into 30 and 40 px pieces, and a bar beside it
+    out = fuse_proposals([box(100, 10, 110, 40), box(101, 52, 111, 92), box(140, 10, 150, 92)], [])
+    assert [(d.x1, d.y1, d.x2, d.y2) for d in out] == [(100, 10, 111, 92), (140, 10, 150, 92)]
+    # two short handles far apart in line (a freezer's and a fridge's) stay two
+    assert len(fuse_proposals([box(100, 10, 110, 40), box(100, 100, 110, 130)], [])) == 2

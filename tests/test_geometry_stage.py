@@ -140,7 +140,9 @@ def sim_log(tmp_path_factory) -> Path:
 def test_simulated_session_accuracy(sim_log):
     truth = pd.read_parquet(truth_path(sim_log))
     boxes = load_truth_boxes(truth_path(sim_log))
-    res = run_stage(sim_log, table_source(boxes), GraspConfig())
+    cfg = GraspConfig()  # per-frame geometry: no track confirmation in this few-frame session
+    cfg = dataclasses.replace(cfg, tracks=dataclasses.replace(cfg.tracks, min_frames=1))
+    res = run_stage(sim_log, table_source(boxes), cfg)
     t = truth.set_index(["stamp_ns", "object_id"])
     g = res.grasps.join(t[["cx", "cy", "cz"]], on=["stamp_ns", "object_id"])
     # every handle box of every frame has a grasp row, and most are ok

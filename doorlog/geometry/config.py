@@ -72,6 +72,7 @@ class FallbackConfig:
     ring_margin: float = 0.08  # m, ring width at the handle's depth
     ring_max_points: int = 600  # ring pixels kept (pixel stride as for ROIs)
     proposals: bool = True  # door boxes: connected points in front of the plane are handles
+    proposal_min_inlier_ratio: float = 0.6  # door planes fitting fewer of their box's points: none
     proposal_max_points: int = 6000  # door box pixels looked at (pixel stride chosen to keep these)
     proposal_min_height: float = 0.02  # m in front of the door plane, at least
     proposal_max_height: float = 0.10  # m, at most
@@ -100,7 +101,7 @@ class TrackConfig:
     duplicate_radius: float = (
         0.04  # m, two handles of one frame this near are one (the better kept)
     )
-    min_proposal_frames: int = 3  # a track of geometric proposals only needs this many frames
+    min_frames: int = 3  # a track seen in fewer frames is no handle (a false detection, mostly)
     outlier_mad: float = 3.0  # robust average: drop samples beyond this many MADs
 
 

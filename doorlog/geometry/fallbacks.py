@@ -91,19 +91,39 @@ def _overlaps(a: Detection, b: Detection, margin: float = 0.0) -> bool:
     return ix > 0 and iy > 0
 
 
+def _xyxy(d: Detection) -> tuple[float, float, float, float]:
+    return (d.x1, d.y1, d.x2, d.y2)
+
+
+def _pieces_of_one_bar(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Two boxes in line along their long axis (their cross extents overlap by more than half of
+    the narrower) with a gap along it shorter than the shorter of the two: one bar, split by a
+    dropout or an occlusion."""
+    for lo, hi, clo, chi in ((1, 3, 0, 2), (0, 2, 1, 3)):  # vertical bars, then horizontal
+        la, lb = a[hi] - a[lo], b[hi] - b[lo]  # lengths along the axis
+        wa, wb = a[chi] - a[clo], b[chi] - b[clo]
+        if la <= wa or lb <= wb:
+            continue  # not both elongated along this axis
+        cross = min(a[chi], b[chi]) - max(a[clo], b[clo])
+        gap = max(a[lo], b[lo]) - min(a[hi], b[hi])
+        if cross > 0.5 * min(wa, wb) and gap < min(la, lb):
+            return True
+    return False
+
+
 def fuse_proposals(
     candidates: list[Detection], handles: list[Detection], margin: float = 4.0
 ) -> list[Detection]:
     """Proposals fused with the detector's ``handles`` and with each other: one overlapping a
     detected handle box is dropped (the detector's box is kept); proposals that overlap or touch
-    (within ``margin`` pixels: one handle seen from two door boxes, or split by a dropout) become
-    one, their union box."""
+    (within ``margin`` pixels: one handle seen from two door boxes), or are pieces of one bar
+    in line, become one, their union box."""
     out: list[Detection] = []
     for c in candidates:
         if any(_overlaps(c, h) for h in handles):
             continue
         for i, o in enumerate(out):
-            if _overlaps(c, o, margin):
+            if _overlaps(c, o, margin) or _pieces_of_one_bar(_xyxy(c), _xyxy(o)):
                 out[i] = Detection(
                     o.stamp_ns, o.cls, o.score, min(o.x1, c.x1), min(o.y1, c.y1),
                     max(o.x2, c.x2), max(o.y2, c.y2), source=PROPOSAL,

@@ -194,7 +194,11 @@ def _proposals(
 
     cands = []
     for f in feats:
-        if f.is_door and f.plane is not None:
+        if (
+            f.is_door
+            and f.plane is not None
+            and f.plane.inlier_ratio >= cfg.fallbacks.proposal_min_inlier_ratio
+        ):
             cands += handle_proposals(f.det, *_oriented(f.plane), depth, k, cfg)
     out = []
     for det in fuse_proposals(cands, [f.det for f in feats if not f.is_door]):

@@ -210,20 +210,18 @@ def frame_rows(
     return frows, grows
 
 
-def _unconfirmed_proposals(grasps: pd.DataFrame, min_frames: int) -> None:
-    """Tracks made of geometric proposals only, seen in fewer than ``min_frames`` frames, are
-    not handles yet: their rows get ``unconfirmed proposal`` and no track (ids renumbered)."""
+def _unconfirmed(grasps: pd.DataFrame, min_frames: int) -> None:
+    """Tracks seen in fewer than ``min_frames`` frames are not handles (a false detection or
+    proposal, mostly): their rows get ``unconfirmed track`` and no track (ids renumbered)."""
     tracked = grasps[grasps["handle_id"] >= 0]
-    by = tracked["handle_id"]
-    n_detected = (tracked["source"] != "proposal").groupby(by).sum()
-    n = tracked["stamp_ns"].groupby(by).nunique()
-    drop = n.index[(n_detected.to_numpy() == 0) & (n.to_numpy() < min_frames)]
+    n = tracked["stamp_ns"].groupby(tracked["handle_id"]).nunique()
+    drop = n.index[n.to_numpy() < min_frames]
     if len(drop):
         rows = grasps["handle_id"].isin(drop)
         grasps.loc[rows, "detail"] = [
             f"{n[h]} frame(s) < {min_frames}" for h in grasps.loc[rows, "handle_id"]
         ]
-        grasps.loc[rows, "status"] = "unconfirmed proposal"
+        grasps.loc[rows, "status"] = "unconfirmed track"
         grasps.loc[rows, "handle_id"] = -1
     ids = sorted(set(grasps["handle_id"]) - {-1})
     grasps["handle_id"] = grasps["handle_id"].map({**{h: i for i, h in enumerate(ids)}, -1: -1})
@@ -426,8 +424,21 @@ def run_stage(
         valid = (grasps["status"] == OK).to_numpy().copy()
         pos = grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
         rank = grasps["score"].to_numpy(float) + (grasps["source"] != "proposal").to_numpy()
+        xyxy = (
+            grasps[["stamp_ns", "det_index"]]
+            .merge(features[["stamp_ns", "det_index", "x1", "y1", "x2", "y2"]], how="left")[
+                ["x1", "y1", "x2", "y2"]
+            ]
+            .to_numpy(float)
+        )
         dup = duplicates(
-            grasps["stamp_ns"].to_numpy(), pos, rank, valid, cfg.tracks.duplicate_radius
+            grasps["stamp_ns"].to_numpy(),
+            pos,
+            rank,
+            valid,
+            cfg.tracks.duplicate_radius,
+            xyxy,
+            cfg.tracks.gate,
         )
         is_dup = dup >= 0
         if is_dup.any():
@@ -439,7 +450,7 @@ def run_stage(
         grasps["handle_id"] = associate(
             grasps["stamp_ns"].to_numpy(), pos, valid, cfg.tracks.gate, _carrier(grips)
         )
-        _unconfirmed_proposals(grasps, cfg.tracks.min_proposal_frames)
+        _unconfirmed(grasps, cfg.tracks.min_frames)
     solver = None
     if solve_ik and len(grasps):
         from doorlog.geometry.ik import WholeBodyIK

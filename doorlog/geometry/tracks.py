@@ -17,12 +17,29 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 
+def _covered(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection of two xyxy boxes over the smaller one's area."""
+    iw = min(a[2], b[2]) - max(a[0], b[0])
+    ih = min(a[3], b[3]) - max(a[1], b[1])
+    if iw <= 0 or ih <= 0:
+        return 0.0
+    small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
+    return float(iw * ih / small) if small > 0 else 0.0
+
+
 def duplicates(
-    stamps: np.ndarray, positions: np.ndarray, rank: np.ndarray, valid: np.ndarray, radius: float
+    stamps: np.ndarray,
+    positions: np.ndarray,
+    rank: np.ndarray,
+    valid: np.ndarray,
+    radius: float,
+    boxes: np.ndarray | None = None,
+    gate: float = 0.1,
 ) -> np.ndarray:
     """Index of the row each ``valid`` row duplicates (-1: none): within one frame, a handle
-    position closer than ``radius`` to a better-ranked one (higher ``rank``) is the same
-    physical handle seen by two boxes."""
+    closer than ``radius`` to a better-ranked one (higher ``rank``) is the same physical handle
+    seen by two boxes; so is one within ``gate`` whose image box (``boxes``, xyxy) lies mostly
+    (over half of the smaller box) on the other's (a box on part of a long bar)."""
     out = np.full(len(stamps), -1, dtype=np.int64)
     order = np.argsort(stamps, kind="stable")
     bounds = np.flatnonzero(np.diff(stamps[order])) + 1
@@ -31,13 +48,17 @@ def duplicates(
         if len(rows) < 2:
             continue
         rows = rows[np.argsort(-rank[rows], kind="stable")]
-        kept: list[int] = []
-        for r in rows:
-            near = [k for k in kept if np.linalg.norm(positions[r] - positions[k]) < radius]
+        seen: list[int] = []  # rows of this frame so far, best first; a duplicate of a
+        for r in rows:  # duplicate repeats the same kept row
+            near = [
+                k
+                for k in seen
+                if (d := float(np.linalg.norm(positions[r] - positions[k]))) < radius
+                or (boxes is not None and d < gate and _covered(boxes[r], boxes[k]) > 0.5)
+            ]
             if near:
-                out[r] = near[0]
-            else:
-                kept.append(int(r))
+                out[r] = near[0] if out[near[0]] < 0 else out[near[0]]
+            seen.append(int(r))
     return out
 
 
