@@ -24,7 +24,7 @@ from doorlog.geometry.cloud import PixelBox, pixel_box, stride_for
 from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import Detection
 from doorlog.geometry.filters import statistical_outlier_mask, voxel_grid
-from doorlog.geometry.plane import PlaneFit, ransac_plane
+from doorlog.geometry.plane import PlaneFit
 
 PROPOSAL = "proposal"
 
@@ -65,21 +65,14 @@ def ring_plane(
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) < cfg.roi.min_points:
         return None
+    from doorlog.geometry.features import plane_of, sor_k
+
     f, pc = cfg.filters, cfg.plane
-    kk = max(f.sor_min_k, round(f.sor_k / s**2)) if s > 1 else f.sor_k
-    pts = voxel_grid(pts[statistical_outlier_mask(pts, kk, f.sor_std_ratio)], f.voxel_size)
+    keep = statistical_outlier_mask(pts, sor_k(f.sor_k, f.sor_min_k, s), f.sor_std_ratio)
+    pts = voxel_grid(pts[keep], f.voxel_size)
     if len(pts) < pc.min_inliers:
         return None
-    fit = ransac_plane(
-        pts,
-        pc.distance_threshold,
-        pc.probability,
-        pc.outlier_ratio,
-        pc.max_iterations,
-        pc.refine,
-        rng,
-        pts[:, 2] ** 2 if s > 1 and pc.area_weighted else None,
-    )
+    fit = plane_of(pts, s, cfg, rng)
     if fit is None or int(fit.inliers.sum()) < pc.min_inliers:
         return None
     return fit

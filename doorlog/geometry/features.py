@@ -103,13 +103,17 @@ def _filtered(feat: Feature, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig)
     return True
 
 
-def _plane(feat: Feature, cfg: GraspConfig, rng: np.random.Generator) -> bool:
+def plane_of(
+    points: np.ndarray, stride: int, cfg: GraspConfig, rng: np.random.Generator
+) -> PlaneFit | None:
+    """The stage's RANSAC plane (``plane:`` settings) of filtered ROI points taken every
+    ``stride`` pixels."""
     pc = cfg.plane
     # strided ROIs sample the image evenly: weight points by the area they stand for (z^2), as
     # the literal order's voxel grid over the full ROI does
-    w = feat.points[:, 2] ** 2 if feat.stride > 1 and pc.area_weighted else None
-    fit = ransac_plane(
-        feat.points,
+    w = points[:, 2] ** 2 if stride > 1 and pc.area_weighted else None
+    return ransac_plane(
+        points,
         pc.distance_threshold,
         pc.probability,
         pc.outlier_ratio,
@@ -118,6 +122,11 @@ def _plane(feat: Feature, cfg: GraspConfig, rng: np.random.Generator) -> bool:
         rng,
         w,
     )
+
+
+def _plane(feat: Feature, cfg: GraspConfig, rng: np.random.Generator) -> bool:
+    pc = cfg.plane
+    fit = plane_of(feat.points, feat.stride, cfg, rng)
     if fit is None or int(fit.inliers.sum()) < pc.min_inliers:
         n = 0 if fit is None else int(fit.inliers.sum())
         feat.status = f"too few points for a plane ({n} inliers < {pc.min_inliers})"

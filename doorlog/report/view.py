@@ -199,44 +199,43 @@ def _log_camera(rec, frames: pd.DataFrame | None, counts: dict[str, int]) -> Non
             _count(counts, "world/camera")
 
 
+def _log_boxes(rec, entity: str, t_ns: int, g: pd.DataFrame, labels: list[str],
+               counts: dict[str, int], colors: list[int] | None = None) -> None:  # fmt: skip
+    """The xyxy boxes ``x1 y1 x2 y2`` of ``g`` at time ``t_ns`` on ``entity``."""
+    import rerun as rr
+
+    _time(rec, t_ns)
+    rec.log(
+        entity,
+        rr.Boxes2D(
+            array=g[["x1", "y1", "x2", "y2"]].to_numpy(),
+            array_format=rr.Box2DFormat.XYXY,
+            labels=labels,
+            colors=colors,
+        ),
+    )
+    _count(counts, entity)
+
+
 def _log_detections(rec, dets: pd.DataFrame | None, counts: dict[str, int]) -> None:
     """The detection boxes of each frame, labelled with class and score."""
-    import rerun as rr
 
     if dets is None or not len(dets):
         return
     for t, g in dets.groupby("stamp_ns"):
-        _time(rec, int(t))
-        rec.log(
-            "camera/rgb/boxes",
-            rr.Boxes2D(
-                array=g[["x1", "y1", "x2", "y2"]].to_numpy(),
-                array_format=rr.Box2DFormat.XYXY,
-                labels=[f"{c} {s:.2f}" for c, s in zip(g["class"], g.score, strict=True)],
-            ),
-        )
-        _count(counts, "camera/rgb/boxes")
+        labels = [f"{c} {s:.2f}" for c, s in zip(g["class"], g.score, strict=True)]
+        _log_boxes(rec, "camera/rgb/boxes", int(t), g, labels, counts)
 
 
 def _log_proposals(rec, feats: pd.DataFrame | None, counts: dict[str, int]) -> None:
     """The grasp stage's geometric handle proposals of each frame, labelled with their status."""
-    import rerun as rr
 
     if feats is None or "source" not in feats:
         return
     props = feats[feats["source"] == "proposal"]
     for t, g in props.groupby("stamp_ns"):
-        _time(rec, int(t))
-        rec.log(
-            "camera/rgb/proposals",
-            rr.Boxes2D(
-                array=g[["x1", "y1", "x2", "y2"]].to_numpy(),
-                array_format=rr.Box2DFormat.XYXY,
-                labels=[f"proposal: {s}" for s in g["status"]],
-                colors=[0, 200, 255],
-            ),
-        )
-        _count(counts, "camera/rgb/proposals")
+        labels = [f"proposal: {s}" for s in g["status"]]
+        _log_boxes(rec, "camera/rgb/proposals", int(t), g, labels, counts, [0, 200, 255])
 
 
 def _log_grasps(rec, grasps: pd.DataFrame | None, counts: dict[str, int]) -> None:
