@@ -209,7 +209,7 @@ def main() -> None:
           f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
     print(markdown_table(board(df)))
     print("\n# detector AP per class, frames pooled per scenario (scores.json definition)")
-    print(markdown_table(pooled_ap(df, a.work, tag).fillna("-")))
+    print(markdown_table(pooled_ap(df, a.work, tag).astype(object).fillna("-")))
 
 
 if __name__ == "__main__":

@@ -15,8 +15,7 @@ from doorlog.geometry.cloud import (
     roi_points,
     stride_for,
 )  # fmt: skip
-from doorlog.geometry.features import sor_k
-from doorlog.geometry.filters import mean_knn_distance, statistical_outlier_mask, voxel_grid
+from doorlog.geometry.filters import mean_knn_distance, sor_k, statistical_outlier_mask, voxel_grid
 from doorlog.geometry.plane import iterations_needed, ransac_plane
 
 K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])

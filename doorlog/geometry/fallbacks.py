@@ -23,8 +23,9 @@ import numpy as np
 from doorlog.geometry.cloud import PixelBox, pixel_box, stride_for
 from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import Detection
-from doorlog.geometry.filters import statistical_outlier_mask, voxel_grid
-from doorlog.geometry.plane import PlaneFit
+from doorlog.geometry.filters import sor_k, statistical_outlier_mask, voxel_grid
+from doorlog.geometry.plane import PlaneFit, plane_of
+from doorlog.geometry.tracks import pieces_of_one_bar
 
 PROPOSAL = "proposal"
 
@@ -65,14 +66,12 @@ def ring_plane(
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) < cfg.roi.min_points:
         return None
-    from doorlog.geometry.features import plane_of, sor_k
-
     f, pc = cfg.filters, cfg.plane
     keep = statistical_outlier_mask(pts, sor_k(f.sor_k, f.sor_min_k, s), f.sor_std_ratio)
     pts = voxel_grid(pts[keep], f.voxel_size)
     if len(pts) < pc.min_inliers:
         return None
-    fit = plane_of(pts, s, cfg, rng)
+    fit = plane_of(pts, s, cfg.plane, rng)
     if fit is None or int(fit.inliers.sum()) < pc.min_inliers:
         return None
     return fit
@@ -88,22 +87,6 @@ def _xyxy(d: Detection) -> tuple[float, float, float, float]:
     return (d.x1, d.y1, d.x2, d.y2)
 
 
-def _pieces_of_one_bar(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    """Two boxes in line along their long axis (their cross extents overlap by more than half of
-    the narrower) with a gap along it shorter than the shorter of the two: one bar, split by a
-    dropout or an occlusion."""
-    for lo, hi, clo, chi in ((1, 3, 0, 2), (0, 2, 1, 3)):  # vertical bars, then horizontal
-        la, lb = a[hi] - a[lo], b[hi] - b[lo]  # lengths along the axis
-        wa, wb = a[chi] - a[clo], b[chi] - b[clo]
-        if la <= wa or lb <= wb:
-            continue  # not both elongated along this axis
-        cross = min(a[chi], b[chi]) - max(a[clo], b[clo])
-        gap = max(a[lo], b[lo]) - min(a[hi], b[hi])
-        if cross > 0.5 * min(wa, wb) and gap < min(la, lb):
-            return True
-    return False
-
-
 def fuse_proposals(
     candidates: list[Detection], handles: list[Detection], margin: float = 4.0
 ) -> list[Detection]:
@@ -116,7 +99,7 @@ def fuse_proposals(
         if any(_overlaps(c, h) for h in handles):
             continue
         for i, o in enumerate(out):
-            if _overlaps(c, o, margin) or _pieces_of_one_bar(_xyxy(c), _xyxy(o)):
+            if _overlaps(c, o, margin) or pieces_of_one_bar(_xyxy(c), _xyxy(o)):
                 out[i] = Detection(
                     o.stamp_ns, o.cls, o.score, min(o.x1, c.x1), min(o.y1, c.y1),
                     max(o.x2, c.x2), max(o.y2, c.y2), source=PROPOSAL,

@@ -18,9 +18,9 @@ from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.geometry.cloud import pixel_box, roi_points, stride_for
 from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import Detection
-from doorlog.geometry.filters import statistical_outlier_mask, voxel_grid
+from doorlog.geometry.filters import sor_k, statistical_outlier_mask, voxel_grid
 from doorlog.geometry.grasp import inward_normal_cam, orientation_from_box
-from doorlog.geometry.plane import PlaneFit, ransac_plane
+from doorlog.geometry.plane import PlaneFit, plane_of
 
 OK = "ok"
 _COS_10 = float(np.cos(np.radians(10.0)))
@@ -56,12 +56,6 @@ class Feature:
     @property
     def inlier_ratio(self) -> float:
         return self.plane.inlier_ratio if self.plane is not None else float("nan")
-
-
-def sor_k(k: int, min_k: int, stride: int) -> int:
-    """Neighbours for outlier removal on an ``stride``-strided organized cloud: ``k / stride^2``
-    (the same neighbourhood radius as ``k`` at full resolution), at least ``min_k``."""
-    return k if stride <= 1 else max(min_k, round(k / stride**2))
 
 
 def _filtered(feat: Feature, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig) -> bool:
@@ -103,30 +97,9 @@ def _filtered(feat: Feature, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig)
     return True
 
 
-def plane_of(
-    points: np.ndarray, stride: int, cfg: GraspConfig, rng: np.random.Generator
-) -> PlaneFit | None:
-    """The stage's RANSAC plane (``plane:`` settings) of filtered ROI points taken every
-    ``stride`` pixels."""
-    pc = cfg.plane
-    # strided ROIs sample the image evenly: weight points by the area they stand for (z^2), as
-    # the literal order's voxel grid over the full ROI does
-    w = points[:, 2] ** 2 if stride > 1 and pc.area_weighted else None
-    return ransac_plane(
-        points,
-        pc.distance_threshold,
-        pc.probability,
-        pc.outlier_ratio,
-        pc.max_iterations,
-        pc.refine,
-        rng,
-        w,
-    )
-
-
 def _plane(feat: Feature, cfg: GraspConfig, rng: np.random.Generator) -> bool:
     pc = cfg.plane
-    fit = plane_of(feat.points, feat.stride, cfg, rng)
+    fit = plane_of(feat.points, feat.stride, cfg.plane, rng)
     if fit is None or int(fit.inliers.sum()) < pc.min_inliers:
         n = 0 if fit is None else int(fit.inliers.sum())
         feat.status = f"too few points for a plane ({n} inliers < {pc.min_inliers})"

@@ -53,3 +53,9 @@ def voxel_grid(points: np.ndarray, size: float, origin: np.ndarray | None = None
     for c in range(3):
         out[:, c] = np.bincount(inv, weights=points[:, c], minlength=len(counts)) / counts
     return out
+
+
+def sor_k(k: int, min_k: int, stride: int) -> int:
+    """Neighbours for outlier removal on an ``stride``-strided organized cloud: ``k / stride^2``
+    (the same neighbourhood radius as ``k`` at full resolution), at least ``min_k``."""
+    return k if stride <= 1 else max(min_k, round(k / stride**2))

@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from doorlog.geometry.config import PlaneConfig
 
 
 @dataclass(frozen=True)
@@ -104,3 +108,23 @@ def ransac_plane(
             inl = np.abs(p @ normal - d) <= threshold
     centroid = p[inl].mean(axis=0) if inl.any() else p.mean(axis=0)
     return PlaneFit(np.asarray(normal, float), float(d), inl, centroid, done)
+
+
+def plane_of(
+    points: np.ndarray, stride: int, pc: PlaneConfig, rng: np.random.Generator
+) -> PlaneFit | None:
+    """The grasp stage's RANSAC plane (``pc``: its ``plane:`` settings) of filtered ROI points
+    taken every ``stride`` pixels."""
+    # strided ROIs sample the image evenly: weight points by the area they stand for (z^2), as
+    # the literal order's voxel grid over the full ROI does
+    w = points[:, 2] ** 2 if stride > 1 and pc.area_weighted else None
+    return ransac_plane(
+        points,
+        pc.distance_threshold,
+        pc.probability,
+        pc.outlier_ratio,
+        pc.max_iterations,
+        pc.refine,
+        rng,
+        w,
+    )

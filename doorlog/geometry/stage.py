@@ -349,6 +349,44 @@ def mark_self_occlusion(
             f.status = "occluded by the robot"
 
 
+def assign_tracks(
+    grasps: pd.DataFrame, features: pd.DataFrame, grips: dict[int, np.ndarray], cfg: GraspConfig
+) -> None:
+    """Per physical handle one row per frame (the others ``duplicate``) and one track
+    (``handle_id``; ``grips``: the hand's grip point per frame, see :mod:`.tracks`); tracks seen
+    in fewer than ``tracks.min_frames`` frames ``unconfirmed track``. In place."""
+    valid = (grasps["status"] == OK).to_numpy().copy()
+    pos = grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
+    rank = grasps["score"].to_numpy(float) + (grasps["source"] != "proposal").to_numpy()
+    xyxy = (
+        grasps[["stamp_ns", "det_index"]]
+        .merge(features[["stamp_ns", "det_index", "x1", "y1", "x2", "y2"]], how="left")[
+            ["x1", "y1", "x2", "y2"]
+        ]
+        .to_numpy(float)
+    )
+    dup = duplicates(
+        grasps["stamp_ns"].to_numpy(),
+        pos,
+        rank,
+        valid,
+        cfg.tracks.duplicate_radius,
+        xyxy,
+        cfg.tracks.gate,
+    )
+    is_dup = dup >= 0
+    if is_dup.any():
+        grasps.loc[is_dup, "status"] = "duplicate"
+        grasps.loc[is_dup, "detail"] = [
+            f"same handle as box {int(grasps['det_index'].iat[k])}" for k in dup[is_dup]
+        ]
+        valid &= ~is_dup
+    grasps["handle_id"] = associate(
+        grasps["stamp_ns"].to_numpy(), pos, valid, cfg.tracks.gate, _carrier(grips)
+    )
+    _unconfirmed(grasps, cfg.tracks.min_frames)
+
+
 def run_stage(
     log_path: str | Path,
     source: DetectionSource,
@@ -421,36 +459,7 @@ def run_stage(
         ["stamp_ns", "det_index", "handle_id", "door_index"],
     )
     if len(grasps):
-        valid = (grasps["status"] == OK).to_numpy().copy()
-        pos = grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
-        rank = grasps["score"].to_numpy(float) + (grasps["source"] != "proposal").to_numpy()
-        xyxy = (
-            grasps[["stamp_ns", "det_index"]]
-            .merge(features[["stamp_ns", "det_index", "x1", "y1", "x2", "y2"]], how="left")[
-                ["x1", "y1", "x2", "y2"]
-            ]
-            .to_numpy(float)
-        )
-        dup = duplicates(
-            grasps["stamp_ns"].to_numpy(),
-            pos,
-            rank,
-            valid,
-            cfg.tracks.duplicate_radius,
-            xyxy,
-            cfg.tracks.gate,
-        )
-        is_dup = dup >= 0
-        if is_dup.any():
-            grasps.loc[is_dup, "status"] = "duplicate"
-            grasps.loc[is_dup, "detail"] = [
-                f"same handle as box {int(grasps['det_index'].iat[k])}" for k in dup[is_dup]
-            ]
-            valid &= ~is_dup
-        grasps["handle_id"] = associate(
-            grasps["stamp_ns"].to_numpy(), pos, valid, cfg.tracks.gate, _carrier(grips)
-        )
-        _unconfirmed(grasps, cfg.tracks.min_frames)
+        assign_tracks(grasps, features, grips, cfg)
     solver = None
     if solve_ik and len(grasps):
         from doorlog.geometry.ik import WholeBodyIK

@@ -17,6 +17,22 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 
+def pieces_of_one_bar(a, b) -> bool:
+    """Two xyxy boxes in line along their long axis (their cross extents overlap by more than
+    half of the narrower) with a gap along it shorter than the shorter of the two: one bar, split
+    by a dropout or an occlusion, or seen by two boxes."""
+    for lo, hi, clo, chi in ((1, 3, 0, 2), (0, 2, 1, 3)):  # vertical bars, then horizontal
+        la, lb = a[hi] - a[lo], b[hi] - b[lo]  # lengths along the axis
+        wa, wb = a[chi] - a[clo], b[chi] - b[clo]
+        if la <= wa or lb <= wb:
+            continue  # not both elongated along this axis
+        cross = min(a[chi], b[chi]) - max(a[clo], b[clo])
+        gap = max(a[lo], b[lo]) - min(a[hi], b[hi])
+        if cross > 0.5 * min(wa, wb) and gap < min(la, lb):
+            return True
+    return False
+
+
 def _covered(a: np.ndarray, b: np.ndarray) -> float:
     """Intersection of two xyxy boxes over the smaller one's area."""
     iw = min(a[2], b[2]) - max(a[0], b[0])
@@ -38,8 +54,9 @@ def duplicates(
 ) -> np.ndarray:
     """Index of the row each ``valid`` row duplicates (-1: none): within one frame, a handle
     closer than ``radius`` to a better-ranked one (higher ``rank``) is the same physical handle
-    seen by two boxes; so is one within ``gate`` whose image box (``boxes``, xyxy) lies mostly
-    (over half of the smaller box) on the other's (a box on part of a long bar)."""
+    seen by two boxes; so is one within ``2 gate`` whose image box (``boxes``, xyxy) lies
+    mostly (over half of the smaller box) on the other's, or in line with it as another piece of
+    one bar (:func:`pieces_of_one_bar`): boxes on parts of a long bar."""
     out = np.full(len(stamps), -1, dtype=np.int64)
     order = np.argsort(stamps, kind="stable")
     bounds = np.flatnonzero(np.diff(stamps[order])) + 1
@@ -54,7 +71,13 @@ def duplicates(
                 k
                 for k in seen
                 if (d := float(np.linalg.norm(positions[r] - positions[k]))) < radius
-                or (boxes is not None and d < gate and _covered(boxes[r], boxes[k]) > 0.5)
+                or (
+                    boxes is not None
+                    and d < 2 * gate
+                    and (
+                        _covered(boxes[r], boxes[k]) > 0.5 or pieces_of_one_bar(boxes[r], boxes[k])
+                    )
+                )
             ]
             if near:
                 out[r] = near[0] if out[near[0]] < 0 else out[near[0]]
