@@ -182,3 +182,18 @@ def test_literal_thesis_options_run(small_log, tmp_path):
     with pytest.raises(ConfigError):
         run_stage(small_log, src, dataclasses.replace(
             cfg, filters=dataclasses.replace(cfg.filters, order="fast")))  # fmt: skip
+
+
+def test_statuses_are_short_phrases_with_the_figures_apart():
+    from doorlog.geometry.stage import split_status
+
+    assert split_status("ok") == ("ok", "")
+    assert split_status("too few points in box (12 < 30)") == ("too few points in box", "12 < 30")
+    assert split_status("no tf: unknown frame 'cam' (known: odom)") == (
+        "no tf",
+        "unknown frame 'cam' (known: odom)",
+    )
+    assert split_status("door normal is vertical: no horizontal approach direction") == (
+        "door normal is vertical",
+        "no horizontal approach direction",
+    )

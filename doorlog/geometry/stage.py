@@ -110,6 +110,8 @@ def split_status(status: str) -> tuple[str, str]:
     """A status as its short fixed phrase and the figures behind it:
     ``"too few points in box (12 < 30)"`` -> ``("too few points in box", "12 < 30")``,
     ``"no tf: <why>"`` -> ``("no tf", "<why>")``."""
+    if status.startswith("no tf: "):  # the TF error may hold parentheses of its own
+        return "no tf", status[len("no tf: ") :]
     if status.endswith(")") and " (" in status:
         i = status.index(" (")
         return status[:i], status[i + 2 : -1]
