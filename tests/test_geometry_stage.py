@@ -86,7 +86,8 @@ def test_missing_tf_is_a_status(small_log, tmp_path):
     lcfg = LogConfig(frames=FrameConfig(camera_frame="no_such_frame"))
     res = run_stage(small_log, src, GraspConfig(), lcfg)
     ok_geom = res.features[res.features["class"] == "door"].head(1)
-    assert ok_geom.status.iloc[0].startswith("no tf: unknown frame 'no_such_frame'")
+    assert ok_geom.status.iloc[0] == "no tf"
+    assert ok_geom.detail.iloc[0].startswith("unknown frame 'no_such_frame'")
     assert np.isfinite(ok_geom.normal_cam_z.iloc[0]) and np.isnan(ok_geom.normal_odom_z.iloc[0])
 
 
