@@ -98,7 +98,7 @@ def main() -> None:
         best = np.inf
         for _ in range(a.repeat):
             for tf in {id(f[5]): f[5] for f in frames}.values():
-                tf._memo.clear()  # as in the stage: every frame's stamp is new to the TF cache
+                tf.clear_cache()  # as in the stage: every frame's stamp is new to the TF cache
             t0 = time.perf_counter()
             for stamp, depth, k, dets, t, tf, cam in frames:
                 if with_tf:  # as the stage does per frame: camera pose, arm for self-occlusion

@@ -125,7 +125,7 @@ def associate(
             ahead = np.array([p + v * (now - t) for p, v, t in zip(last, vel, last_t, strict=True)])
             cost = np.minimum(cost, np.linalg.norm(positions[rows][:, None] - ahead[None], axis=2))
             for t in range(len(last)):
-                span = cp[(cs >= last_t[t]) & (cs <= now)]
+                span = cp[np.searchsorted(cs, last_t[t]) : np.searchsorted(cs, now, side="right")]
                 reach = np.flatnonzero(np.linalg.norm(span - last[t], axis=1) <= gate)
                 if len(reach):  # the hand came to the handle: it may have carried it since
                     d = np.linalg.norm(positions[rows][:, None, :] - span[reach[0] :][None], axis=2)

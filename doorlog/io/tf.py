@@ -82,6 +82,10 @@ class TFBuffer:
         edge.q.append(q / n)
         edge._arrays = None
 
+    def clear_cache(self) -> None:
+        """Forget the memoised single-stamp edge poses (they are also dropped on every add)."""
+        self._memo.clear()
+
     def add_message(self, msg: Message) -> None:
         static = msg.topic.endswith("tf_static")
         for tr in msg.data.transforms:
