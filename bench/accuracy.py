@@ -6,7 +6,8 @@ pipeline is run on it (everything but ``view``; the detector's boxes unless ``--
 handles matched to the true ones by position in odom) is gathered into one scoreboard: per
 scenario and overall, detector mAP on the session's frames, handles found / missed / spurious,
 the target handle found and its orientation right, extra tracks (spurious plus duplicate: tracks
-beyond one per true handle), grasp position error, trajectory RMS, model right, axis and hinge
+beyond one per true handle), tracks beyond the true handles in view (a partly seen true handle
+counts here, not as extra), grasp position error, trajectory RMS, model right, axis and hinge
 errors, unlatch right.
 
     .venv/bin/python bench/accuracy.py --seeds 3 --first-seed 7100
@@ -107,6 +108,7 @@ def board(df: pd.DataFrame) -> pd.DataFrame:
     for sc, g in groups:
         c = lambda n, g=g: _col(g, n)  # noqa: E731
         extra = (c("grasp.spurious") + c("grasp.duplicate")).dropna()
+        over = (c("grasp.tracks") - c("grasp.handles_in_view")).dropna()
         rows.append(
             {
                 "scenario": sc,
@@ -116,6 +118,7 @@ def board(df: pd.DataFrame) -> pd.DataFrame:
                 "found/in view": f"{int(c('grasp.found').sum())}/{int(c('grasp.handles_in_view').sum())}",
                 "spurious": int(c("grasp.spurious").fillna(0).sum()),
                 "extra tracks max": int(extra.max()) if len(extra) else "-",
+                "tracks - in view max": int(over.max()) if len(over) else "-",
                 "grasp err cm med/max": _med_max(c("grasp.median_position_error_m"), 100),
                 "target err cm med/max": _med_max(c("grasp.target_median_position_error_m"), 100),
                 "target orient": _frac(c("grasp.target_orientation_correct")),

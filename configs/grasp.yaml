@@ -19,6 +19,8 @@ plane:
   refine: true             # least-squares refit on the inliers
   area_weighted: true      # strided ROIs: consensus weighted by z^2 (the area a pixel covers)
   seed: 0
+  max_tilt_deg: 30.0       # a door plane (or ring) farther than this from vertical is the floor or
+                           # a table top seen by a loose box: "plane not upright" (needs TF; 90: off)
 handle:
   segmentation: door_plane # door_plane: handle = points off the assigned door's plane | roi:
                            # off a RANSAC plane of the handle box itself (thesis' literal step)

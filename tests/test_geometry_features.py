@@ -121,3 +121,24 @@ def test_self_occlusion_by_the_robot_arm():
     feats = frame_features(dets, depth, K, cfg)
     mark_self_occlusion(feats, far, K, cfg)
     assert [f.status for f in feats] == [OK, OK, OK]
+
+
+def test_a_door_plane_must_be_upright():
+    """With the world's up direction known (TF), a door box whose plane is far from vertical (the
+    floor under a loose box) is no door: its handles are not segmented against it."""
+    depth, dets, truth = scene()
+    up_image = np.array([0.0, -1.0, 0.0])  # camera y points down: the door is upright
+    same = frame_features(dets, depth, K, GraspConfig(), up_cam=up_image)
+    ref = frame_features(dets, depth, K, GraspConfig())
+    assert [f.status for f in same] == [f.status for f in ref] == [OK] * 3
+    for a, b in zip(same, ref, strict=True):
+        np.testing.assert_allclose(a.position_cam, b.position_cam)
+    # the same depth with "up" along the door normal: the panel lies flat like a floor
+    flat = frame_features(dets, depth, K, GraspConfig(), up_cam=N_IN)
+    assert flat[0].status == "plane not upright (90 deg from vertical > 30)"
+    assert all(f.door == -1 and f.handle_plane != "door" for f in flat[1:])
+    assert all(f.handle_plane != "ring" for f in flat[1:])  # the ring is flat as well
+    # a tilt just inside the limit passes: up 25 deg off the door plane's vertical axis
+    a = math.radians(25.0)
+    tilted = math.cos(a) * up_image + math.sin(a) * N_IN
+    assert frame_features(dets, depth, K, GraspConfig(), up_cam=tilted)[0].status == OK

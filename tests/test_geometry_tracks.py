@@ -58,3 +58,46 @@ def test_invalid_rows_get_no_track():
     valid = np.arange(len(stamps)) % 3 != 0
     ids = associate(stamps, pos, valid, GATE, carrier)
     assert (ids[~valid] == -1).all() and (ids[valid] >= 0).all()
+
+
+def _bar_seen_in_part(n: int = 60, seed: int = 0):
+    """A 30 cm horizontal bar whose visible part changes from frame to frame: its centroid
+    jumps up to 9 cm along the bar (y); a second bar 25 cm below, seen in every frame."""
+    rng = np.random.default_rng(seed)
+    a, b = np.array([2.3, 0.12, 0.47]), np.array([2.3, 0.12, 0.22])
+    stamps = np.repeat(np.arange(n) * 66_000_000, 2)
+    jump = rng.uniform(-0.09, 0.09, size=n)
+    pos = np.empty((2 * n, 3))
+    pos[0::2] = a + np.c_[np.zeros(n), jump, np.zeros(n)]
+    pos[1::2] = b + rng.normal(0.0, 0.003, size=(n, 3))
+    return stamps, pos
+
+
+def test_a_bar_seen_in_part_is_one_track():
+    from doorlog.geometry.tracks import stitch
+
+    stamps, pos = _bar_seen_in_part()
+    valid = np.ones(len(stamps), bool)
+    one_sample = associate(stamps, pos, valid, GATE, recent=1)
+    assert len(set(one_sample[0::2])) > 1  # the last sample alone: the jumps start new tracks
+    ids = stitch(stamps, pos, associate(stamps, pos, valid, GATE), GATE)
+    assert len(set(ids[0::2])) == 1 and len(set(ids[1::2])) == 1
+    assert set(ids[0::2]) != set(ids[1::2])  # the two bars, seen together, stay two
+    assert sorted(set(ids)) == [0, 1]
+
+
+def test_stitch_merges_interleaved_tracks_only():
+    from doorlog.geometry.tracks import stitch
+
+    stamps = np.arange(20)
+    pos = np.tile([2.0, 0.0, 0.8], (20, 1))
+    pos[1::2, 1] += 0.06  # two ids taking turns, 6 cm apart, never in one frame
+    ids = np.arange(20) % 2
+    assert set(stitch(stamps, pos, ids, GATE)) == {0}
+    assert set(stitch(stamps, pos, ids, 0.05)) == {0, 1}  # farther than the radius
+    seq = (np.arange(20) >= 10).astype(np.int64)  # one after the other: association's job
+    assert set(stitch(stamps, pos, seq, GATE)) == {0, 1}
+    both = np.r_[stamps, stamps], np.r_[pos, pos + [0, 0.05, 0]], np.r_[ids * 0, ids * 0 + 1]
+    assert set(stitch(*both, GATE)) == {0, 1}  # seen in the same frames: two handles
+    ids[3] = -1
+    assert stitch(stamps, pos, ids, GATE)[3] == -1

@@ -42,6 +42,9 @@ class PlaneConfig:
     refine: bool = True  # least-squares refit on the inliers
     area_weighted: bool = True  # strided ROIs: consensus weighted by z^2 (area per pixel)
     seed: int = 0
+    # door planes (and rings) tilted farther than this from vertical are no door: the floor or a
+    # table top seen by a loose box ("plane not upright"); needs the camera pose (TF); 90: off
+    max_tilt_deg: float = 30.0
 
 
 @dataclass(frozen=True)

@@ -97,12 +97,24 @@ def _filtered(feat: Feature, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig)
     return True
 
 
-def _plane(feat: Feature, cfg: GraspConfig, rng: np.random.Generator) -> bool:
+def tilt_deg(normal: np.ndarray, up_cam: np.ndarray) -> float:
+    """Angle of a plane with unit ``normal`` from vertical, given the up direction (camera frame)."""
+    return float(np.degrees(np.arcsin(min(1.0, abs(float(normal @ up_cam))))))
+
+
+def _plane(
+    feat: Feature, cfg: GraspConfig, rng: np.random.Generator, up_cam: np.ndarray | None = None
+) -> bool:
+    """RANSAC plane of the feature's points; with ``up_cam`` (door boxes) it must be upright."""
     pc = cfg.plane
     fit = plane_of(feat.points, feat.stride, cfg.plane, rng)
     if fit is None or int(fit.inliers.sum()) < pc.min_inliers:
         n = 0 if fit is None else int(fit.inliers.sum())
         feat.status = f"too few points for a plane ({n} inliers < {pc.min_inliers})"
+        return False
+    if up_cam is not None and (t := tilt_deg(fit.normal, up_cam)) > pc.max_tilt_deg:
+        feat.plane = fit  # kept for the tables; the box is no door
+        feat.status = f"plane not upright ({t:.0f} deg from vertical > {pc.max_tilt_deg:g})"
         return False
     feat.plane = fit
     feat.normal_cam = inward_normal_cam(fit.normal, fit.centroid)
@@ -178,6 +190,7 @@ def _proposals(
     for f in feats:
         if (
             f.is_door
+            and f.status == OK
             and f.plane is not None
             and f.plane.inlier_ratio >= cfg.fallbacks.proposal_min_inlier_ratio
         ):
@@ -191,14 +204,22 @@ def _proposals(
 
 
 def _ring(
-    f: Feature, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig, rng: np.random.Generator
+    f: Feature,
+    depth: np.ndarray,
+    k: np.ndarray,
+    cfg: GraspConfig,
+    rng: np.random.Generator,
+    up_cam: np.ndarray | None = None,
 ) -> bool:
     """A handle without a door: segment it against the plane of the depth ring around its box
-    (:func:`doorlog.geometry.fallbacks.ring_plane`); False when the ring gives no plane."""
+    (:func:`doorlog.geometry.fallbacks.ring_plane`); False when the ring gives no plane (or,
+    with ``up_cam``, no upright one)."""
     from doorlog.geometry.fallbacks import ring_plane
 
     fit = ring_plane(f.det, depth, k, cfg, rng)
-    if fit is None:
+    if fit is None or (
+        up_cam is not None and tilt_deg(fit.normal, up_cam) > cfg.plane.max_tilt_deg
+    ):
         return False
     f.plane, f.handle_plane = fit, "ring"
     n, dd = _oriented(fit)
@@ -213,23 +234,26 @@ def frame_features(
     k: np.ndarray,
     cfg: GraspConfig,
     rng: np.random.Generator | None = None,
+    up_cam: np.ndarray | None = None,
 ) -> list[Feature]:
     """Features of all detections of one RGB-D frame (depth in metres, NaN invalid), with the
-    geometric handle proposals of ``fallbacks.proposals`` appended after them."""
+    geometric handle proposals of ``fallbacks.proposals`` appended after them. ``up_cam``: the
+    world's up direction in the camera frame (from TF); door planes must then be upright
+    (``plane.max_tilt_deg``)."""
     rng = rng or np.random.default_rng(cfg.plane.seed)
     feats = [Feature(d) for d in dets]
     for f in feats:
         if not f.is_door:
             f.orientation = orientation_from_box(f.det.x1, f.det.y1, f.det.x2, f.det.y2)
         if _filtered(f, depth, k, cfg) and f.is_door:
-            _plane(f, cfg, rng)
+            _plane(f, cfg, rng, up_cam)
     if cfg.fallbacks.proposals:
         feats += _proposals(feats, depth, k, cfg)
     assign_doors(feats, cfg)
     for f in feats:
         if f.is_door or f.status != OK:
             continue
-        if f.door < 0 and cfg.fallbacks.ring and _ring(f, depth, k, cfg, rng):
+        if f.door < 0 and cfg.fallbacks.ring and _ring(f, depth, k, cfg, rng, up_cam):
             continue
         own = f.door < 0 or cfg.handle.segmentation == "roi"
         if not own:

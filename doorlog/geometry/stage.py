@@ -24,7 +24,7 @@ from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import DetectionSource
 from doorlog.geometry.features import OK, Feature, frame_features
 from doorlog.geometry.grasp import grasp_from_camera, gripper_pose, handle_frame
-from doorlog.geometry.tracks import associate, duplicates, robust_average
+from doorlog.geometry.tracks import associate, duplicates, robust_average, stitch
 from doorlog.outputs import GraspSummary
 from doorlog.schemas import FEATURES, GRASPS, IK, write_table
 from doorlog.util.geometry import matrix_to_quat
@@ -383,9 +383,9 @@ def assign_tracks(
             f"same handle as box {int(grasps['det_index'].iat[k])}" for k in dup[is_dup]
         ]
         valid &= ~is_dup
-    grasps["handle_id"] = associate(
-        grasps["stamp_ns"].to_numpy(), pos, valid, cfg.tracks.gate, _carrier(grips)
-    )
+    stamps = grasps["stamp_ns"].to_numpy()
+    ids = associate(stamps, pos, valid, cfg.tracks.gate, _carrier(grips))
+    grasps["handle_id"] = stitch(stamps, pos, ids, cfg.tracks.gate)
     _unconfirmed(grasps, cfg.tracks.min_frames)
 
 
@@ -433,7 +433,8 @@ def run_stage(
             if fr.info is None:
                 feats = [Feature(d, status="no camera info") for d in dets]
             else:
-                feats = frame_features(dets, fr.depth, fr.info.k, cfg, rng)
+                up = None if t_oc is None else t_oc[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+                feats = frame_features(dets, fr.depth, fr.info.k, cfg, rng, up)
                 if tf is not None and cfg.handle.robot_frames and cfg.handle.robot_radius > 0:
                     pts = robot_points(tf, cam_frame, fr.stamp_ns, cfg)
                     if pts is not None:

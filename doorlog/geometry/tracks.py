@@ -2,11 +2,14 @@
 
 Frames are taken in time order; the handles of a frame are matched one-to-one to the existing
 tracks (Hungarian assignment on the odom distance to each track's latest position, gated at
-``tracks.gate``, or to its constant-velocity prediction, so a handle that moves with its door
-keeps its id); unmatched handles start new tracks. A handle the robot's hand holds is hidden by it while the door moves: a track last seen
-at the hand's grip point may match anywhere the grip point went since. Each track's pose is a robust average: the
-median position, samples farther than ``outlier_mad`` robust deviations dropped, the mean of the
-rest; the normal the renormalised mean of the kept samples' normals.
+``tracks.gate``, to its constant-velocity prediction, so a handle that moves with its door
+keeps its id, or to the median of its recent positions); unmatched handles start new tracks;
+interleaved tracks that never share a frame and lie together are then stitched into one
+(:func:`stitch`). A handle the robot's hand holds is hidden by it while the door moves: a track
+last seen at the hand's grip point may match anywhere the grip point went since. Each track's
+pose is a robust average: the median position, samples farther than ``outlier_mad`` robust
+deviations dropped, the mean of the rest; the normal the renormalised mean of the kept samples'
+normals.
 """
 
 from __future__ import annotations
@@ -92,11 +95,14 @@ def associate(
     gate: float,
     carrier: tuple[np.ndarray, np.ndarray] | None = None,
     max_dt_ns: int = 1_000_000_000,
+    recent: int = 7,
 ) -> np.ndarray:
     """Track ids (0, 1, ...; -1 where not ``valid``) of handle positions ``(N, 3)`` in odom.
 
-    A handle matches a track within ``gate`` of its last position or of its constant-velocity
-    prediction (velocity from its last two positions, when at most ``max_dt_ns`` apart).
+    A handle matches a track within ``gate`` of its last position, of its constant-velocity
+    prediction (velocity from its last two positions, when at most ``max_dt_ns`` apart), or of
+    the median of its last ``recent`` positions (a bar seen in part: its centroid jumps along
+    the bar from frame to frame, the median stays near the middle).
 
     ``carrier`` (stamps ``(M,)`` sorted, points ``(M, 3)``): where the robot's hand would hold a
     handle (its grip point) at each frame. Once the grip point came within ``gate`` of a track's
@@ -108,6 +114,7 @@ def associate(
     last: list[np.ndarray] = []
     last_t: list[int] = []
     vel: list[np.ndarray] = []  # m/ns, from a track's last two positions (0 if far apart in time)
+    hist: list[list[np.ndarray]] = []  # a track's last ``recent`` positions
     order = np.argsort(stamps, kind="stable")
     s_sorted = stamps[order]
     bounds = np.flatnonzero(np.diff(s_sorted)) + 1
@@ -124,6 +131,8 @@ def associate(
             # a moving handle (a door swinging open): its constant-velocity prediction matches too
             ahead = np.array([p + v * (now - t) for p, v, t in zip(last, vel, last_t, strict=True)])
             cost = np.minimum(cost, np.linalg.norm(positions[rows][:, None] - ahead[None], axis=2))
+            mid = np.array([np.median(h, axis=0) for h in hist])
+            cost = np.minimum(cost, np.linalg.norm(positions[rows][:, None] - mid[None], axis=2))
             for t in range(len(last)):
                 span = cp[np.searchsorted(cs, last_t[t]) : np.searchsorted(cs, now, side="right")]
                 reach = np.flatnonzero(np.linalg.norm(span - last[t], axis=1) <= gate)
@@ -140,13 +149,50 @@ def associate(
                 last.append(positions[r])
                 last_t.append(now)
                 vel.append(np.zeros(3))
+                hist.append([])
             elif 0 < now - last_t[t] <= max_dt_ns:
                 vel[t] = (positions[r] - last[t]) / (now - last_t[t])
             else:
                 vel[t] = np.zeros(3)
             ids[r] = t
             last[t], last_t[t] = positions[r], now
+            hist[t] = [*hist[t][1 - recent :], positions[r]] if recent > 1 else [positions[r]]
     return ids
+
+
+def stitch(stamps: np.ndarray, positions: np.ndarray, ids: np.ndarray, radius: float) -> np.ndarray:
+    """Track ids with interleaved tracks of one handle merged (ids renumbered by first frame).
+
+    A bar seen in part now and then gives a centroid far along it, which may start a second
+    track; the two then take turns. A later track B joins an earlier track A when B starts
+    before A's last frame, the two never share a frame (two handles seen together are two), and
+    the median of B's positions lies within ``radius`` of the median of A's positions over B's
+    time span (so a handle moving with its door compares like with like)."""
+    out = ids.copy()
+    tracks = sorted(set(ids[ids >= 0].tolist()), key=lambda t: stamps[ids == t].min())
+    rows = {t: np.flatnonzero(out == t) for t in tracks}
+    for j, b in enumerate(tracks):
+        rb = rows[b]
+        b0, b1 = stamps[rb].min(), stamps[rb].max()
+        for a in tracks[:j]:
+            ra = rows[a]
+            if not len(ra) or stamps[ra].max() <= b0:
+                continue
+            if np.intersect1d(stamps[ra], stamps[rb]).size:
+                continue
+            win = ra[(stamps[ra] >= b0) & (stamps[ra] <= b1)]
+            if not len(win):
+                continue
+            d = np.linalg.norm(np.median(positions[win], axis=0) - np.median(positions[rb], axis=0))
+            if d < radius:
+                rows[a] = np.sort(np.r_[ra, rb])
+                rows[b] = rb[:0]
+                break
+    for t in tracks:
+        out[rows[t]] = t
+    live = sorted((t for t in tracks if len(rows[t])), key=lambda t: stamps[rows[t]].min())
+    renum = {t: i for i, t in enumerate(live)}
+    return np.array([renum.get(int(t), -1) for t in out], dtype=np.int64)
 
 
 @dataclass(frozen=True)
