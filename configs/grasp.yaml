@@ -24,6 +24,8 @@ plane:
 handle:
   segmentation: door_plane # door_plane: handle = points off the assigned door's plane | roi:
                            # off a RANSAC plane of the handle box itself (thesis' literal step)
+  horizontal_aspect: 1.4   # horizontal when the box is wider than this times its height, else
+                           # vertical (METHOD: 1; a knob's near-square box is then vertical, no roll)
   min_points: 5            # fewer handle points: status "no handle points off the door plane"
   min_height: 0.02         # m, handle points lie at least this far in front of the plane
   max_height: 0.15         # m, and at most this far
@@ -31,6 +33,11 @@ handle:
   max_behind: 0.3          # if more of the handle box lies behind the door plane, that plane is
                            # another surface: segment on the handle box's own plane instead
   depth_offset: 0.01       # m, centroid moved back along the viewing ray (visible-surface bias)
+  grow: true               # handle points grown beyond the box to the whole handle: the points in
+                           # front of the door plane connected to the box's (a loose box on a long
+                           # bar); not when they run on past the grown box (a hand, an open drawer)
+  grow_margin: 0.25        # m at the handle's depth: the box grown by this on every side
+  grow_max_points: 40000   # grown box pixels looked at (a pixel stride keeps at most these)
   max_door_distance: 0.25  # m, handle outside every door box and farther from every door plane
   robot_frames: [arm_flex_link, arm_roll_link, hand_palm_link]  # the arm in TF ([]: no check)
   robot_radius: 0.055      # m, arm as balls along it; over a handle box or this near: "occluded

@@ -222,6 +222,7 @@ orientation | string | handles: `horizontal` (box wider than tall) or `vertical`
 door_index | int64 | handles: `det_index` of the assigned door box, -1 if none
 handle_plane | string | handles: `door` (segmented on the door's plane), `roi` (on the handle box's own plane) or `ring` (no door box: on the plane of a depth ring around the handle box)
 n_handle | int64 | handles: number of handle points (off the plane)
+handle_grown | bool | handles: the points were grown beyond the box to the whole handle (`handle.grow`), else the box's own
 handle_cam_x handle_cam_y handle_cam_z | float64 | handles: the handle position, optical frame, m
 handle_odom_x handle_odom_y handle_odom_z | float64 | handles: the handle position in odom, m
 status | string | `ok` or why not, a short fixed phrase (`docs/grasp.md`, Statuses)

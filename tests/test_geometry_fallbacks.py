@@ -149,3 +149,44 @@ def test_pieces_of_one_bar_are_one_proposal():
     assert [(d.x1, d.y1, d.x2, d.y2) for d in out] == [(100, 10, 111, 92), (140, 10, 150, 92)]
     # two short handles far apart in line (a freezer's and a fridge's) stay two
     assert len(fuse_proposals([box(100, 10, 110, 40), box(100, 100, 110, 130)], [])) == 2
+
+
+def _grow(on: bool) -> GraspConfig:
+    c = GraspConfig()
+    return dataclasses.replace(c, handle=dataclasses.replace(c.handle, grow=on))
+
+
+def _loose_box(depth, dets, top: float = 0.45):
+    """The handle box cut to the bar's top ``top`` part (a detector's loose box on a long bar)."""
+    from doorlog.geometry.detections import Detection
+
+    d = dets[1]
+    return [dets[0], Detection(0, "handle", 0.5, d.x1, d.y1, d.x2, d.y1 + top * (d.y2 - d.y1))]
+
+
+def test_a_loose_box_on_a_long_bar_grows_to_the_whole_bar():
+    bar = {"bar": (0.1, 0.0, 0.012, 0.18, 0.04)}  # a 36 cm vertical bar 4 cm off the door
+    depth, dets, truth = scene(seed=5, handles=bar)
+    part = _loose_box(depth, dets)
+    grown = frame_features(part, depth, K, _grow(True))[1]
+    boxed = frame_features(part, depth, K, _grow(False))[1]
+    assert grown.status == boxed.status == OK and grown.grown and not boxed.grown
+    assert np.linalg.norm(grown.position_cam - truth["bar"]) < 0.015  # 1 cm: depth_offset
+    assert np.linalg.norm(boxed.position_cam - truth["bar"]) > 0.08  # the box's part only
+    # a dark bar: four in five of its pixels have no depth
+    r = _rays()
+    plane = (N_IN @ P0) / (r @ N_IN) * r[..., 2]
+    on_bar = np.abs(depth - (plane - 0.04)) < 0.01
+    dark = depth.copy()
+    dark[on_bar & (np.random.default_rng(1).random(depth.shape) < 0.8)] = np.nan
+    f, b = (frame_features(part, dark, K, _grow(on))[1] for on in (True, False))
+    # about 100 pixels left along 36 cm: the mean is off by ~1 cm (1 sigma), the box's by ~10 cm
+    assert f.grown and f.n_handle > 80 and np.linalg.norm(f.position_cam - truth["bar"]) < 0.03
+    assert np.linalg.norm(b.position_cam - truth["bar"]) > 0.08
+
+
+def test_growing_stops_at_what_runs_on_past_the_grown_box():
+    # a 1 m "bar" 4 cm off the door (an arm, a door edge): larger than any handle, not grown
+    depth, dets, truth = scene(seed=6, handles={"long": (0.1, 0.0, 0.012, 0.5, 0.04)})
+    f = frame_features(_loose_box(depth, dets, 0.2), depth, K, _grow(True))[1]
+    assert f.status == OK and not f.grown

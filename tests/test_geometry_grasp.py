@@ -74,3 +74,7 @@ def test_orientation_from_box_aspect():
     assert orientation_from_box(10, 10, 60, 20) == "horizontal"
     assert orientation_from_box(10, 10, 20, 60) == "vertical"
     assert orientation_from_box(10, 10, 20, 20) == "vertical"
+    # with a margin a knob's near-square box is vertical whichever way it tips
+    assert orientation_from_box(10, 10, 21.5, 20) == "horizontal"  # METHOD: wider than tall
+    assert orientation_from_box(10, 10, 21.5, 20, aspect=1.4) == "vertical"
+    assert orientation_from_box(10, 10, 24.5, 20, aspect=1.4) == "horizontal"

@@ -52,12 +52,16 @@ class HandleConfig:
     """Handle segmentation and handle-door assignment."""
 
     segmentation: str = "door_plane"  # door_plane: outliers of the assigned door's plane | roi
+    horizontal_aspect: float = 1.4  # horizontal: box wider than this times its height (METHOD: 1)
     min_points: int = 5  # handle points (plane outliers) needed
     min_height: float = 0.02  # m, handle points lie at least this far in front of the plane
     max_height: float = 0.15  # m, and at most this far
     reject_cut: bool = True  # handle boxes touching the image border: "cut by the image border"
     max_behind: float = 0.3  # door plane in front of more of the handle box: use the box's plane
     depth_offset: float = 0.01  # m, centroid moved this far along the viewing ray (0: literal)
+    grow: bool = True  # the handle's points grown beyond its box to the whole handle (fallbacks)
+    grow_margin: float = 0.25  # m at the handle's depth, the box grown by this on every side
+    grow_max_points: int = 40000  # grown box pixels looked at (a pixel stride keeps at most these)
     max_door_distance: float = 0.25  # m, nearest door plane farther than this: "no door"
     # the robot's arm in TF, shoulder to hand (empty: no self-occlusion check)
     robot_frames: list[str] = field(

@@ -9,6 +9,10 @@
   is a handle proposal when its extent along the plane is handle-sized (3-45 cm long, at most
   8 cm across), it does not touch the door box's border, and most of the pixels around it lie on
   the door plane (it is mounted on the panel, unlike a door edge or frame).
+- :func:`grown_handle`: a handle box that holds only part of its handle (a detector's box on a
+  long bar is loose at the ends). The pixels in front of the door plane are grouped into
+  components as for proposals, over the box grown by ``handle.grow_margin``; the components
+  that reach into the box are the handle, whole, if they end inside the grown box.
 - :func:`fuse_proposals`: proposals overlapping a detector's handle box are dropped (the detector's
   box is kept), and proposals of one handle (seen from two door boxes) become one.
 """
@@ -77,6 +81,78 @@ def ring_plane(
     return fit
 
 
+def _band(height: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """(mask, closed): grid pixels ``lo``-``hi`` in front of the plane, and the mask after a 3x3
+    closing that bridges one-pixel gaps (dropouts along a bar: one handle, one component)."""
+    with np.errstate(invalid="ignore"):
+        mask = (height >= lo) & (height <= hi)
+    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    return mask, closed & np.isfinite(height).astype(np.uint8)
+
+
+def grown_handle(
+    det: Detection,
+    plane_n: np.ndarray,
+    plane_d: float,
+    depth: np.ndarray,
+    k: np.ndarray,
+    cfg: GraspConfig,
+) -> np.ndarray | None:
+    """Points (camera frame) of the whole handle whose box is ``det``, on a door plane
+    ``n . p = d`` (``n`` away from the camera): the pixels ``handle.min_height``-``max_height``
+    in front of the plane, over the box grown by ``handle.grow_margin`` on every side, grouped
+    into components (a closing about 3 cm wide bridges depth dropouts, as on a dark bar); the components that
+    reach into the box are the handle. Every pixel (up to ``handle.grow_max_points``), not a
+    voxel grid: a dark bar keeps a fifth of its depth, and the centroid of a few voxels jumps
+    along it. None (keep the box's points) when no component reaches into the box, when they
+    run to the grown box's border (the handle goes on, or they are a hand, an open drawer, a
+    door edge) or are longer than ``fallbacks.proposal_max_length``."""
+    hc = cfg.handle
+    h, w = depth.shape
+    inner = pixel_box(det.x1, det.y1, det.x2, det.y2, w, h)
+    if inner is None:
+        return None
+    z = depth[inner.y0 : inner.y1 + 1, inner.x0 : inner.x1 + 1]
+    z = z[np.isfinite(z)]
+    if not len(z):
+        return None
+    m = float(k[0, 0]) * hc.grow_margin / float(np.median(z))
+    outer = pixel_box(det.x1 - m, det.y1 - m, det.x2 + m, det.y2 + m, w, h)
+    if outer is None:
+        return None
+    s = stride_for(outer, hc.grow_max_points)
+    g = _grid(depth, k, outer, s)
+    with np.errstate(invalid="ignore"):
+        height = plane_d - g @ plane_n
+        mask = (height >= hc.min_height) & (height <= hc.max_height)
+    kw = 2 * max(2, round(float(k[0, 0]) * 0.015 / (float(np.median(z)) * s))) + 1
+    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((kw, kw), np.uint8))
+    lab = cv2.connectedComponents(closed, connectivity=8)[1]
+    cols = np.arange(g.shape[1]) * s + outer.x0
+    rows = np.arange(g.shape[0]) * s + outer.y0
+    in_box = ((rows >= inner.y0) & (rows <= inner.y1))[:, None] & (
+        (cols >= inner.x0) & (cols <= inner.x1)
+    )[None, :]
+    ids = np.unique(lab[in_box & mask])
+    ids = ids[ids > 0]
+    if not len(ids):
+        return None
+    seg = np.isin(lab, ids)
+    # the grown box's sides inside the image: a segment there goes on beyond it
+    edge = np.zeros_like(seg)
+    edge[0, :], edge[-1, :] = outer.y0 > 0, outer.y1 < h - 1
+    edge[:, 0] |= outer.x0 > 0
+    edge[:, -1] |= outer.x1 < w - 1
+    if (seg & edge).any():
+        return None
+    p = g[seg & mask]
+    if len(p) < hc.min_points:
+        return None
+    if float(np.linalg.norm(np.ptp(p, axis=0))) > cfg.fallbacks.proposal_max_length:
+        return None
+    return p
+
+
 def _overlaps(a: Detection, b: Detection, margin: float = 0.0) -> bool:
     ix = min(a.x2, b.x2) - max(a.x1, b.x1) + margin
     iy = min(a.y2, b.y2) - max(a.y1, b.y1) + margin
@@ -127,12 +203,8 @@ def handle_proposals(
         return []
     s = stride_for(box, fc.proposal_max_points)
     g = _grid(depth, k, box, s)
-    with np.errstate(invalid="ignore"):
-        height = plane_d - g @ plane_n
-        mask = (height >= fc.proposal_min_height) & (height <= fc.proposal_max_height)
-    # a closing bridges one-pixel gaps (dropouts along a bar), so one handle is one component
-    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    closed &= np.isfinite(height).astype(np.uint8)
+    height = plane_d - g @ plane_n
+    mask, closed = _band(height, fc.proposal_min_height, fc.proposal_max_height)
     n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(closed, connectivity=8)
     # two in-plane axes to measure a component's extent along the door
     a = np.cross(plane_n, [0.0, 1.0, 0.0] if abs(plane_n[1]) < 0.9 else [1.0, 0.0, 0.0])

@@ -18,6 +18,7 @@ from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.geometry.cloud import pixel_box, roi_points, stride_for
 from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import Detection
+from doorlog.geometry.fallbacks import fuse_proposals, grown_handle, handle_proposals, ring_plane
 from doorlog.geometry.filters import sor_k, statistical_outlier_mask, voxel_grid
 from doorlog.geometry.grasp import inward_normal_cam, orientation_from_box
 from doorlog.geometry.plane import PlaneFit, plane_of
@@ -47,6 +48,7 @@ class Feature:
     door: int = -1  # index of the assigned door feature in the frame
     handle_plane: str = ""  # the plane the handle was segmented against: door | roi | ring
     n_handle: int = 0
+    grown: bool = False  # the handle points were grown beyond the box (fallbacks.grown_handle)
     position_cam: np.ndarray = field(default_factory=lambda: _NAN3.copy())
 
     @property
@@ -122,9 +124,17 @@ def _plane(
     return True
 
 
-def _handle_points(feat: Feature, plane_n: np.ndarray, plane_d: float, cfg: GraspConfig) -> None:
+def _handle_points(
+    feat: Feature,
+    plane_n: np.ndarray,
+    plane_d: float,
+    cfg: GraspConfig,
+    image: tuple[np.ndarray, np.ndarray] | None = None,
+) -> None:
     """Handle = filtered points between ``min_height`` and ``max_height`` in front of the plane
-    (towards the camera; ``plane_n`` points away from it)."""
+    (towards the camera; ``plane_n`` points away from it); with ``image`` (depth, K) and
+    ``handle.grow`` the whole handle around them when it ends near the box
+    (:func:`doorlog.geometry.fallbacks.grown_handle`)."""
     hc = cfg.handle
     height = plane_d - feat.points @ plane_n  # > 0 in front of the plane
     sel = (height >= hc.min_height) & (height <= hc.max_height)
@@ -133,7 +143,12 @@ def _handle_points(feat: Feature, plane_n: np.ndarray, plane_d: float, cfg: Gras
         feat.status = f"no handle points off the door plane ({feat.n_handle} < {hc.min_points})"
         feat.position_cam = _NAN3.copy()
         return
-    c = feat.points[sel].mean(axis=0)
+    pts = feat.points[sel]
+    if hc.grow and image is not None:
+        whole = grown_handle(feat.det, plane_n, plane_d, *image, cfg)
+        if whole is not None:
+            pts, feat.grown, feat.n_handle = whole, True, len(whole)
+    c = pts.mean(axis=0)
     # the camera sees the front of the grip only: its centroid lies behind the visible points
     feat.position_cam = c + hc.depth_offset * c / np.linalg.norm(c)
 
@@ -184,8 +199,6 @@ def _proposals(
 ) -> list[Feature]:
     """Features of the geometric handle proposals of every door with a plane (those that pass
     the ROI filters), none overlapping a detected handle box or each other."""
-    from doorlog.geometry.fallbacks import fuse_proposals, handle_proposals
-
     cands = []
     for f in feats:
         if (
@@ -197,7 +210,8 @@ def _proposals(
             cands += handle_proposals(f.det, *_oriented(f.plane), depth, k, cfg)
     out = []
     for det in fuse_proposals(cands, [f.det for f in feats if not f.is_door]):
-        pf = Feature(det, orientation=orientation_from_box(det.x1, det.y1, det.x2, det.y2))
+        o = orientation_from_box(det.x1, det.y1, det.x2, det.y2, cfg.handle.horizontal_aspect)
+        pf = Feature(det, orientation=o)
         if _filtered(pf, depth, k, cfg):
             out.append(pf)
     return out
@@ -214,8 +228,6 @@ def _ring(
     """A handle without a door: segment it against the plane of the depth ring around its box
     (:func:`doorlog.geometry.fallbacks.ring_plane`); False when the ring gives no plane (or,
     with ``up_cam``, no upright one)."""
-    from doorlog.geometry.fallbacks import ring_plane
-
     fit = ring_plane(f.det, depth, k, cfg, rng)
     if fit is None or (
         up_cam is not None and tilt_deg(fit.normal, up_cam) > cfg.plane.max_tilt_deg
@@ -223,7 +235,7 @@ def _ring(
         return False
     f.plane, f.handle_plane = fit, "ring"
     n, dd = _oriented(fit)
-    _handle_points(f, n, dd, cfg)
+    _handle_points(f, n, dd, cfg, (depth, k))
     f.normal_cam = inward_normal_cam(fit.normal, fit.centroid)
     return True
 
@@ -244,7 +256,10 @@ def frame_features(
     feats = [Feature(d) for d in dets]
     for f in feats:
         if not f.is_door:
-            f.orientation = orientation_from_box(f.det.x1, f.det.y1, f.det.x2, f.det.y2)
+            d = f.det
+            f.orientation = orientation_from_box(
+                d.x1, d.y1, d.x2, d.y2, cfg.handle.horizontal_aspect
+            )
         if _filtered(f, depth, k, cfg) and f.is_door:
             _plane(f, cfg, rng, up_cam)
     if cfg.fallbacks.proposals:
@@ -262,7 +277,7 @@ def frame_features(
             own = behind > cfg.handle.max_behind  # that plane is not behind this handle
             if not own:
                 f.handle_plane = "door"
-                _handle_points(f, n, dd, cfg)
+                _handle_points(f, n, dd, cfg, (depth, k))
         if own:  # RANSAC plane of the handle ROI, its outliers in front are the handle (thesis)
             if _plane(f, cfg, rng):
                 f.handle_plane = "roi"

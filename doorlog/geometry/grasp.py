@@ -17,9 +17,11 @@ import numpy as np
 HORIZONTAL, VERTICAL = "horizontal", "vertical"
 
 
-def orientation_from_box(x1: float, y1: float, x2: float, y2: float) -> str:
-    """``horizontal`` when the box is wider than tall, else ``vertical``."""
-    return HORIZONTAL if abs(x2 - x1) > abs(y2 - y1) else VERTICAL
+def orientation_from_box(x1: float, y1: float, x2: float, y2: float, aspect: float = 1.0) -> str:
+    """``horizontal`` when the box is more than ``aspect`` times wider than tall, else
+    ``vertical`` (METHOD: ``aspect`` 1; above 1 a knob's near-square box is ``vertical``, no roll,
+    whichever way the box's few pixels of jitter tip it)."""
+    return HORIZONTAL if abs(x2 - x1) > aspect * abs(y2 - y1) else VERTICAL
 
 
 def inward_normal_cam(normal_cam: np.ndarray, point_cam: np.ndarray | None = None) -> np.ndarray:

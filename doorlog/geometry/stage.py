@@ -167,6 +167,7 @@ def frame_rows(
             "door_index": f.door,
             "handle_plane": f.handle_plane,
             "n_handle": f.n_handle,
+            "handle_grown": f.grown,
             **_vec(f.position_cam, "handle_cam_"),
             **_vec(to_odom(f.position_cam), "handle_odom_"),
             "status": code,
