@@ -68,6 +68,9 @@ tracks:
                            # (detector before proposal, then score) kept, the other "duplicate"
   min_frames: 3            # a track seen in fewer frames is no handle (false detections, mostly):
                            # its rows "unconfirmed track", no track
+  min_frames_ungrown: 9    # ... and one none of whose rows grew to a whole handle (handle.grow):
+                           # its positions are only the box's part (on the dev sessions no grown
+                           # row was off every true handle; 11 % of the others were)
   outlier_mad: 3.0         # track average drops samples beyond this many robust deviations
 ik:
   frame: hand_palm_link

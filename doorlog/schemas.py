@@ -218,7 +218,7 @@ normal_cam_x normal_cam_y normal_cam_z | float64 | unit plane normal in the RGB 
 centroid_cam_x centroid_cam_y centroid_cam_z | float64 | centroid of this box's plane inliers, optical frame, m (doors; handles with `handle_plane` = `roi`)
 normal_odom_x normal_odom_y normal_odom_z | float64 | the normal in odom (TF at `stamp_ns`); NaN without TF
 centroid_odom_x centroid_odom_y centroid_odom_z | float64 | the centroid in odom, m; NaN without TF
-orientation | string | handles: `horizontal` (box wider than tall) or `vertical`; empty for doors
+orientation | string | handles: `horizontal` (box more than `handle.horizontal_aspect`, 1.4, times wider than tall) or `vertical`; empty for doors
 door_index | int64 | handles: `det_index` of the assigned door box, -1 if none
 handle_plane | string | handles: `door` (segmented on the door's plane), `roi` (on the handle box's own plane) or `ring` (no door box: on the plane of a depth ring around the handle box)
 n_handle | int64 | handles: number of handle points (off the plane)

@@ -190,3 +190,23 @@ def test_growing_stops_at_what_runs_on_past_the_grown_box():
     depth, dets, truth = scene(seed=6, handles={"long": (0.1, 0.0, 0.012, 0.5, 0.04)})
     f = frame_features(_loose_box(depth, dets, 0.2), depth, K, _grow(True))[1]
     assert f.status == OK and not f.grown
+
+
+def test_a_bar_running_out_of_the_image_is_cut_though_its_box_is_not():
+    from doorlog.geometry.detections import Detection
+
+    depth, dets, truth = scene(seed=7, handles={"bar": (0.1, -0.3, 0.012, 0.15, 0.04)})
+    door, bar = dets
+    crop = int(bar.y1) + 25  # the bar's top 20-odd pixels above the image
+    k2 = K.copy()
+    k2[1, 2] -= crop
+    shift = [door.x1, max(door.y1 - crop, 0.0), door.x2, door.y2 - crop]
+    seen = [
+        Detection(0, "door", 0.9, *shift),
+        Detection(0, "handle", 0.8, bar.x1, 8.0, bar.x2, bar.y2 - crop),  # 8 px off the border
+    ]
+    f = frame_features(seen, depth[crop:], k2, _grow(True))[1]
+    assert f.status == "handle cut by the image border (its points run to the border)"
+    whole = frame_features(dets, depth, K, _grow(True))[1]
+    assert whole.status == OK and whole.grown
+    assert np.linalg.norm(whole.position_cam - truth["bar"]) < 0.015

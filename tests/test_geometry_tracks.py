@@ -101,3 +101,30 @@ def test_stitch_merges_interleaved_tracks_only():
     assert set(stitch(*both, GATE)) == {0, 1}  # seen in the same frames: two handles
     ids[3] = -1
     assert stitch(stamps, pos, ids, GATE)[3] == -1
+
+
+def _tracked(n_log: int, frames: dict[int, int]):
+    """A grasps table: track t seen in the first ``frames[t]`` of ``n_log`` frames."""
+    import pandas as pd
+
+    rows = [{"stamp_ns": s, "handle_id": -1, "status": "other", "detail": ""} for s in range(n_log)]
+    rows += [
+        {"stamp_ns": s, "handle_id": t, "status": "ok", "detail": ""}
+        for t, n in frames.items()
+        for s in range(n)
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_a_track_that_never_grew_to_a_whole_handle_needs_more_frames():
+    from doorlog.geometry.config import GraspConfig
+    from doorlog.geometry.stage import _unconfirmed
+
+    g = _tracked(30, {0: 4, 1: 4, 2: 12})
+    grown = (g.handle_id == 0).to_numpy()  # track 0's rows grew; 1 and 2 never did
+    _unconfirmed(g, grown, GraspConfig())
+    assert sorted(g.loc[g.status == "ok", "handle_id"].unique()) == [0, 1]  # 0 and 2, renumbered
+    assert set(g.loc[g.status == "unconfirmed track", "detail"]) == {"4 frame(s) < 9, none grown"}
+    short = _tracked(6, {0: 3, 1: 3})  # a 6-frame log: at most half of it is asked for
+    _unconfirmed(short, np.zeros(len(short), bool), GraspConfig())
+    assert (short.status[short.stamp_ns.index >= 6] == "ok").all()

@@ -109,6 +109,9 @@ class TrackConfig:
         0.04  # m, two handles of one frame this near are one (the better kept)
     )
     min_frames: int = 3  # a track seen in fewer frames is no handle (a false detection, mostly)
+    # ... and one none of whose rows grew to a whole handle (handle.grow: its points never made a
+    # handle-sized component, so its positions are the box's part) needs this many
+    min_frames_ungrown: int = 9
     outlier_mad: float = 3.0  # robust average: drop samples beyond this many MADs
 
 

@@ -97,29 +97,30 @@ def grown_handle(
     depth: np.ndarray,
     k: np.ndarray,
     cfg: GraspConfig,
-) -> np.ndarray | None:
-    """Points (camera frame) of the whole handle whose box is ``det``, on a door plane
+) -> tuple[np.ndarray | None, bool]:
+    """(points, cut): the points (camera frame) of the whole handle whose box is ``det``, on a door plane
     ``n . p = d`` (``n`` away from the camera): the pixels ``handle.min_height``-``max_height``
     in front of the plane, over the box grown by ``handle.grow_margin`` on every side, grouped
     into components (a closing about 3 cm wide bridges depth dropouts, as on a dark bar); the components that
     reach into the box are the handle. Every pixel (up to ``handle.grow_max_points``), not a
     voxel grid: a dark bar keeps a fifth of its depth, and the centroid of a few voxels jumps
-    along it. None (keep the box's points) when no component reaches into the box, when they
-    run to the grown box's border (the handle goes on, or they are a hand, an open drawer, a
-    door edge) or are longer than ``fallbacks.proposal_max_length``."""
+    along it; ``cut`` when they run to the image border. Points None (keep the box's points) when
+    no component reaches into the box, when they run to a side of the grown box inside the image
+    (the handle goes on, or they are a hand, an open drawer, a door edge) or are longer than
+    ``fallbacks.proposal_max_length``."""
     hc = cfg.handle
     h, w = depth.shape
     inner = pixel_box(det.x1, det.y1, det.x2, det.y2, w, h)
     if inner is None:
-        return None
+        return None, False
     z = depth[inner.y0 : inner.y1 + 1, inner.x0 : inner.x1 + 1]
     z = z[np.isfinite(z)]
     if not len(z):
-        return None
+        return None, False
     m = float(k[0, 0]) * hc.grow_margin / float(np.median(z))
     outer = pixel_box(det.x1 - m, det.y1 - m, det.x2 + m, det.y2 + m, w, h)
     if outer is None:
-        return None
+        return None, False
     s = stride_for(outer, hc.grow_max_points)
     g = _grid(depth, k, outer, s)
     with np.errstate(invalid="ignore"):
@@ -136,21 +137,25 @@ def grown_handle(
     ids = np.unique(lab[in_box & mask])
     ids = ids[ids > 0]
     if not len(ids):
-        return None
+        return None, False
     seg = np.isin(lab, ids)
-    # the grown box's sides inside the image: a segment there goes on beyond it
-    edge = np.zeros_like(seg)
-    edge[0, :], edge[-1, :] = outer.y0 > 0, outer.y1 < h - 1
-    edge[:, 0] |= outer.x0 > 0
-    edge[:, -1] |= outer.x1 < w - 1
-    if (seg & edge).any():
-        return None
+    # a side of the grown box inside the image: a segment there goes on beyond it; at the image
+    # border: the handle is cut by it (its visible part's centroid is not the handle's)
+    inside = np.zeros_like(seg)
+    inside[0, :], inside[-1, :] = outer.y0 > 0, outer.y1 < h - 1
+    inside[:, 0] |= outer.x0 > 0
+    inside[:, -1] |= outer.x1 < w - 1
+    border = np.zeros_like(seg)
+    border[[0, -1], :] = True
+    border[:, [0, -1]] = True
+    if (seg & inside).any():
+        return None, False
     p = g[seg & mask]
     if len(p) < hc.min_points:
-        return None
+        return None, False
     if float(np.linalg.norm(np.ptp(p, axis=0))) > cfg.fallbacks.proposal_max_length:
-        return None
-    return p
+        return None, False
+    return p, bool((seg & border & ~inside).any())
 
 
 def _overlaps(a: Detection, b: Detection, margin: float = 0.0) -> bool:

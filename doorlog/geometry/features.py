@@ -145,7 +145,9 @@ def _handle_points(
         return
     pts = feat.points[sel]
     if hc.grow and image is not None:
-        whole = grown_handle(feat.det, plane_n, plane_d, *image, cfg)
+        whole, cut = grown_handle(feat.det, plane_n, plane_d, *image, cfg)
+        if cut and hc.reject_cut:
+            feat.status = "handle cut by the image border (its points run to the border)"
         if whole is not None:
             pts, feat.grown, feat.n_handle = whole, True, len(whole)
     c = pts.mean(axis=0)
@@ -282,7 +284,7 @@ def frame_features(
             if _plane(f, cfg, rng):
                 f.handle_plane = "roi"
                 n, dd = _oriented(f.plane)  # type: ignore[arg-type]
-                _handle_points(f, n, dd, cfg)
+                _handle_points(f, n, dd, cfg, (depth, k))
         if f.door < 0:  # the position (if any) comes from the handle box's own plane
             f.status = "no door for handle"
             continue

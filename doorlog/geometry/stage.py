@@ -213,16 +213,26 @@ def frame_rows(
     return frows, grows
 
 
-def _unconfirmed(grasps: pd.DataFrame, min_frames: int) -> None:
-    """Tracks seen in fewer than ``min_frames`` frames are not handles (a false detection or
-    proposal, mostly): their rows get ``unconfirmed track`` and no track (ids renumbered)."""
-    tracked = grasps[grasps["handle_id"] >= 0]
-    n = tracked["stamp_ns"].groupby(tracked["handle_id"]).nunique()
-    drop = n.index[n.to_numpy() < min_frames]
+def _unconfirmed(grasps: pd.DataFrame, grown: np.ndarray, cfg: GraspConfig) -> None:
+    """Tracks seen in fewer than ``tracks.min_frames`` frames are not handles (a false detection
+    or proposal, mostly), nor those seen in fewer than ``tracks.min_frames_ungrown`` frames none
+    of whose rows (``grown``, per row) grew to a whole handle (at most half the log's frames):
+    their rows get ``unconfirmed track`` and no track (ids renumbered)."""
+    tc = cfg.tracks
+    tracked = grasps["handle_id"] >= 0
+    by = grasps.loc[tracked, "handle_id"]
+    n = grasps.loc[tracked, "stamp_ns"].groupby(by).nunique()
+    any_grown = pd.Series(grown[tracked.to_numpy()], index=by.index).groupby(by).any()
+    # a short log cannot show a handle 9 times: at most half its frames are asked for
+    ungrown = max(tc.min_frames, min(tc.min_frames_ungrown, grasps["stamp_ns"].nunique() // 2))
+    need = np.where(any_grown.reindex(n.index).to_numpy(), tc.min_frames, ungrown)
+    need = pd.Series(need, index=n.index)
+    drop = n.index[n.to_numpy() < need.to_numpy()]
     if len(drop):
         rows = grasps["handle_id"].isin(drop)
         grasps.loc[rows, "detail"] = [
-            f"{n[h]} frame(s) < {min_frames}" for h in grasps.loc[rows, "handle_id"]
+            f"{n[h]} frame(s) < {need[h]}" + ("" if any_grown[h] else ", none grown")
+            for h in grasps.loc[rows, "handle_id"]
         ]
         grasps.loc[rows, "status"] = "unconfirmed track"
         grasps.loc[rows, "handle_id"] = -1
@@ -357,17 +367,14 @@ def assign_tracks(
 ) -> None:
     """Per physical handle one row per frame (the others ``duplicate``) and one track
     (``handle_id``; ``grips``: the hand's grip point per frame, see :mod:`.tracks`); tracks seen
-    in fewer than ``tracks.min_frames`` frames ``unconfirmed track``. In place."""
+    in too few frames ``unconfirmed track`` (:func:`_unconfirmed`). In place."""
     valid = (grasps["status"] == OK).to_numpy().copy()
     pos = grasps[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
     rank = grasps["score"].to_numpy(float) + (grasps["source"] != "proposal").to_numpy()
-    xyxy = (
-        grasps[["stamp_ns", "det_index"]]
-        .merge(features[["stamp_ns", "det_index", "x1", "y1", "x2", "y2"]], how="left")[
-            ["x1", "y1", "x2", "y2"]
-        ]
-        .to_numpy(float)
+    per_row = grasps[["stamp_ns", "det_index"]].merge(
+        features[["stamp_ns", "det_index", "x1", "y1", "x2", "y2", "handle_grown"]], how="left"
     )
+    xyxy = per_row[["x1", "y1", "x2", "y2"]].to_numpy(float)
     dup = duplicates(
         grasps["stamp_ns"].to_numpy(),
         pos,
@@ -387,7 +394,7 @@ def assign_tracks(
     stamps = grasps["stamp_ns"].to_numpy()
     ids = associate(stamps, pos, valid, cfg.tracks.gate, _carrier(grips))
     grasps["handle_id"] = stitch(stamps, pos, ids, cfg.tracks.gate)
-    _unconfirmed(grasps, cfg.tracks.min_frames)
+    _unconfirmed(grasps, per_row["handle_grown"].fillna(False).to_numpy(bool), cfg)
 
 
 def run_stage(
