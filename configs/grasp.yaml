@@ -33,6 +33,9 @@ handle:
   max_behind: 0.3          # if more of the handle box lies behind the door plane, that plane is
                            # another surface: segment on the handle box's own plane instead
   depth_offset: 0.01       # m, centroid moved back along the viewing ray (visible-surface bias)
+  max_incidence_deg: 85.0  # the handle's plane seen nearly edge-on (normal this far from the view
+                           # ray): "plane seen edge-on" (its depth is degenerate; on 60 dev
+                           # sessions such rows were off every true handle in 47 of 89)
   grow: true               # handle points grown beyond the box to the whole handle: the points in
                            # front of the door plane connected to the box's (a loose box on a long
                            # bar); not when they run on past the grown box (a hand, an open drawer)

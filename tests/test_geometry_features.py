@@ -142,3 +142,18 @@ def test_a_door_plane_must_be_upright():
     a = math.radians(25.0)
     tilted = math.cos(a) * up_image + math.sin(a) * N_IN
     assert frame_features(dets, depth, K, GraspConfig(), up_cam=tilted)[0].status == OK
+
+
+def test_a_handle_on_a_plane_seen_edge_on_is_rejected():
+    from doorlog.geometry.features import Feature, _reject_edge_on
+
+    def feat(normal):
+        f = Feature(Detection(0, "handle", 0.9, 10, 10, 20, 60))
+        f.position_cam = np.array([0.0, 0.0, 2.0])
+        f.normal_cam = np.asarray(normal, float) / np.linalg.norm(normal)
+        return f
+
+    grazing, facing = feat([1.0, 0.0, 0.05]), feat([0.3, 0.0, 1.0])  # 87 and 17 deg
+    _reject_edge_on([grazing, facing], GraspConfig())
+    assert grazing.status == "plane seen edge-on (87 deg from the view ray > 85)"
+    assert facing.status == OK

@@ -65,7 +65,7 @@ def test_still_handles_are_no_human_demo(tmp_path):
     obs = observations(*tracks)
     traj, summ = moving_handle(obs)
     assert not summ["moved"] and len(traj) == 0
-    assert summ["n_clusters"] >= 3 and summ["displacement_m"] < 0.03
+    assert summ["n_tracks"] >= 3 and summ["displacement_m"] < 0.03
     assert summ["status"].startswith("no handle moved")
 
     traj, summ, warnings = trajectory_from(
@@ -80,7 +80,7 @@ def test_one_handle_translating_is_a_human_demo(tmp_path):
     moving = sliding([1.4, 0.0, 0.7], [-1.0, 0.0, 0.0], 0.3)
     obs = observations(*[still(c, seed=i) for i, c in enumerate(STILL)], moving)
     traj, summ = moving_handle(obs)
-    assert summ["moved"] and summ["status"] == "ok" and summ["n_moving_clusters"] == 1
+    assert summ["moved"] and summ["status"] == "ok" and summ["n_moving_tracks"] == 1
     assert summ["displacement_m"] == pytest.approx(0.3, abs=0.02)
     assert len(traj) == len(moving) and (np.diff(traj.stamp_ns) > 0).all()
     np.testing.assert_allclose(traj[["x", "y", "z"]].to_numpy(), moving)
@@ -101,8 +101,10 @@ def test_a_moving_handle_beats_a_bigger_still_cluster():
     moving = sliding([1.4, -0.6, 0.7], [-1.0, 0.2, 0.0], 0.12, n=40)
     obs = observations(big_still, moving)
     traj, summ = moving_handle(obs)
-    assert summ["moved"] and summ["n_moving_clusters"] == 1
-    assert len(traj) == len(moving) and summ["voxels"][0] > summ["voxels"][1]
+    assert summ["moved"] and summ["n_moving_tracks"] == 1
+    assert len(traj) == len(moving)
+    frames = {c["track"]: c["frames"] for c in summ["candidates"]}
+    assert frames[summ["track"]] < max(frames.values())  # the still one was seen longer
 
 
 def test_displacement_and_noise_of_a_track():

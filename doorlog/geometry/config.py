@@ -59,6 +59,7 @@ class HandleConfig:
     reject_cut: bool = True  # handle boxes touching the image border: "cut by the image border"
     max_behind: float = 0.3  # door plane in front of more of the handle box: use the box's plane
     depth_offset: float = 0.01  # m, centroid moved this far along the viewing ray (0: literal)
+    max_incidence_deg: float = 85.0  # handle plane seen nearly edge-on: "plane seen edge-on"
     grow: bool = True  # the handle's points grown beyond its box to the whole handle (fallbacks)
     grow_margin: float = 0.25  # m at the handle's depth, the box grown by this on every side
     grow_max_points: int = 40000  # grown box pixels looked at (a pixel stride keeps at most these)

@@ -292,4 +292,19 @@ def frame_features(
         if f.handle_plane == "roi" and f.plane is not None and f.normal_cam @ dn < _COS_10:
             continue  # the door's plane is another surface: keep the handle box's own normal
         f.normal_cam = dn
+    _reject_edge_on(feats, cfg)
     return feats
+
+
+def _reject_edge_on(feats: list[Feature], cfg: GraspConfig) -> None:
+    """Handles whose plane is seen nearly edge-on (its normal more than
+    ``handle.max_incidence_deg`` from the viewing ray) get ``plane seen edge-on``: the depth of
+    such a plane is degenerate and what lies in front of it runs across the view (a
+    refrigerator's handle at the image border, its front seen at a grazing angle)."""
+    for f in feats:
+        if f.is_door or f.status != OK or not np.all(np.isfinite(f.position_cam)):
+            continue
+        ray = f.position_cam / np.linalg.norm(f.position_cam)
+        a = float(np.degrees(np.arccos(min(1.0, abs(float(f.normal_cam @ ray))))))
+        if a > cfg.handle.max_incidence_deg:
+            f.status = f"plane seen edge-on ({a:.0f} deg from the view ray > {cfg.handle.max_incidence_deg:g})"

@@ -54,6 +54,19 @@ class HumanDemoConfig:
     min_displacement_m: float = bounded(0.05, ge=0.0)
     noise_factor: float = bounded(3.0, ge=0.0)
     median_frames: int = bounded(5, ge=1)
+    # Tracks (the grasp stage's handle_id; made by the same association when the observations
+    # have none): a track seen in fewer frames cannot be the moving handle (a person's hand or
+    # a false detection that moves for a few frames)
+    min_track_frames: int = bounded(10, ge=1)
+    track_gate_m: float = bounded(0.1, gt=0.0)  # association gate without the grasp stage's ids
+    # fragments of one handle (hidden by the person's hand for a while): a track that starts
+    # at most ``link_gap_s`` after another ended, no farther from its end than the gate plus
+    # ``link_speed_m_s`` times the gap, continues it
+    link_gap_s: float = bounded(3.0, ge=0.0)
+    link_speed_m_s: float = bounded(0.3, ge=0.0)
+    # the fitted span: from ``span_margin_s`` before the handle left its first position to as
+    # long after it reached its last (the approach and the release are trimmed)
+    span_margin_s: float = bounded(1.0, ge=0.0)
 
 
 @dataclass(frozen=True)

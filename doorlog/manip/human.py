@@ -1,16 +1,20 @@
-"""Human demonstrations: which handle moved, from handle detections over time (METHOD.md).
+"""Human demonstrations: which handle moved, from handle tracks over time (METHOD.md, issue 16).
 
-All per-frame handle centroids (odom, or the first camera frame for a hand-held recording) are
-reduced by a voxel grid to constant density, the occupied voxels are grouped by Euclidean
-clustering (two voxels join when closer than ``cluster_m``), and the cluster that spreads over the
-most voxels is the moving handle (counted as min(voxels, observations / 2), so a sparse scatter of
-one-off outliers does not win): its observations in time order are the trajectory.
+The handle observations (odom, or the first camera frame for a hand-held recording) come as
+tracks: the grasp stage's ``handle_id`` (one per physical handle, a moving one included), or,
+without ids, the same association (:func:`doorlog.geometry.tracks.associate`). Fragments of one
+handle, hidden for a while by the person's hand, are linked (:func:`link_fragments`) after each
+track was cleaned by the thesis' voxel grid and Euclidean clustering (its biggest cluster is
+kept: a jump onto a hand or a neighbour is dropped).
 
-Only clusters seen moving compete (:func:`track_motion`): a cluster's track, one position per
-frame smoothed by a running median over ``median_frames`` frames, must get ``min_displacement_m``
-from where it was first seen, and ``noise_factor`` times its own noise (the upper quartile of its
-frames' distances from the smoothed track). Without such a cluster nothing moved: a robot session that never
-grasped, not a human demonstration (``summary["moved"]`` is False and the trajectory empty).
+The moving handle is chosen by motion, not by cluster size (a still handle seen longer or from
+several viewpoints spreads over more voxels): among the tracks seen in at least
+``min_track_frames`` frames whose smoothed path (:func:`track_motion`) gets
+``min_displacement_m`` and ``noise_factor`` times their own noise from where they were first
+seen, the one that moved farthest. Its observations from ``span_margin_s`` before it started
+moving to as long after it stopped (:func:`motion_span`) are the trajectory. Without a moving
+track nothing moved: a robot session that never grasped, not a human demonstration
+(``summary["moved"]`` is False and the trajectory empty).
 """
 
 from __future__ import annotations
@@ -65,88 +69,190 @@ def track_motion(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> tuple[fl
     return float(np.linalg.norm(smooth - smooth[0], axis=1).max()), noise
 
 
+def clean_track(xyz: np.ndarray, voxel_m: float, cluster_m: float) -> np.ndarray:
+    """Rows of one track's observations in its biggest cluster (voxel grid, then Euclidean
+    clustering of the occupied voxels, counted in observations): the thesis' step per track."""
+    keys = np.floor(xyz / voxel_m).astype(np.int64)
+    uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    centres = np.zeros((len(uniq), 3))
+    np.add.at(centres, inverse, xyz)
+    centres /= np.bincount(inverse, minlength=len(uniq))[:, None]
+    labels = euclidean_clusters(centres, cluster_m)[inverse]
+    return labels == np.argmax(np.bincount(labels))
+
+
+def link_fragments(
+    stamps: np.ndarray, xyz: np.ndarray, ids: np.ndarray, cfg: HumanDemoConfig
+) -> np.ndarray:
+    """Track ids with fragments of one handle joined: a track that starts at most
+    ``link_gap_s`` after another ended, its first positions (median of 3) within
+    ``track_gate_m + link_speed_m_s * gap`` of that one's last, continues it (the nearest such
+    end; each track continues at most one). Tracks that overlap in time are never joined."""
+    out = ids.copy()
+    tracks = sorted(set(ids[ids >= 0].tolist()), key=lambda t: stamps[ids == t].min())
+    ends: dict[int, tuple[int, np.ndarray]] = {}  # chain -> (last stamp, last position)
+    chain = {t: t for t in tracks}
+    taken: set[int] = set()
+    for t in tracks:
+        rows = np.flatnonzero(ids == t)
+        rows = rows[np.argsort(stamps[rows], kind="stable")]
+        t0, first = stamps[rows[0]], np.median(xyz[rows[:3]], axis=0)
+        best, best_d = None, np.inf
+        for c, (t1, last) in ends.items():
+            gap_s = (t0 - t1) / 1e9
+            if c in taken or not 0 < gap_s <= cfg.link_gap_s:
+                continue
+            d = float(np.linalg.norm(first - last))
+            if d <= cfg.track_gate_m + cfg.link_speed_m_s * gap_s and d < best_d:
+                best, best_d = c, d
+        if best is not None:
+            taken.add(best)
+            chain[t] = chain[best]
+            ends.pop(best)
+        ends[t] = (int(stamps[rows[-1]]), np.median(xyz[rows[-3:]], axis=0))
+    for t in tracks:
+        root = t
+        while chain[root] != root:
+            root = chain[root]
+        out[ids == t] = root
+    return out
+
+
+def motion_span(
+    stamp_ns: np.ndarray, xyz: np.ndarray, noise: float, cfg: HumanDemoConfig
+) -> tuple[int, int]:
+    """(first, last) stamp of a moving track's fitted span. Its smoothed path leaves its start
+    by more than ``noise_factor`` x its noise (1 cm at least) at some frame; the span starts
+    ``span_margin_s`` before the last frame it was still within its noise (5 mm at least) of the
+    start, and ends as long after the first frame it came that near its end after last being
+    that far short of it."""
+    frames, inverse = np.unique(stamp_ns, return_inverse=True)
+    per = np.zeros((len(frames), 3))
+    np.add.at(per, inverse.reshape(-1), xyz)
+    per /= np.bincount(inverse.reshape(-1), minlength=len(frames))[:, None]
+    w = min(max(int(cfg.median_frames), 1), len(frames))
+    smooth = np.median(np.lib.stride_tricks.sliding_window_view(per, w, axis=0), axis=-1)
+    thr = max(cfg.noise_factor * noise, 0.01)
+    d0 = np.linalg.norm(smooth - smooth[0], axis=1)
+    d1 = np.linalg.norm(smooth - smooth[-1], axis=1)
+    left, short = np.flatnonzero(d0 > thr), np.flatnonzero(d1 > thr)
+    if not len(left) or not len(short):
+        return int(frames[0]), int(frames[-1])
+    # back to where it was last within its noise of the start, on to where it first came that
+    # near its end (the threshold crossing lags the start of the motion)
+    near = max(noise, 0.005)
+    before = np.flatnonzero(d0[: left[0]] <= near)
+    after = np.flatnonzero(d1[short[-1] + 1 :] <= near)
+    i = int(before[-1]) if len(before) else 0
+    j = int(short[-1] + 1 + after[0]) if len(after) else len(d1) - 1
+    margin = int(cfg.span_margin_s * 1e9)
+    start = frames[min(i + w // 2, len(frames) - 1)] - margin
+    end = frames[min(j + w // 2, len(frames) - 1)] + margin
+    return int(max(start, frames[0])), int(min(end, frames[-1]))
+
+
+def _tracks(obs: pd.DataFrame, cfg: HumanDemoConfig) -> pd.DataFrame:
+    """The observations in tracks (``track``): the grasp stage's ids, else by association; each
+    cleaned (:func:`clean_track`), then fragments of one handle linked."""
+    from doorlog.geometry.tracks import associate
+
+    stamps = obs.stamp_ns.to_numpy(np.int64)
+    xyz = obs[["x", "y", "z"]].to_numpy(float)
+    if "track" in obs and (obs.track.to_numpy() >= 0).any():
+        ids = obs.track.to_numpy(np.int64)
+    else:
+        ids = associate(stamps, xyz, np.ones(len(obs), bool), cfg.track_gate_m)
+    keep = ids >= 0
+    for t in np.unique(ids[keep]):
+        k = np.flatnonzero(ids == t)
+        keep[k] = clean_track(xyz[k], cfg.voxel_m, cfg.cluster_m)
+    obs = obs[keep]
+    ids = link_fragments(stamps[keep], xyz[keep], ids[keep], cfg)
+    return obs.assign(track=ids)
+
+
 def moving_handle(
     obs: pd.DataFrame, cfg: HumanDemoConfig | None = None
 ) -> tuple[pd.DataFrame, dict]:
-    """The moving handle's observations (rows of ``obs`` with ``stamp_ns, x, y, z``) in time order.
+    """The moving handle's observations (rows of ``obs`` with ``stamp_ns, x, y, z`` and
+    optionally ``track``) in time order, over the span it moved (:func:`motion_span`).
 
-    Returns (trajectory, summary): the summary has ``moved`` (a handle was seen moving: a human
-    demonstration), the number of clusters and voxels of each, and the chosen cluster's
-    ``displacement_m``, ``noise_m`` (:func:`track_motion`; when none moved: of the cluster that
-    came closest) and ``extent_m``. The trajectory is empty when nothing moved.
+    Returns (trajectory, summary): ``moved`` (a handle was seen moving: a human demonstration),
+    ``n_tracks``, ``n_moving_tracks``, ``candidates`` (the tracks that moved farthest: id,
+    frames, displacement and noise, moving or not), the chosen ``track`` with its
+    ``displacement_m``, ``noise_m`` (:func:`track_motion`; when none moved: of the track that
+    came closest), ``extent_m``, the fitted ``span_start_ns``/``span_end_ns`` and a ``reason``.
     """
     cfg = cfg or HumanDemoConfig()
     obs = obs[np.isfinite(obs[["x", "y", "z"]].to_numpy(float)).all(axis=1)]
     base = {
         "min_displacement_m": float(cfg.min_displacement_m),
         "noise_factor": float(cfg.noise_factor),
+        "min_track_frames": int(cfg.min_track_frames),
     }
-
     if len(obs) < cfg.min_points:
         return obs.iloc[0:0], {
             "status": f"only {len(obs)} handle observations",
             "moved": False,
-            "n_clusters": 0,
+            "n_tracks": 0,
             "n_points": 0,
             **base,
         }
-    xyz = obs[["x", "y", "z"]].to_numpy()
-    keys = np.floor(xyz / cfg.voxel_m).astype(np.int64)
-    uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    centres = np.zeros((len(uniq), 3))
-    np.add.at(centres, inverse, xyz)
-    centres /= np.bincount(inverse, minlength=len(uniq))[:, None]
-    labels = euclidean_clusters(centres, cfg.cluster_m)
-    voxels_per_cluster = np.bincount(labels)
-    # the moving handle spreads over the most voxels, counted as min(voxels, observations / 2) so
-    # that a sparse scatter of one-off outliers (a hand in front of a handle) does not win
-    per_voxel = np.bincount(inverse, minlength=len(uniq))
-    points = np.bincount(labels, weights=per_voxel.astype(float), minlength=len(voxels_per_cluster))
-    score = np.minimum(voxels_per_cluster, points / 2.0)
-    # ... among the clusters seen moving: a still handle is no demonstration, however big
-    obs_label = labels[inverse]
-    stamps = obs.stamp_ns.to_numpy()
-    motion = np.array(
-        [
-            track_motion(stamps[obs_label == k], xyz[obs_label == k], cfg.median_frames)
-            if points[k] >= cfg.min_points
-            else (0.0, 0.0)
-            for k in range(len(voxels_per_cluster))
-        ]
-    ).reshape(-1, 2)
-    moved_m, noise_m = motion[:, 0], motion[:, 1]
-    needed_m = np.maximum(cfg.min_displacement_m, cfg.noise_factor * noise_m)
-    moving = (points >= cfg.min_points) & (moved_m >= needed_m)
+    obs = _tracks(obs, cfg)
+    rows = []
+    for t, g in obs.groupby("track"):
+        n = int(g.stamp_ns.nunique())
+        moved, noise = track_motion(
+            g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), cfg.median_frames
+        )
+        need = max(cfg.min_displacement_m, cfg.noise_factor * noise)
+        rows.append((int(t), n, moved, noise, n >= cfg.min_track_frames and moved >= need, g))
+    rows.sort(key=lambda r: -r[2])
+    moving = [r for r in rows if r[4]]
     summary = {
         "status": "ok",
         "moved": True,
-        "n_clusters": int(labels.max() + 1),
-        "voxels": sorted(voxels_per_cluster.tolist(), reverse=True),
-        "n_moving_clusters": int(moving.sum()),
+        "n_tracks": len(rows),
+        "n_moving_tracks": len(moving),
+        "candidates": [
+            {"track": r[0], "frames": r[1], "displacement_m": r[2], "noise_m": r[3], "moving": r[4]}
+            for r in rows[:5]
+        ],
         **base,
     }
-    if not moving.any():
-        # the cluster that came closest to moving: the largest displacement over what it needed
-        k = int(np.argmax(moved_m / np.maximum(needed_m, 1e-9)))
+    if not moving:
+        # the track that came closest to moving: the largest displacement over what it needed
+        k = max(
+            rows,
+            key=lambda r: r[2] / max(cfg.min_displacement_m, cfg.noise_factor * r[3], 1e-9),
+            default=None,
+        )
+        moved_m, noise_m = (k[2], k[3]) if k else (0.0, 0.0)
         summary.update(
             status=f"no handle moved {cfg.min_displacement_m:g} m and {cfg.noise_factor:g} x its "
-            f"noise (closest: {moved_m[k]:.3f} m, noise {noise_m[k]:.3f} m)",
+            f"noise in {cfg.min_track_frames} frames or more (closest: {moved_m:.3f} m, noise "
+            f"{noise_m:.3f} m)",
             moved=False,
             n_points=0,
-            displacement_m=float(moved_m[k]),
-            noise_m=float(noise_m[k]),
+            displacement_m=float(moved_m),
+            noise_m=float(noise_m),
         )
-        return obs.iloc[0:0], summary
-    best = int(np.argmax(np.where(moving, score, -np.inf)))
-
-    keep = obs_label == best
-    traj = obs[keep].sort_values("stamp_ns").reset_index(drop=True)
-    extent = float(np.linalg.norm(np.ptp(traj[["x", "y", "z"]].to_numpy(), axis=0)))
+        return obs.iloc[0:0].drop(columns="track"), summary
+    t, n, moved_m, noise_m, _, g = moving[0]
+    g = g.sort_values("stamp_ns")
+    s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
+    traj = g[(g.stamp_ns >= s0) & (g.stamp_ns <= s1)].drop(columns="track").reset_index(drop=True)
     summary.update(
-        n_points=int(keep.sum()),
-        displacement_m=float(moved_m[best]),
-        noise_m=float(noise_m[best]),
-        extent_m=extent,
+        track=t,
+        n_points=int(len(traj)),
+        displacement_m=float(moved_m),
+        noise_m=float(noise_m),
+        extent_m=float(np.linalg.norm(np.ptp(traj[["x", "y", "z"]].to_numpy(), axis=0))),
+        span_start_ns=s0,
+        span_end_ns=s1,
+        trimmed=int(len(g) - len(traj)),
+        reason=f"track {t} moved farthest ({moved_m:.3f} m over {n} frames) of the "
+        f"{len(moving)} track(s) seen moving",
     )
     return traj, summary

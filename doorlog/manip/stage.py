@@ -62,7 +62,8 @@ def run_unlatch(
 
 
 def handle_observations(grasps: Path) -> pd.DataFrame:
-    """Per-frame handle centroids in odom from the grasp stage's ``grasps.parquet``."""
+    """Per-frame handle centroids in odom from the grasp stage's ``grasps.parquet``, with their
+    track (``handle_id``)."""
     if not grasps.is_file():
         raise DoorlogError(
             f"{grasps}: no grasp-stage output (run `doorlog grasp LOG --out DIR` first)"
@@ -75,6 +76,7 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
             "x": g.handle_x.to_numpy(),
             "y": g.handle_y.to_numpy(),
             "z": g.handle_z.to_numpy(),
+            "track": g.handle_id.fillna(-1).to_numpy(np.int64),
         }
     )
 

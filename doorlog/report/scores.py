@@ -18,6 +18,9 @@ DIFFICULT_BELOW = 0.3  # visible fraction under which a truth box is difficult (
 IN_VIEW_PX = 50  # visible pixels of a handle the detector can be asked to find
 
 
+MOVING_HANDLE_M = 0.05  # human demos: median distance to the true handle of the right one
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a = a / np.linalg.norm(a, axis=-1, keepdims=True)
     b = b / np.linalg.norm(b, axis=-1, keepdims=True)
@@ -202,11 +205,17 @@ def trajectory_scores(traj: pd.DataFrame, truth: pd.DataFrame) -> dict:
             - t[["handle_x", "handle_y", "handle_z"]].to_numpy()[idx],
             axis=1,
         )
-    return {
+    out = {
         "n": int(len(traj)),
         "rms_m": float(np.sqrt(np.nanmean(err**2))),
         "source": traj.source.iloc[0],
     }
+    if traj.source.iloc[0] != "robot_fk":
+        # the moving handle chosen: most observations lie on the true handle (a still handle
+        # chosen instead lies tens of centimetres off the opening door's handle)
+        out["median_m"] = float(np.nanmedian(err))
+        out["moving_handle_correct"] = bool(out["median_m"] < MOVING_HANDLE_M)
+    return out
 
 
 def unlatch_scores(unl: pd.Series, events: pd.DataFrame, door: pd.Series) -> dict:

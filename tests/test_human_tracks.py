@@ -1,0 +1,99 @@
+"""Human demonstrations from handle tracks (hand-made): the moving handle chosen by motion, its
+fragments joined, its span trimmed, and the door model right on what is kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from doorlog.articulation.select import fit_all
+from doorlog.manip.config import HumanDemoConfig
+from doorlog.manip.human import moving_handle
+
+FRAME_NS = 100_000_000  # 10 Hz
+HINGE = np.array([2.0, 0.6, 1.0])
+RADIUS = 0.7
+
+
+def arc(a0: float, a1: float, n: int, noise: float = 0.004, seed: int = 0) -> np.ndarray:
+    """A door handle on a hinge at ``HINGE`` (vertical axis), from angle ``a0`` to ``a1``."""
+    a = np.linspace(a0, a1, n)
+    p = HINGE + RADIUS * np.column_stack([-np.sin(a), -np.cos(a), np.zeros(n)])
+    return p + np.random.default_rng(seed).normal(0.0, noise, p.shape)
+
+
+def rows(xyz: np.ndarray, track: int, first_frame: int = 0) -> pd.DataFrame:
+    k = np.arange(len(xyz)) + first_frame
+    return pd.DataFrame(
+        {"stamp_ns": k * FRAME_NS, "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2], "track": track}
+    )
+
+
+def still(c, n: int, noise: float, seed: int) -> np.ndarray:
+    return np.asarray(c, float) + np.random.default_rng(seed).normal(0.0, noise, (n, 3))
+
+
+def _hinge_error(traj: pd.DataFrame) -> tuple[str, float, float]:
+    sel = fit_all(traj[["x", "y", "z"]].to_numpy())
+    if sel.best != "revolute":
+        return sel.best, np.inf, np.inf
+    m = sel.fits["revolute"].model
+    axis = np.degrees(np.arccos(min(1.0, abs(float(m.axis @ [0.0, 0.0, 1.0])))))
+    off = m.center - HINGE
+    off -= (off @ m.axis) * m.axis  # distance between the two vertical axes
+    return sel.best, float(axis), float(np.linalg.norm(off[:2]))
+
+
+def test_a_still_handle_seen_longer_loses_to_the_moving_one():
+    still_h = rows(still([2.1, -0.4, 0.9], 300, 0.015, 1), 0)  # seen all along, 1.5 cm jitter
+    door = rows(np.r_[arc(0, 0, 20), arc(0, 1.0, 60, seed=2), arc(1.0, 1.0, 20, seed=3)], 1, 100)
+    traj, summ = moving_handle(pd.concat([still_h, door]))
+    assert summ["moved"] and summ["track"] == 1 and summ["n_moving_tracks"] == 1
+    frames = {c["track"]: c["frames"] for c in summ["candidates"]}
+    assert frames[0] > 2 * frames[1]
+    # the approach and the release are trimmed to 1 s around the motion
+    assert summ["trimmed"] > 0
+    assert summ["span_start_ns"] >= (100 + 20 - 15) * FRAME_NS
+    assert summ["span_end_ns"] <= (100 + 80 + 15) * FRAME_NS
+    assert set(traj.stamp_ns) <= set(door.stamp_ns) and len(traj) >= 60
+    model, axis_deg, hinge_m = _hinge_error(traj)
+    assert model == "revolute" and axis_deg < 5.0 and hinge_m < 0.03
+
+
+def test_a_person_hiding_the_handle_mid_motion():
+    """The hand hides the handle for 1.5 s: two fragments (two track ids) are one handle; a
+    hand that moves fast for a few frames is not the moving handle."""
+    path = arc(0.0, 1.2, 90, seed=4)
+    before, after = rows(path[:35], 1), rows(path[50:], 2, 50)
+    hand = rows(np.array([2.0, 0.3, 1.1]) + np.linspace(0, 0.3, 8)[:, None] * [-1, 0, 0], 3, 40)
+    still_h = rows(still([2.1, -0.4, 0.9], 90, 0.004, 5), 0)
+    traj, summ = moving_handle(pd.concat([still_h, before, hand, after]))
+    assert summ["moved"] and summ["track"] == 1
+    assert set(traj.stamp_ns) == set(before.stamp_ns) | set(after.stamp_ns)
+    model, axis_deg, hinge_m = _hinge_error(traj)
+    assert model == "revolute" and axis_deg < 5.0 and hinge_m < 0.03
+    # without linking one fragment is all there is
+    one, _ = moving_handle(pd.concat([still_h, before, hand, after]), HumanDemoConfig(link_gap_s=0))
+    assert set(one.stamp_ns) in (set(before.stamp_ns), set(after.stamp_ns))
+
+
+def test_a_release_hook_at_the_end():
+    """After the door stops the track follows the hand 15 cm away for 10 frames: the model
+    fit trims it and the hinge is right."""
+    path = arc(0.0, 1.0, 80, seed=6)
+    hook = path[-1] + np.linspace(0.01, 0.15, 10)[:, None] * np.array([-0.6, -0.8, 0.0])
+    traj, summ = moving_handle(rows(np.r_[path, hook], 1))
+    assert summ["moved"] and len(traj) == 90  # the hook moves: it is in the span
+    sel = fit_all(traj[["x", "y", "z"]].to_numpy())
+    assert sel.trimmed[1] >= 5  # the articulation fit drops it as a release hook
+    model, axis_deg, hinge_m = _hinge_error(traj)
+    assert model == "revolute" and axis_deg < 5.0 and hinge_m < 0.03
+
+
+def test_nothing_moved_and_a_track_that_ends_early():
+    still_a = rows(still([2.1, -0.4, 0.9], 100, 0.004, 7), 0)
+    _, summ = moving_handle(still_a)
+    assert not summ["moved"] and summ["status"].startswith("no handle moved")
+    short = rows(arc(0.0, 1.0, 8, seed=8), 1)  # a handle seen moving for 8 frames only
+    _, summ = moving_handle(pd.concat([still_a, short]))
+    assert not summ["moved"] and "10 frames or more" in summ["status"]
