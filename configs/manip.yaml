@@ -27,7 +27,7 @@ human:
   min_track_frames: 10     # a track seen in fewer frames is not the moving handle
   track_gate_m: 0.1        # association gate when the observations carry no track ids
   link_gap_s: 3.0          # a track starting this soon after another ended ...
-  link_speed_m_s: 0.3      # ... no farther than gate + this x gap from its end continues it
+  link_speed_m_s: 0.1      # ... no farther than gate + this x gap from its end continues it
   span_margin_s: 1.0       # fitted span: this long before the handle moved to after it stopped
 egomotion:
   stride: 2

@@ -63,7 +63,7 @@ class HumanDemoConfig:
     # at most ``link_gap_s`` after another ended, no farther from its end than the gate plus
     # ``link_speed_m_s`` times the gap, continues it
     link_gap_s: float = bounded(3.0, ge=0.0)
-    link_speed_m_s: float = bounded(0.3, ge=0.0)
+    link_speed_m_s: float = bounded(0.1, ge=0.0)
     # the fitted span: from ``span_margin_s`` before the handle left its first position to as
     # long after it reached its last (the approach and the release are trimmed)
     span_margin_s: float = bounded(1.0, ge=0.0)
