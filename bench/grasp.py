@@ -7,7 +7,8 @@ handle-door assignment, TF lookups, self-occlusion check) and the grasp poses in
 ``doorlog grasp``. IK: solves of random
 reachable gripper poses (forward kinematics of random joint values) and of the stage's grasp
 poses. Also times the literal filter order on a few door boxes. The geometry is timed with the
-fallbacks (``fallbacks.ring``, ``fallbacks.proposals``) off (the baseline, same process) and on,
+fallbacks (``fallbacks.ring``, ``fallbacks.proposals``, ``handle.grow``) off (the baseline, same
+process) and on,
 with all boxes, door boxes only and handle boxes only. Targets: >= 50 frames/s, IK < 5 ms.
 
     .venv/bin/python bench/grasp.py [--cache /tmp/doorlog-bench] [--repeat 3]
@@ -112,7 +113,9 @@ def main() -> None:
         return len(frames) / best
 
     off = dataclasses.replace(
-        cfg, fallbacks=dataclasses.replace(cfg.fallbacks, ring=False, proposals=False)
+        cfg,
+        fallbacks=dataclasses.replace(cfg.fallbacks, ring=False, proposals=False),
+        handle=dataclasses.replace(cfg.handle, grow=False),
     )
     every = lambda d: True  # noqa: E731
     base = timed(off, every, True)
@@ -121,7 +124,7 @@ def main() -> None:
     runs = [
         ("fallbacks off (baseline)", off, every, False),
         ("fallbacks off (baseline), + TF lookups and self-occlusion", off, every, True),
-        ("fallbacks on (ring + proposals), all boxes", cfg, every, True),
+        ("fallbacks on (ring + proposals + grown handles), all boxes", cfg, every, True),
         ("fallbacks on, door boxes only (proposals find the handles)", cfg,
          lambda d: d.cls in DOOR_CLASSES, True),
         ("fallbacks on, handle boxes only (ring planes)", cfg,
