@@ -1,4 +1,4 @@
-"""Human demonstrations: which handle moved, from handle tracks over time (METHOD.md, issue 16).
+"""Human demonstrations: which handle moved, from handle tracks over time (METHOD.md).
 
 The handle observations (odom, or the first camera frame for a hand-held recording) come as
 tracks: the grasp stage's ``handle_id`` (one per physical handle, a moving one included), or,
@@ -91,7 +91,7 @@ def link_fragments(
     end; each track continues at most one). Tracks that overlap in time are never joined."""
     out = ids.copy()
     tracks = sorted(set(ids[ids >= 0].tolist()), key=lambda t: stamps[ids == t].min())
-    ends: dict[int, tuple[int, np.ndarray]] = {}  # chain -> (last stamp, last position)
+    ends: dict[int, tuple[int, np.ndarray]] = {}  # open chain ends: track -> (stamp, position)
     chain = {t: t for t in tracks}
     taken: set[int] = set()
     for t in tracks:
