@@ -18,7 +18,11 @@ DIFFICULT_BELOW = 0.3  # visible fraction under which a truth box is difficult (
 IN_VIEW_PX = 50  # visible pixels of a handle the detector can be asked to find
 
 
-MOVING_HANDLE_M = 0.05  # human demos: median distance to the true handle of the right one
+# human demos: the right handle was chosen when the median distance of its observations to the
+# true moving handle is under this (identity, not accuracy: handles of one piece of furniture lie
+# 20 cm or more apart; the person's hand biases the right one by 4-8 cm; trajectory.rms_m says how
+# well it was followed)
+MOVING_HANDLE_M = 0.15
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -211,7 +215,7 @@ def trajectory_scores(traj: pd.DataFrame, truth: pd.DataFrame) -> dict:
         "source": traj.source.iloc[0],
     }
     if traj.source.iloc[0] != "robot_fk":
-        # the moving handle chosen: most observations lie on the true handle (a still handle
+        # the moving handle chosen: most observations lie near the true handle (a still handle
         # chosen instead lies tens of centimetres off the opening door's handle)
         out["median_m"] = float(np.nanmedian(err))
         out["moving_handle_correct"] = bool(out["median_m"] < MOVING_HANDLE_M)
