@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -43,10 +44,22 @@ def _grid(depth: np.ndarray, k: np.ndarray, box: PixelBox, s: int) -> np.ndarray
     return np.stack([xs[None, :] * sl, ys[:, None] * sl, sl], axis=-1)
 
 
-def ring_plane(
-    det: Detection, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig, rng: np.random.Generator
-) -> PlaneFit | None:
-    """RANSAC plane of the depth ring around a handle box (None: too few points or no plane)."""
+@dataclass(frozen=True)
+class _Around:
+    """A handle box grown by a margin in metres at the box's depth, as a strided grid."""
+
+    inner: PixelBox  # the box
+    outer: PixelBox  # the grown box (clipped to the image)
+    stride: int
+    grid: np.ndarray  # (h, w, 3) camera-frame points of ``outer`` every ``stride`` pixels
+    in_box: np.ndarray  # (h, w) grid pixels inside ``inner``
+    depth_m: float  # median valid depth in the box
+
+
+def _around(
+    det: Detection, depth: np.ndarray, k: np.ndarray, margin_m: float, max_points: int
+) -> _Around | None:
+    """The grid around ``det`` (None: box outside the image or without valid depth)."""
     h, w = depth.shape
     inner = pixel_box(det.x1, det.y1, det.x2, det.y2, w, h)
     if inner is None:
@@ -55,18 +68,31 @@ def ring_plane(
     z = z[np.isfinite(z)]
     if not len(z):
         return None
-    m = float(k[0, 0]) * cfg.fallbacks.ring_margin / float(np.median(z))
+    zm = float(np.median(z))
+    m = float(k[0, 0]) * margin_m / zm
     outer = pixel_box(det.x1 - m, det.y1 - m, det.x2 + m, det.y2 + m, w, h)
     if outer is None:
         return None
-    s = stride_for(outer, cfg.fallbacks.ring_max_points)
+    s = stride_for(outer, max_points)
     g = _grid(depth, k, outer, s)
     cols = np.arange(g.shape[1]) * s + outer.x0
     rows = np.arange(g.shape[0]) * s + outer.y0
     in_box = ((rows >= inner.y0) & (rows <= inner.y1))[:, None] & (
         (cols >= inner.x0) & (cols <= inner.x1)
     )[None, :]
-    pts = g[~in_box]
+    return _Around(inner, outer, s, g, in_box, zm)
+
+
+def ring_plane(
+    det: Detection, depth: np.ndarray, k: np.ndarray, cfg: GraspConfig, rng: np.random.Generator
+) -> PlaneFit | None:
+    """RANSAC plane of the depth ring around a handle box (None: too few points or no plane)."""
+    fc = cfg.fallbacks
+    a = _around(det, depth, k, fc.ring_margin, fc.ring_max_points)
+    if a is None:
+        return None
+    s = a.stride
+    pts = a.grid[~a.in_box]
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) < cfg.roi.min_points:
         return None
@@ -98,64 +124,45 @@ def grown_handle(
     k: np.ndarray,
     cfg: GraspConfig,
 ) -> tuple[np.ndarray | None, bool]:
-    """(points, cut): the points (camera frame) of the whole handle whose box is ``det``, on a door plane
-    ``n . p = d`` (``n`` away from the camera): the pixels ``handle.min_height``-``max_height``
-    in front of the plane, over the box grown by ``handle.grow_margin`` on every side, grouped
-    into components (a closing about 3 cm wide bridges depth dropouts, as on a dark bar); the components that
-    reach into the box are the handle. Every pixel (up to ``handle.grow_max_points``), not a
-    voxel grid: a dark bar keeps a fifth of its depth, and the centroid of a few voxels jumps
-    along it; ``cut`` when they run to the image border. Points None (keep the box's points) when
-    no component reaches into the box, when they run to a side of the grown box inside the image
-    (the handle goes on, or they are a hand, an open drawer, a door edge) or are longer than
-    ``fallbacks.proposal_max_length``."""
+    """(points, cut): the points (camera frame) of the whole handle whose box is ``det``, on a
+    door plane ``n . p = d`` (``n`` away from the camera), and whether it is cut by the image
+    border. The pixels ``handle.min_height``-``max_height`` in front of the plane, over the box
+    grown by ``handle.grow_margin`` on every side, are grouped into components (a closing about
+    3 cm wide bridges depth dropouts, as on a dark bar); the components that reach into the box
+    are the handle. Every pixel (up to ``handle.grow_max_points``), not a voxel grid: a dark bar
+    keeps a fifth of its depth, and the centroid of a few voxels jumps along it. Points None
+    (keep the box's points) when no component reaches into the box, when they run to a side of
+    the grown box inside the image (the handle goes on, or they are a hand, an open drawer, a
+    door edge) or are longer than ``fallbacks.proposal_max_length``."""
     hc = cfg.handle
-    h, w = depth.shape
-    inner = pixel_box(det.x1, det.y1, det.x2, det.y2, w, h)
-    if inner is None:
+    a = _around(det, depth, k, hc.grow_margin, hc.grow_max_points)
+    if a is None:
         return None, False
-    z = depth[inner.y0 : inner.y1 + 1, inner.x0 : inner.x1 + 1]
-    z = z[np.isfinite(z)]
-    if not len(z):
-        return None, False
-    m = float(k[0, 0]) * hc.grow_margin / float(np.median(z))
-    outer = pixel_box(det.x1 - m, det.y1 - m, det.x2 + m, det.y2 + m, w, h)
-    if outer is None:
-        return None, False
-    s = stride_for(outer, hc.grow_max_points)
-    g = _grid(depth, k, outer, s)
     with np.errstate(invalid="ignore"):
-        height = plane_d - g @ plane_n
+        height = plane_d - a.grid @ plane_n
         mask = (height >= hc.min_height) & (height <= hc.max_height)
-    kw = 2 * max(2, round(float(k[0, 0]) * 0.015 / (float(np.median(z)) * s))) + 1
+    kw = 2 * max(2, round(float(k[0, 0]) * 0.015 / (a.depth_m * a.stride))) + 1
     closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((kw, kw), np.uint8))
     lab = cv2.connectedComponents(closed, connectivity=8)[1]
-    cols = np.arange(g.shape[1]) * s + outer.x0
-    rows = np.arange(g.shape[0]) * s + outer.y0
-    in_box = ((rows >= inner.y0) & (rows <= inner.y1))[:, None] & (
-        (cols >= inner.x0) & (cols <= inner.x1)
-    )[None, :]
-    ids = np.unique(lab[in_box & mask])
+    ids = np.unique(lab[a.in_box & mask])
     ids = ids[ids > 0]
     if not len(ids):
         return None, False
     seg = np.isin(lab, ids)
-    # a side of the grown box inside the image: a segment there goes on beyond it; at the image
-    # border: the handle is cut by it (its visible part's centroid is not the handle's)
-    inside = np.zeros_like(seg)
-    inside[0, :], inside[-1, :] = outer.y0 > 0, outer.y1 < h - 1
-    inside[:, 0] |= outer.x0 > 0
-    inside[:, -1] |= outer.x1 < w - 1
-    border = np.zeros_like(seg)
-    border[[0, -1], :] = True
-    border[:, [0, -1]] = True
-    if (seg & inside).any():
+    # the grown box's sides: inside the image a segment there goes on beyond it; at the image
+    # border the handle is cut by it (its visible part's centroid is not the handle's)
+    h, w = depth.shape
+    o = a.outer
+    inside = (o.y0 > 0, o.y1 < h - 1, o.x0 > 0, o.x1 < w - 1)  # top, bottom, left, right
+    sides = (seg[0, :].any(), seg[-1, :].any(), seg[:, 0].any(), seg[:, -1].any())
+    if any(s and i for s, i in zip(sides, inside, strict=True)):
         return None, False
-    p = g[seg & mask]
+    p = a.grid[seg & mask]
     if len(p) < hc.min_points:
         return None, False
     if float(np.linalg.norm(np.ptp(p, axis=0))) > cfg.fallbacks.proposal_max_length:
         return None, False
-    return p, bool((seg & border & ~inside).any())
+    return p, any(sides)
 
 
 def _overlaps(a: Detection, b: Detection, margin: float = 0.0) -> bool:

@@ -306,5 +306,5 @@ def _reject_edge_on(feats: list[Feature], cfg: GraspConfig) -> None:
             continue
         ray = f.position_cam / np.linalg.norm(f.position_cam)
         a = float(np.degrees(np.arccos(min(1.0, abs(float(f.normal_cam @ ray))))))
-        if a > cfg.handle.max_incidence_deg:
-            f.status = f"plane seen edge-on ({a:.0f} deg from the view ray > {cfg.handle.max_incidence_deg:g})"
+        if a > (lim := cfg.handle.max_incidence_deg):
+            f.status = f"plane seen edge-on ({a:.0f} deg from the view ray > {lim:g})"

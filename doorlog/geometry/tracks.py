@@ -111,7 +111,6 @@ def associate(
     hand while it opens the door, keeps its track)."""
     n = len(stamps)
     ids = np.full(n, -1, dtype=np.int64)
-    last: list[np.ndarray] = []
     last_t: list[int] = []
     vel: list[np.ndarray] = []  # m/ns, from a track's last two positions (0 if far apart in time)
     hist: list[list[np.ndarray]] = []  # a track's last ``recent`` positions
@@ -126,7 +125,8 @@ def associate(
             continue
         now = int(stamps[group[0]])
         matched: dict[int, int] = {}
-        if last:
+        if hist:
+            last = [h[-1] for h in hist]
             cost = np.linalg.norm(positions[rows][:, None, :] - np.array(last)[None], axis=2)
             # a moving handle (a door swinging open): its constant-velocity prediction matches too
             ahead = np.array([p + v * (now - t) for p, v, t in zip(last, vel, last_t, strict=True)])
@@ -145,18 +145,17 @@ def associate(
         for k, r in enumerate(rows):
             t = matched.get(k)
             if t is None:
-                t = len(last)
-                last.append(positions[r])
+                t = len(hist)
+                hist.append([])
                 last_t.append(now)
                 vel.append(np.zeros(3))
-                hist.append([])
             elif 0 < now - last_t[t] <= max_dt_ns:
-                vel[t] = (positions[r] - last[t]) / (now - last_t[t])
+                vel[t] = (positions[r] - hist[t][-1]) / (now - last_t[t])
             else:
                 vel[t] = np.zeros(3)
             ids[r] = t
-            last[t], last_t[t] = positions[r], now
-            hist[t] = [*hist[t][1 - recent :], positions[r]] if recent > 1 else [positions[r]]
+            last_t[t] = now
+            hist[t] = [*hist[t], positions[r]][-recent:]
     return ids
 
 

@@ -93,7 +93,6 @@ def link_fragments(
     tracks = sorted(set(ids[ids >= 0].tolist()), key=lambda t: stamps[ids == t].min())
     ends: dict[int, tuple[int, np.ndarray]] = {}  # open chain ends: track -> (stamp, position)
     chain = {t: t for t in tracks}
-    taken: set[int] = set()
     for t in tracks:
         rows = np.flatnonzero(ids == t)
         rows = rows[np.argsort(stamps[rows], kind="stable")]
@@ -101,13 +100,12 @@ def link_fragments(
         best, best_d = None, np.inf
         for c, (t1, last) in ends.items():
             gap_s = (t0 - t1) / 1e9
-            if c in taken or not 0 < gap_s <= cfg.link_gap_s:
+            if not 0 < gap_s <= cfg.link_gap_s:
                 continue
             d = float(np.linalg.norm(first - last))
             if d <= cfg.track_gate_m + cfg.link_speed_m_s * gap_s and d < best_d:
                 best, best_d = c, d
-        if best is not None:
-            taken.add(best)
+        if best is not None:  # its end is taken: each track continues at most one
             chain[t] = chain[best]
             ends.pop(best)
         ends[t] = (int(stamps[rows[-1]]), np.median(xyz[rows[-3:]], axis=0))
