@@ -332,7 +332,7 @@ tx ty tz | float64 | torque, Nm
 """,
 )
 
-_TRAJECTORY = """
+_TRAJECTORY = f"""
 stamp_ns | int64 | sample stamp (ns)
 x y z | float64 | handle position in odom, m
 palm_x palm_y palm_z | float64 | robot: `hand_palm_link` position by FK of the logged joints, odom, m
@@ -340,6 +340,7 @@ palm_qx palm_qy palm_qz palm_qw | float64 | robot: palm orientation by FK, quate
 force_x force_y force_z | float64 | robot: contact force on the hand in odom, N
 tf_palm_x tf_palm_y tf_palm_z | float64 | robot: palm position from the log's TF, odom, m
 fk_tf_error_m | float64 | distance between the FK and the TF palm, m
+handle_qx handle_qy handle_qz handle_qw | float64 | human demo: the perceived handle frame's {QUAT} in odom (as `grasps.parquet`'s: z the door front's inward normal on the floor plane, x up), which turns with the leaf; robot: null
 source | string | `robot_fk`, `human_demo` or `human_demo_icp`
 """
 ROBOT_TRAJECTORY = _table(

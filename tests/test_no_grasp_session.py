@@ -163,3 +163,33 @@ def test_cut_robot_log_nothing_moved_no_model(cut_robot_log, tmp_path):
     assert art["model"] == "none" and art["n"] == 0
     # and the report says so
     assert f"Handle trajectory: none: {NOTHING_MOVED}" in (tmp_path / "report.md").read_text()
+
+
+def test_a_human_demo_keeps_the_perceived_handle_frames(tmp_path):
+    """The trajectory rows carry the grasp stage's handle frame of the same observation (it
+    turns with the leaf), written and read back; a still handle's rows are not in it."""
+    from scipy.spatial.transform import Rotation
+
+    from doorlog.manip.stage import write_trajectory
+    from doorlog.schemas import read_table
+
+    moving = sliding([1.4, 0.0, 0.7], [-1.0, 0.0, 0.0], 0.3)
+    obs = observations(still(STILL[0]), moving)
+    turn = np.linspace(0.0, 0.5, len(moving))  # the moving handle's frame turns, the still one not
+    yaw = np.zeros(len(obs))
+    is_moving = np.isin(obs.x.to_numpy(), moving[:, 0])
+    yaw[is_moving] = turn[obs.stamp_ns.to_numpy()[is_moving] // FRAME_NS]
+    quat = Rotation.from_euler("z", yaw[:, None]).as_quat()
+    quat[quat[:, 3] < 0] *= -1
+    rows = pd.DataFrame(
+        {"stamp_ns": obs.stamp_ns, "handle_x": obs.x, "handle_y": obs.y, "handle_z": obs.z}
+    ).assign(status="ok", **{f"handle_q{a}": quat[:, i] for i, a in enumerate("xyzw")})
+    path = write_table(GRASPS.complete(rows), tmp_path / "grasps.parquet", GRASPS)
+    traj, summ, _ = trajectory_from(pd.DataFrame(), path, ManipConfig())
+    assert summ["source"] == "human_demo" and len(traj) == len(moving)
+    write_trajectory(tmp_path, traj, summ)
+    back = read_table(tmp_path / TRAJECTORY.file, TRAJECTORY)
+    q = back[["handle_qx", "handle_qy", "handle_qz", "handle_qw"]].to_numpy()
+    got = Rotation.from_quat(q).as_euler("xyz")[:, 2]
+    np.testing.assert_allclose(got, turn[back.stamp_ns.to_numpy() // FRAME_NS], atol=1e-9)
+    assert back.palm_qw.isna().all()

@@ -219,7 +219,7 @@ def analyse_session(
     traj = _held_trajectory(poses, wr, g1, release, cfg)
     _compare_with_tf(traj, reader, log_cfg, cfg, warnings)
     out = SessionAnalysis(
-        phases.table(unlatch_win), unlatch_df, attempts, traj[ROBOT_TRAJECTORY.names], warnings
+        phases.table(unlatch_win), unlatch_df, attempts, ROBOT_TRAJECTORY.complete(traj), warnings
     )
     if wr is not None:
         out.wrench = wr.table()

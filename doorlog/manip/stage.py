@@ -61,9 +61,12 @@ def run_unlatch(
     return res
 
 
+HANDLE_Q = ["handle_qx", "handle_qy", "handle_qz", "handle_qw"]
+
+
 def handle_observations(grasps: Path) -> pd.DataFrame:
     """Per-frame handle centroids in odom from the grasp stage's ``grasps.parquet``, with their
-    track (``handle_id``)."""
+    track (``handle_id``) and handle frame orientation (``handle_q*``: it turns with the leaf)."""
     if not grasps.is_file():
         raise DoorlogError(
             f"{grasps}: no grasp-stage output (run `doorlog grasp LOG --out DIR` first)"
@@ -77,6 +80,7 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
             "y": g.handle_y.to_numpy(),
             "z": g.handle_z.to_numpy(),
             "track": g.handle_id.fillna(-1).to_numpy(np.int64),
+            **{c: g[c].to_numpy(float) for c in HANDLE_Q},
         }
     )
 
