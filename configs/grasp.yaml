@@ -41,6 +41,8 @@ handle:
                            # bar); not when they run on past the grown box (a hand, an open drawer)
   grow_margin: 0.25        # m at the handle's depth: the box grown by this on every side
   grow_max_points: 40000   # grown box pixels looked at (a pixel stride keeps at most these)
+  max_above: 0.03          # m, grown: pixels farther out than the handle (the box's median height)
+                           # by this are a hand or an arm over it, not the handle (0: off)
   max_door_distance: 0.25  # m, handle outside every door box and farther from every door plane
   robot_frames: [arm_flex_link, arm_roll_link, hand_palm_link]  # the arm in TF ([]: no check)
   robot_radius: 0.055      # m, arm as balls along it; over a handle box or this near: "occluded
@@ -75,6 +77,8 @@ tracks:
                            # its positions are only the box's part (on the dev sessions no grown
                            # row was off every true handle; 11 % of the others were)
   outlier_mad: 3.0         # track average drops samples beyond this many robust deviations
+  complete_min_frames: 3   # a hand hides one end of a handle: moved to the track's whole length,
+                           # measured in at least this many rows with both ends free (0: off)
 ik:
   frame: hand_palm_link
   max_iterations: 100      # per seed

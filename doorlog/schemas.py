@@ -248,7 +248,13 @@ normal_x normal_y normal_z | float64 | inward door normal in odom (unprojected)
 handle_qx handle_qy handle_qz handle_qw | float64 | handle frame {QUAT} in odom (METHOD's R; origin = `handle_x..z`)
 grasp_x grasp_y grasp_z | float64 | gripper goal position in odom, m (7 cm back along the handle z)
 grasp_qx grasp_qy grasp_qz grasp_qw | float64 | gripper goal {QUAT} in odom (handle frame, rolled 90 deg about z if horizontal)
-status | string | `ok` for a good grasp, else why not (a short fixed phrase, as in features)
+handle_axis_x handle_axis_y handle_axis_z | float64 | grown handles: the long axis in odom (towards the hidden end when one is hidden), else NaN
+handle_length_m | float64 | grown handles: visible extent along the axis, m, else NaN
+handle_height_m | float64 | the handle points' mean height in front of the door plane, m
+occluded_ends | int64 | grown handles: ends beyond which something nearer than the handle (a hand) lies: 0, 1 or 2; -1 for a handle not twice as long as wide (no ends)
+touched | bool | grown handles: something nearer than the handle (a hand) lies within 4.5 cm of it in the image
+completed_m | float64 | how far the handle (and grasp) was moved towards a hidden end to the track's whole length (0: not)
+status | string | `ok` for a good grasp, else why not (a short fixed phrase, as in features; `covered by a hand`: higher off the door than its track's handle)
 detail | string | the figures behind a status that is not `ok`, else empty
 """,
 )

@@ -210,3 +210,86 @@ def test_a_bar_running_out_of_the_image_is_cut_though_its_box_is_not():
     whole = frame_features(dets, depth, K, _grow(True))[1]
     assert whole.status == OK and whole.grown
     assert np.linalg.norm(whole.position_cam - truth["bar"]) < 0.015
+
+
+def _held_bar(hand: bool):
+    """A 36 cm vertical bar 4 cm off the door; with ``hand`` a hand 9 cm off the door over its
+    top 16 cm and an arm 20 cm off it going up. The box holds the bar's visible part."""
+    from depth_scene import V, _project, _rect
+
+    from doorlog.geometry.detections import Detection
+
+    parts = {"bar": (0.1, 0.0, 0.012, 0.18, 0.04)}
+    if hand:
+        parts |= {"hand": (0.1, -0.12, 0.04, 0.08, 0.09), "arm": (0.1, -0.4, 0.04, 0.2, 0.2)}
+    depth, dets, truth = scene(seed=8, handles=parts)
+    xy = _project(
+        _rect(0.1, 0.07, 0.012, 0.11, 0.04) if hand else _rect(0.1, 0.0, 0.012, 0.18, 0.04)
+    )
+    box = Detection(0, "handle", 0.9, *(xy.min(0) - 2), *(xy.max(0) + 2), "bar")
+    return depth, [dets[0], box], truth, V
+
+
+def test_a_hand_over_a_bar_is_cut_away_and_its_end_counted_as_hidden():
+    depth, dets, truth, down = _held_bar(hand=False)
+    free = frame_features(dets, depth, K, _grow(True))[1]
+    assert free.status == OK and free.grown and free.occluded_ends == 0 and not free.touched
+    assert abs(free.length - 0.36) < 0.02
+    depth, dets, truth, down = _held_bar(hand=True)
+    held = frame_features(dets, depth, K, _grow(True))[1]
+    assert held.status == OK and held.grown and held.occluded_ends == 1 and held.touched
+    assert held.axis_cam @ -down > 0.99  # towards the hidden (upper) end
+    # the bar below the hand (and the 1.5 cm of fingers around it), not the hand
+    assert 0.17 < held.length < 0.23, held.length
+    assert abs((held.position_cam - truth["bar"]) @ down - (0.36 - held.length) / 2) < 0.02
+
+
+def test_a_held_handle_keeps_its_track_completed_to_the_tracks_length():
+    """A 40 cm bar seen whole in 5 frames, then with its top 20 cm under a hand: the visible
+    part's centroid lies 10 cm lower, where it would start a track of its own (gate 8 cm);
+    completed to the track's length it stays on the track, at the bar's centre."""
+    from doorlog.geometry.tracks import HiddenEnds, associate, associate_completing
+
+    n = 10
+    stamps = np.arange(n) * 100_000_000
+    pos = np.tile([1.0, 0.5, 1.0], (n, 1))
+    pos[5:, 2] -= 0.10
+    hidden = np.array([0] * 5 + [1] * 5)
+    ends = HiddenEnds(np.tile([0.0, 0.0, 1.0], (n, 1)), np.where(hidden, 0.2, 0.4), hidden)
+    valid = np.ones(n, bool)
+    assert len(set(associate(stamps, pos, valid, 0.08))) == 2
+    ids, done, covered = associate_completing(stamps, pos, valid, 0.08, ends=ends)
+    assert (ids == 0).all() and not covered.any()
+    np.testing.assert_allclose(done[:, 2], 1.0)
+    # before the track has 3 rows with both ends free, nothing is completed
+    ids, done, _ = associate_completing(
+        stamps[3:],
+        pos[3:],
+        valid[3:],
+        0.08,
+        ends=HiddenEnds(ends.axis[3:], ends.length[3:], ends.hidden[3:]),
+    )
+    assert len(set(ids)) == 2 and np.allclose(done, pos[3:])
+
+
+def test_a_hand_over_a_handle_is_flagged_not_tracked():
+    """A 10 cm knob-like handle 4 cm off the door, seen free in 5 frames; then, with a hand by
+    it: a blob 2.5 times as long (hand and knob), a row 6 cm off the door (the hand on it), a
+    fragment of a fifth of it, and rows with both ends hidden. Each is flagged as covered,
+    keeps the track's id and leaves the track where it was; a partial view with no hand by it
+    is kept."""
+    from doorlog.geometry.tracks import HiddenEnds, associate_completing
+
+    n = 10
+    stamps = np.arange(n) * 100_000_000
+    pos = np.tile([1.0, 0.5, 1.0], (n, 1))
+    pos[5:] += [0.0, 0.0, 0.03]  # what the flagged rows see is off the handle
+    length = np.array([0.1] * 5 + [0.25, 0.1, 0.02, 0.1, 0.02])
+    height = np.array([0.04] * 5 + [0.04, 0.08, 0.04, 0.04, 0.04])
+    hidden = np.array([-1] * 5 + [-1, -1, -1, 2, -1])
+    touched = np.array([False] * 5 + [True] * 4 + [False])
+    ends = HiddenEnds(np.tile([0.0, 0.0, 1.0], (n, 1)), length, hidden, 3, height, 0.03, touched)
+    ids, done, covered = associate_completing(stamps, pos, np.ones(n, bool), 0.08, ends=ends)
+    assert covered.tolist() == [False] * 5 + [True] * 4 + [False]
+    assert (ids == 0).all()
+    np.testing.assert_allclose(done, pos)

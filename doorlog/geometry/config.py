@@ -63,6 +63,9 @@ class HandleConfig:
     grow: bool = True  # the handle's points grown beyond its box to the whole handle (fallbacks)
     grow_margin: float = 0.25  # m at the handle's depth, the box grown by this on every side
     grow_max_points: int = 40000  # grown box pixels looked at (a pixel stride keeps at most these)
+    max_above: float = (
+        0.03  # m, grown: pixels farther out than the handle by this are a hand (0: off)
+    )
     max_door_distance: float = 0.25  # m, nearest door plane farther than this: "no door"
     # the robot's arm in TF, shoulder to hand (empty: no self-occlusion check)
     robot_frames: list[str] = field(
@@ -114,6 +117,9 @@ class TrackConfig:
     # handle-sized component, so its positions are the box's part) needs this many
     min_frames_ungrown: int = 9
     outlier_mad: float = 3.0  # robust average: drop samples beyond this many MADs
+    # a hand hides one end of a handle: completed to the track's length, measured in at least
+    # this many rows with both ends free (0: off)
+    complete_min_frames: int = 3
 
 
 @dataclass(frozen=True)

@@ -116,6 +116,53 @@ def _band(height: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndar
     return mask, closed & np.isfinite(height).astype(np.uint8)
 
 
+@dataclass(frozen=True)
+class GrownHandle:
+    """The whole handle around a handle box (:func:`grown_handle`), camera frame."""
+
+    points: np.ndarray  # (n, 3)
+    cut: bool  # its pixels run to the image border
+    axis: np.ndarray  # unit long axis; towards the occluded end when one end is
+    length: float  # visible extent along ``axis``, m
+    occluded_ends: int  # ends beyond which something nearer than the handle lies (0, 1, 2; -1
+    # not elongated: no ends)
+    touched: bool  # something nearer than the handle (a hand) lies within 4.5 cm of it
+
+
+def _occluded_ends(
+    seg: np.ndarray, near: np.ndarray, grid: np.ndarray, reach: int
+) -> tuple[np.ndarray, float, int]:
+    """(axis, length, occluded ends) of the handle pixels ``seg`` of a grid: the 3-D long axis
+    (principal direction) and extent along it, and at how many of its two ends the grid pixels
+    up to ``reach`` steps beyond the end along the axis (in the image) show something nearer
+    than the handle (``near``): a hand holding it, hiding the rest. ``axis`` points towards the
+    occluded end when exactly one is. A handle not twice as long as wide has no ends (-1)."""
+    pts = grid[seg]
+    c = pts.mean(axis=0)
+    _, sv, vt = np.linalg.svd(pts - c, full_matrices=False)
+    axis = vt[0]
+    proj = (pts - c) @ axis
+    lo, hi = np.percentile(proj, [1, 99])  # a stray pixel does not make an end
+    length = float(hi - lo)
+    width = float(np.subtract(*np.percentile((pts - c) @ vt[1], [99, 1]))) if len(sv) > 1 else 0.0
+    if length < 2 * width:
+        return axis, length, -1
+    rc = np.argwhere(seg).astype(float)
+    ends = (rc[proj <= lo].mean(axis=0), rc[proj >= hi].mean(axis=0))
+    d2 = ends[1] - ends[0]  # the axis in the grid, low end to high end
+    d2 /= max(float(np.linalg.norm(d2)), 1e-9)
+    h, w = seg.shape
+    hits = []
+    for end, sign in ((ends[0], -1.0), (ends[1], 1.0)):
+        steps = end + sign * np.outer(np.arange(1, reach + 1), d2)
+        ij = np.round(steps).astype(int)
+        ij = ij[(ij[:, 0] >= 0) & (ij[:, 0] < h) & (ij[:, 1] >= 0) & (ij[:, 1] < w)]
+        hits.append(bool(len(ij)) and bool(near[ij[:, 0], ij[:, 1]].any()))
+    if hits == [True, False]:
+        axis = -axis
+    return axis, length, int(sum(hits))
+
+
 def grown_handle(
     det: Detection,
     plane_n: np.ndarray,
@@ -123,31 +170,42 @@ def grown_handle(
     depth: np.ndarray,
     k: np.ndarray,
     cfg: GraspConfig,
-) -> tuple[np.ndarray | None, bool]:
-    """(points, cut): the points (camera frame) of the whole handle whose box is ``det``, on a
-    door plane ``n . p = d`` (``n`` away from the camera), and whether it is cut by the image
-    border. The pixels ``handle.min_height``-``max_height`` in front of the plane, over the box
-    grown by ``handle.grow_margin`` on every side, are grouped into components (a closing about
-    3 cm wide bridges depth dropouts, as on a dark bar); the components that reach into the box
-    are the handle. Every pixel (up to ``handle.grow_max_points``), not a voxel grid: a dark bar
-    keeps a fifth of its depth, and the centroid of a few voxels jumps along it. Points None
-    (keep the box's points) when no component reaches into the box, when they run to a side of
-    the grown box inside the image (the handle goes on, or they are a hand, an open drawer, a
-    door edge) or are longer than ``fallbacks.proposal_max_length``."""
+) -> GrownHandle | None:
+    """The whole handle whose box is ``det``, on a door plane ``n . p = d`` (``n`` away from
+    the camera). The pixels ``handle.min_height``-``max_height`` in front of the plane, and at
+    most ``handle.max_above`` in front of the handle itself (the lowest fifth of the box's
+    band pixels' heights: what lies farther out is a hand or an arm over it), over the box grown by
+    ``handle.grow_margin`` on every side, are grouped into components (a closing about 3 cm
+    wide bridges depth dropouts, as on a dark bar); the components that reach into the box are
+    the handle. Every pixel (up to ``handle.grow_max_points``), not a voxel grid: a dark bar
+    keeps a fifth of its depth, and the centroid of a few voxels jumps along it. None (keep the
+    box's points) when no component reaches into the box, when they run to a side of the
+    grown box inside the image (the handle goes on, or they are an open drawer, a door edge) or
+    are longer than ``fallbacks.proposal_max_length``. The ends a hand hides are counted
+    (:func:`_occluded_ends`)."""
     hc = cfg.handle
     a = _around(det, depth, k, hc.grow_margin, hc.grow_max_points)
     if a is None:
-        return None, False
+        return None
     with np.errstate(invalid="ignore"):
         height = plane_d - a.grid @ plane_n
         mask = (height >= hc.min_height) & (height <= hc.max_height)
-    kw = 2 * max(2, round(float(k[0, 0]) * 0.015 / (a.depth_m * a.stride))) + 1
+        near = np.zeros(mask.shape, bool)
+        if hc.max_above > 0 and (a.in_box & mask).any():
+            near = height > float(np.percentile(height[a.in_box & mask], 20)) + hc.max_above
+    px = float(k[0, 0]) / (a.depth_m * a.stride)  # grid pixels per metre at the box's depth
+    if near.any():  # a hand over the handle (not a flying pixel), and the fingers around it
+        near = cv2.morphologyEx(near.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        kn = np.ones((2 * max(1, round(px * 0.015)) + 1,) * 2, np.uint8)
+        mask &= ~cv2.dilate(near, kn).astype(bool)
+        near = near.astype(bool)
+    kw = 2 * max(2, round(px * 0.015)) + 1
     closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((kw, kw), np.uint8))
     lab = cv2.connectedComponents(closed, connectivity=8)[1]
     ids = np.unique(lab[a.in_box & mask])
     ids = ids[ids > 0]
     if not len(ids):
-        return None, False
+        return None
     seg = np.isin(lab, ids)
     # the grown box's sides: inside the image a segment there goes on beyond it; at the image
     # border the handle is cut by it (its visible part's centroid is not the handle's)
@@ -156,13 +214,18 @@ def grown_handle(
     inside = (o.y0 > 0, o.y1 < h - 1, o.x0 > 0, o.x1 < w - 1)  # top, bottom, left, right
     sides = (seg[0, :].any(), seg[-1, :].any(), seg[:, 0].any(), seg[:, -1].any())
     if any(s and i for s, i in zip(sides, inside, strict=True)):
-        return None, False
-    p = a.grid[seg & mask]
+        return None
+    seg &= mask
+    p = a.grid[seg]
     if len(p) < hc.min_points:
-        return None, False
+        return None
     if float(np.linalg.norm(np.ptp(p, axis=0))) > cfg.fallbacks.proposal_max_length:
-        return None, False
-    return p, any(sides)
+        return None
+    reach = max(2, round(px * 0.045))
+    axis, length, occluded = _occluded_ends(seg, near, a.grid, reach)
+    around = cv2.dilate(seg.astype(np.uint8), np.ones((2 * reach + 1,) * 2, np.uint8))
+    touched = bool((around.astype(bool) & near).any())
+    return GrownHandle(p, any(sides), axis, length, occluded, touched)
 
 
 def _overlaps(a: Detection, b: Detection, margin: float = 0.0) -> bool:

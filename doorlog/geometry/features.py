@@ -49,6 +49,11 @@ class Feature:
     handle_plane: str = ""  # the plane the handle was segmented against: door | roi | ring
     n_handle: int = 0
     grown: bool = False  # the handle points were grown beyond the box (fallbacks.grown_handle)
+    axis_cam: np.ndarray = field(default_factory=lambda: _NAN3.copy())  # grown: its long axis
+    length: float = float("nan")  # grown: visible extent along ``axis_cam``, m
+    occluded_ends: int = 0  # grown: ends a hand (something nearer) hides
+    touched: bool = False  # grown: something nearer than the handle lies close to it (a hand)
+    height: float = float("nan")  # the handle points' mean height in front of the door plane, m
     position_cam: np.ndarray = field(default_factory=lambda: _NAN3.copy())
 
     @property
@@ -145,12 +150,15 @@ def _handle_points(
         return
     pts = feat.points[sel]
     if hc.grow and image is not None:
-        whole, cut = grown_handle(feat.det, plane_n, plane_d, *image, cfg)
-        if cut and hc.reject_cut:
+        whole = grown_handle(feat.det, plane_n, plane_d, *image, cfg)
+        if whole is not None and whole.cut and hc.reject_cut:
             feat.status = "handle cut by the image border (its points run to the border)"
         if whole is not None:
-            pts, feat.grown, feat.n_handle = whole, True, len(whole)
+            pts, feat.grown, feat.n_handle = whole.points, True, len(whole.points)
+            feat.axis_cam, feat.length = whole.axis, whole.length
+            feat.occluded_ends, feat.touched = whole.occluded_ends, whole.touched
     c = pts.mean(axis=0)
+    feat.height = float(plane_d - c @ plane_n)
     # the camera sees the front of the grip only: its centroid lies behind the visible points
     feat.position_cam = c + hc.depth_offset * c / np.linalg.norm(c)
 

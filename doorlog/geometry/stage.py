@@ -24,7 +24,13 @@ from doorlog.geometry.config import GraspConfig
 from doorlog.geometry.detections import DetectionSource
 from doorlog.geometry.features import OK, Feature, frame_features
 from doorlog.geometry.grasp import grasp_from_camera, gripper_pose, handle_frame
-from doorlog.geometry.tracks import associate, duplicates, robust_average, stitch
+from doorlog.geometry.tracks import (
+    HiddenEnds,
+    associate_completing,
+    duplicates,
+    robust_average,
+    stitch,
+)
 from doorlog.outputs import GraspSummary
 from doorlog.schemas import FEATURES, GRASPS, IK, write_table
 from doorlog.util.geometry import matrix_to_quat
@@ -207,6 +213,12 @@ def frame_rows(
                 **_quat(h, "handle_"),
                 **_vec(None if g is None else g[:3, 3], "grasp_"),
                 **_quat(g, "grasp_"),
+                **_vec(to_odom(f.axis_cam, False), "handle_axis_"),
+                "handle_length_m": f.length,
+                "handle_height_m": f.height,
+                "occluded_ends": f.occluded_ends,
+                "touched": f.touched,
+                "completed_m": 0.0,
                 **dict(zip(("status", "detail"), split_status(status), strict=True)),
             }
         )
@@ -392,8 +404,34 @@ def assign_tracks(
         ]
         valid &= ~is_dup
     stamps = grasps["stamp_ns"].to_numpy()
-    ids = associate(stamps, pos, valid, cfg.tracks.gate, _carrier(grips))
-    grasps["handle_id"] = stitch(stamps, pos, ids, cfg.tracks.gate)
+    ends = None
+    if cfg.tracks.complete_min_frames > 0:
+        ends = HiddenEnds(
+            grasps[["handle_axis_x", "handle_axis_y", "handle_axis_z"]].to_numpy(float),
+            grasps["handle_length_m"].to_numpy(float),
+            grasps["occluded_ends"].fillna(0).to_numpy(np.int64),
+            cfg.tracks.complete_min_frames,
+            grasps["handle_height_m"].to_numpy(float),
+            cfg.handle.max_above if cfg.handle.max_above > 0 else np.inf,
+            grasps["touched"].fillna(False).to_numpy(bool),
+        )
+    ids, done, covered = associate_completing(
+        stamps, pos, valid, cfg.tracks.gate, _carrier(grips), ends=ends
+    )
+    if covered.any():  # a hand over the handle: its points are the hand's
+        grasps.loc[covered, "status"] = "covered by a hand"
+        grasps.loc[covered, "detail"] = [
+            f"{h:.3f} m off the door, its track's handle lower"
+            for h in grasps["handle_height_m"][covered]
+        ]
+        ids = np.where(covered, -1, ids)
+    move = np.nan_to_num(done - pos)
+    if np.any(move):  # a hand hid one end: the handle and its grasp moved to the whole handle
+        for prefix in ("handle_", "grasp_"):
+            cols = [f"{prefix}{c}" for c in "xyz"]
+            grasps[cols] = grasps[cols].to_numpy(float) + move
+        grasps["completed_m"] = np.linalg.norm(move, axis=1)
+    grasps["handle_id"] = stitch(stamps, done, ids, cfg.tracks.gate)
     _unconfirmed(grasps, per_row["handle_grown"].fillna(False).to_numpy(bool), cfg)
 
 
@@ -467,7 +505,7 @@ def run_stage(
     )
     grasps = _typed(
         pd.DataFrame(grows, columns=GRASPS.names),
-        ["stamp_ns", "det_index", "handle_id", "door_index"],
+        ["stamp_ns", "det_index", "handle_id", "door_index", "occluded_ends"],
     )
     if len(grasps):
         assign_tracks(grasps, features, grips, cfg)

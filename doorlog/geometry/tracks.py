@@ -88,6 +88,19 @@ def duplicates(
     return out
 
 
+@dataclass(frozen=True)
+class HiddenEnds:
+    """Per row, what a hand hides of the handle (:func:`doorlog.geometry.fallbacks.grown_handle`)."""
+
+    axis: np.ndarray  # (N, 3) unit long axis, towards the hidden end when one is
+    length: np.ndarray  # (N,) visible extent along it, m (NaN: unknown)
+    hidden: np.ndarray  # (N,) ends hidden: 0, 1 or 2 (-1: not elongated, no ends)
+    min_free: int = 3  # rows with both ends free a track needs before it completes others
+    height: np.ndarray | None = None  # (N,) the handle's height in front of its door plane, m
+    max_above: float = 0.03  # m, a row this much higher than its track's handle is a hand on it
+    touched: np.ndarray | None = None  # (N,) something nearer than the handle lies close to it
+
+
 def associate(
     stamps: np.ndarray,
     positions: np.ndarray,
@@ -97,7 +110,140 @@ def associate(
     max_dt_ns: int = 1_000_000_000,
     recent: int = 7,
 ) -> np.ndarray:
-    """Track ids (0, 1, ...; -1 where not ``valid``) of handle positions ``(N, 3)`` in odom.
+    """Track ids of handle positions: :func:`associate_completing` without hidden ends."""
+    return associate_completing(stamps, positions, valid, gate, carrier, max_dt_ns, recent)[0]
+
+
+def _median(values: list[float], need: int) -> float:
+    return float(np.median(values)) if len(values) >= need else np.nan
+
+
+def _completed(
+    p: np.ndarray,
+    rows: np.ndarray,
+    ends: HiddenEnds | None,
+    lengths: list[float],
+    last: list[np.ndarray],
+) -> np.ndarray:
+    """(R, T, 3): each row's position as it would be in each track: a row with one end hidden
+    moved by half its missing length (the track's length less its visible one) towards that
+    end; a row with no end seen hidden but under ``SHORT`` of the track's length and a hand by
+    it (``touched``: the hand just arriving) towards whichever end brings it nearer the
+    track's last position."""
+    out = np.repeat(p[rows][:, None, :], len(lengths), axis=1)
+    if ends is None or not len(lengths) or not np.isfinite(lengths).any():
+        return out
+    full = np.asarray(lengths)[None, :]
+    vis = ends.length[rows][:, None]
+    with np.errstate(invalid="ignore"):
+        miss = np.where(np.isfinite(full) & np.isfinite(vis), np.clip(full - vis, 0.0, None), 0.0)
+        hid = ends.hidden[rows][:, None]
+        by_hand = ends.touched[rows][:, None] if ends.touched is not None else False
+        short = (hid == 0) & (vis < SHORT * full) & by_hand
+    step = (miss / 2)[..., None] * ends.axis[rows][:, None, :]
+    fwd = np.where((hid == 1)[..., None], out + step, out)
+    if short.any():
+        at = np.asarray(last)[None]
+        back = out - step
+        nearer = np.linalg.norm(out + step - at, axis=2) <= np.linalg.norm(back - at, axis=2)
+        pick = np.where(nearer[..., None], out + step, back)
+        fwd = np.where(short[..., None], pick, fwd)
+    return fwd
+
+
+SHORT = 0.75  # a row this much shorter than its track's handle is a partial view of it
+MIN_SEEN = 0.4  # ... and one under this part of it, no end seen hidden, too little of it
+MERGED = 1.5  # a row this much longer than its track's handle, a hand by it, is one blob with it
+
+
+class _Shape:
+    """What a track's rows with free ends say about its handle (last 25 of them)."""
+
+    def __init__(self) -> None:
+        self.lengths: list[float] = []
+        self.heights: list[float] = []
+        self.elongated: list[bool] = []
+
+    def length(self, need: int) -> float:
+        return _median(self.lengths, need)
+
+    def height(self, need: int) -> float:
+        return _median(self.heights, need)
+
+    def is_bar(self, need: int) -> bool:
+        return len(self.elongated) >= need and float(np.mean(self.elongated)) > 0.5
+
+    def add(self, ends: HiddenEnds, r: int, need: int) -> None:
+        """Row ``r`` (seen with no end hidden) unless it is a partial view of the handle."""
+        if ends.hidden[r] > 0 or not np.isfinite(ends.length[r]):
+            return
+        if ends.length[r] < SHORT * self.length(need):
+            return
+        self.lengths = [*self.lengths, float(ends.length[r])][-25:]
+        self.elongated = [*self.elongated, bool(ends.hidden[r] == 0)][-25:]
+        if ends.height is not None and np.isfinite(ends.height[r]):
+            self.heights = [*self.heights, float(ends.height[r])][-25:]
+
+
+def _hidden_by_hand(ends: HiddenEnds, r: int, shape: _Shape) -> bool:
+    """Whether row ``r`` matched to a track with handle ``shape`` is a hand over that handle:
+    higher off the door by ``ends.max_above``, both ends hidden, or, with something nearer
+    close by (``ends.touched``): under ``MIN_SEEN`` of it seen with no end seen hidden (a
+    fragment beside the hand), over ``MERGED`` times as long (a hand holding a knob, one blob
+    with it), or a bar no longer seen as one (the hand widens it)."""
+    need = ends.min_free
+    h = ends.height[r] if ends.height is not None else np.nan
+    if h > shape.height(need) + ends.max_above or ends.hidden[r] == 2:
+        return True
+    if ends.touched is None or not ends.touched[r]:  # no hand by it: a partial view, kept
+        return False
+    seen = ends.length[r] / shape.length(need)
+    if ends.hidden[r] != 1 and seen < MIN_SEEN or seen > MERGED:
+        return True
+    return bool(ends.hidden[r] == -1 and shape.is_bar(need))
+
+
+def _costs(
+    cand: np.ndarray,
+    hist: list[list[np.ndarray]],
+    vel: list[np.ndarray],
+    last_t: list[int],
+    now: int,
+    carrier: tuple[np.ndarray, np.ndarray],
+    gate: float,
+) -> np.ndarray:
+    """(R, T) distance of each row (as it would be in each track, ``cand``) to each track: to
+    its last position, its constant-velocity prediction (a door swinging open), the median of
+    its recent positions, or the hand's grip point since the hand came to it."""
+    last = [h[-1] for h in hist]
+    cost = np.linalg.norm(cand - np.array(last)[None], axis=2)
+    ahead = np.array([p + v * (now - t) for p, v, t in zip(last, vel, last_t, strict=True)])
+    cost = np.minimum(cost, np.linalg.norm(cand - ahead[None], axis=2))
+    mid = np.array([np.median(h, axis=0) for h in hist])
+    cost = np.minimum(cost, np.linalg.norm(cand - mid[None], axis=2))
+    cs, cp = carrier
+    for t in range(len(last)):
+        span = cp[np.searchsorted(cs, last_t[t]) : np.searchsorted(cs, now, side="right")]
+        reach = np.flatnonzero(np.linalg.norm(span - last[t], axis=1) <= gate)
+        if len(reach):  # the hand came to the handle: it may have carried it since
+            d = np.linalg.norm(cand[:, t][:, None, :] - span[reach[0] :][None], axis=2)
+            cost[:, t] = np.minimum(cost[:, t], d.min(axis=1))
+    return cost
+
+
+def associate_completing(
+    stamps: np.ndarray,
+    positions: np.ndarray,
+    valid: np.ndarray,
+    gate: float,
+    carrier: tuple[np.ndarray, np.ndarray] | None = None,
+    max_dt_ns: int = 1_000_000_000,
+    recent: int = 7,
+    ends: HiddenEnds | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Track ids (0, 1, ...; -1 where not ``valid``) of handle positions ``(N, 3)`` in odom,
+    the positions completed where a hand hides one end of a handle, and which rows a hand
+    covers (``ends``; all False without).
 
     A handle matches a track within ``gate`` of its last position, of its constant-velocity
     prediction (velocity from its last two positions, when at most ``max_dt_ns`` apart), or of
@@ -108,9 +254,21 @@ def associate(
     handle (its grip point) at each frame. Once the grip point came within ``gate`` of a track's
     last position, the hand may have carried that handle: a later handle also matches the track
     when within ``gate`` of the grip point at any frame since (the door's handle, hidden by the
-    hand while it opens the door, keeps its track)."""
+    hand while it opens the door, keeps its track).
+
+    ``ends``: a track's length is the median visible length of its rows with both ends free
+    (once it has ``ends.min_free`` of them); a row with one end hidden is compared, and kept,
+    as completed to the length of the track it is compared with (:func:`_completed`): the
+    centroid of the part of a bar below a hand lies half the hidden part away from the bar's,
+    and would start a track of its own. A row matched to a track whose handle (the median
+    height of its free rows in front of the door) it lies ``ends.max_above`` higher than is a
+    hand covering the handle: it keeps the track's id but is flagged and does not move the
+    track."""
     n = len(stamps)
     ids = np.full(n, -1, dtype=np.int64)
+    done = np.asarray(positions, float).copy()
+    covered = np.zeros(n, bool)
+    shapes: list[_Shape] = []  # per track: its handle, from its rows with free ends
     last_t: list[int] = []
     vel: list[np.ndarray] = []  # m/ns, from a track's last two positions (0 if far apart in time)
     hist: list[list[np.ndarray]] = []  # a track's last ``recent`` positions
@@ -125,20 +283,23 @@ def associate(
             continue
         now = int(stamps[group[0]])
         matched: dict[int, int] = {}
+        need = ends.min_free if ends is not None else 0
+        lengths = [sh.length(need) if ends is not None else np.nan for sh in shapes]
+        last = [h[-1] for h in hist]
+        cand = _completed(done, rows, ends, lengths, last)  # (R, T, 3)
         if hist:
-            last = [h[-1] for h in hist]
-            cost = np.linalg.norm(positions[rows][:, None, :] - np.array(last)[None], axis=2)
-            # a moving handle (a door swinging open): its constant-velocity prediction matches too
-            ahead = np.array([p + v * (now - t) for p, v, t in zip(last, vel, last_t, strict=True)])
-            cost = np.minimum(cost, np.linalg.norm(positions[rows][:, None] - ahead[None], axis=2))
-            mid = np.array([np.median(h, axis=0) for h in hist])
-            cost = np.minimum(cost, np.linalg.norm(positions[rows][:, None] - mid[None], axis=2))
-            for t in range(len(last)):
-                span = cp[np.searchsorted(cs, last_t[t]) : np.searchsorted(cs, now, side="right")]
-                reach = np.flatnonzero(np.linalg.norm(span - last[t], axis=1) <= gate)
-                if len(reach):  # the hand came to the handle: it may have carried it since
-                    d = np.linalg.norm(positions[rows][:, None, :] - span[reach[0] :][None], axis=2)
-                    cost[:, t] = np.minimum(cost[:, t], d.min(axis=1))
+            cost = _costs(cand, hist, vel, last_t, now, (cs, cp), gate)
+            if ends is not None:  # a hand over a track's handle is no handle: out of the match
+                best = cost.argmin(axis=1)
+                hide = np.array(
+                    [
+                        cost[k, t] <= gate and _hidden_by_hand(ends, r, shapes[t])
+                        for k, (r, t) in enumerate(zip(rows, best, strict=True))
+                    ],
+                    bool,
+                )
+                ids[rows[hide]], covered[rows[hide]] = best[hide], True
+                rows, cand, cost = rows[~hide], cand[~hide], cost[~hide]
             big = np.where(cost <= gate, cost, 1e6)
             ri, ci = linear_sum_assignment(big)
             matched = {int(r): int(c) for r, c in zip(ri, ci, strict=True) if big[r, c] < 1e6}
@@ -147,16 +308,21 @@ def associate(
             if t is None:
                 t = len(hist)
                 hist.append([])
+                shapes.append(_Shape())
                 last_t.append(now)
                 vel.append(np.zeros(3))
-            elif 0 < now - last_t[t] <= max_dt_ns:
-                vel[t] = (positions[r] - hist[t][-1]) / (now - last_t[t])
             else:
-                vel[t] = np.zeros(3)
+                done[r] = cand[k, t]
+                if 0 < now - last_t[t] <= max_dt_ns:
+                    vel[t] = (done[r] - hist[t][-1]) / (now - last_t[t])
+                else:
+                    vel[t] = np.zeros(3)
             ids[r] = t
             last_t[t] = now
-            hist[t] = [*hist[t], positions[r]][-recent:]
-    return ids
+            hist[t] = [*hist[t], done[r]][-recent:]
+            if ends is not None:
+                shapes[t].add(ends, r, need)
+    return ids, done, covered
 
 
 def stitch(stamps: np.ndarray, positions: np.ndarray, ids: np.ndarray, radius: float) -> np.ndarray:
