@@ -36,6 +36,8 @@ turn_evidence: true       # the hand's turn about the hinge axis joins each mode
 turn_refine: true         # refine a selected revolute model on positions and hand orientations
 turn_sigma_floor_deg: 0.1 # least noise of the hand's orientation about the leaf (encoders, odometry) [deg]
 turn_min_rigid: 0.5       # least share of the track the hand holds rigidly to the leaf
+turn_seed: true           # also try the hinge from the turn itself (a short or biased arc)
+turn_seed_min_deg: 5.0    # ... when the orientations turn at least this much [deg]
 
 # Slides: the direction from the track and the perceived front (doorlog.articulation.front_normal)
 front_normal_refine: true # combine a selected prismatic direction with the front's normal (grasps.parquet)

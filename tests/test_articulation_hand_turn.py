@@ -147,3 +147,62 @@ def test_a_still_hand_makes_a_bowed_slide_a_slide():
     off = ArticulationConfig(turn_evidence=False)
     pts, quats = _bowed_slide(0)
     assert use_hand(fit_all(pts, off), pts, quats, off).turn_loglik == {}
+
+
+def _short_arc(seed: int, arc: float = 0.4, step: float = 0.03):
+    """A person's short opening seen by the camera: the perceived front turns with the leaf
+    (0.5 deg noise, about the vertical: the grasp stage's handle frame lies on the floor
+    plane), the handle's positions (2 mm noise) jump by ``step`` along the leaf while it is
+    still (the hand arrives and covers part of the handle) and keep that bias as it turns."""
+    rng = np.random.default_rng(seed)
+    hinge = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), 0.0])
+    radius = rng.uniform(0.35, 0.85)
+    axis = np.array([0.0, 0.0, rng.choice([-1.0, 1.0])])
+    phi0 = rng.uniform(0, 2 * np.pi)
+    n = 60
+    q = np.concatenate([np.zeros(n // 3), np.linspace(0.0, arc, n - n // 3)])
+    turn = Rotation.from_rotvec(q[:, None] * axis)
+    u0 = radius * np.array([np.cos(phi0), np.sin(phi0), 0.0])
+    pts = hinge + np.array([0, 0, 0.9]) + turn.apply(u0)
+    along = np.cross(axis, u0) / radius  # tangent to the arc at angle 0
+    pts[n // 4 :] += turn[n // 4 :].apply(step * along)
+    pts = pts + rng.normal(0, 0.002, pts.shape)
+    noise = Rotation.from_rotvec(np.outer(rng.normal(0, np.radians(0.5), n), [0.0, 0.0, 1.0]))
+    front = noise * turn * Rotation.from_euler("z", rng.uniform(-np.pi, np.pi))
+    return pts, front.as_quat(), hinge, axis
+
+
+def test_a_short_biased_arc_gets_its_hinge_from_the_turn():
+    """Over 8 short openings (23 deg) whose positions jump by 3 cm when the hand arrives, the
+    hinge from the perceived front's turn (:func:`turn_seed`, then the joint refinement since
+    the leaf turned) is within 2 cm and the axis within 1 deg; positions alone miss the hinge
+    by more than twice as much (medians)."""
+    from doorlog.articulation.hand_turn import turn_seed
+
+    before, after, axes = [], [], []
+    for seed in range(8):
+        pts, quats, hinge, axis = _short_arc(seed)
+        assert turn_seed(pts, quats, CFG.turn_seed_min_deg) is not None
+        sel = fit_all(pts, CFG)
+        before.append(_errors(sel, hinge, axis)[1] if sel.best == "revolute" else np.inf)
+        sel = use_hand(fit_all(pts, CFG), pts, quats, CFG, since_turn=True)
+        assert sel.best == "revolute", sel.bic
+        ang, err = _errors(sel, hinge, axis)
+        after.append(err)
+        axes.append(ang)
+    assert max(after) < 0.02, after
+    assert max(axes) < 1.0, axes
+    assert np.median(before) > 2 * np.median(after), (before, after)
+
+
+def test_a_front_that_does_not_turn_seeds_nothing_and_a_slide_stays_a_slide():
+    """A drawer's perceived front keeps its orientation (1 deg noise): no turn seed, and the
+    selection stays prismatic with the front's orientations."""
+    from doorlog.articulation.hand_turn import turn_seed
+
+    pts, _, rng = slide(5, 80)
+    noise = np.outer(rng.normal(0, np.radians(1.0), 80), [0.0, 0.0, 1.0])
+    front = Rotation.from_rotvec(noise) * Rotation.from_euler("z", 0.7)
+    assert turn_seed(pts, front.as_quat(), CFG.turn_seed_min_deg) is None
+    sel = use_hand(fit_all(pts, CFG), pts, front.as_quat(), CFG, since_turn=True)
+    assert sel.best == "prismatic", sel.bic

@@ -48,6 +48,8 @@ class ArticulationConfig:
     turn_refine: bool = True
     turn_sigma_floor_deg: float = 0.1
     turn_min_rigid: float = 0.5
+    turn_seed: bool = True
+    turn_seed_min_deg: float = 5.0
     front_normal_refine: bool = True
     front_normal_deg: float = 1.0
     seed: int = 0
@@ -71,6 +73,7 @@ class ArticulationConfig:
             "direction_prior_deg",
             "radius_prior_width",
             "turn_sigma_floor_deg",
+            "turn_seed_min_deg",
             "front_normal_deg",
         )
         for name in positive:

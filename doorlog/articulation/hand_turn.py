@@ -39,8 +39,9 @@ from scipy.optimize import least_squares
 from scipy.sparse import csr_matrix
 from scipy.spatial.transform import Rotation
 
+from doorlog.articulation import plausibility as plaus
 from doorlog.articulation.config import ArticulationConfig
-from doorlog.articulation.mlesac import max_loglik_sigma
+from doorlog.articulation.mlesac import FitResult, final_loglik, max_loglik_sigma
 from doorlog.articulation.models import RevoluteModel, _orthonormal, _unit
 from doorlog.articulation.select import Selection, bic, fit_status, fitted_rows, posteriors
 
@@ -230,8 +231,133 @@ def twist_loglik(residuals: np.ndarray, floor: float) -> float:
     return max_loglik_sigma(e, math.pi, floor, math.pi, dim=1, out_dim=1)[0]
 
 
+def turn_angles(
+    quats: np.ndarray, min_turn_deg: float
+) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """(axis, angles, start) of orientations that turn: the axis is the main direction of the
+    rotation vectors since the first one (centred: the first one's own error is a constant
+    offset), oriented so the angles (their components along it) grow; ``start`` the last
+    observation still within ``min_turn_deg / 2`` of the first ones before the turn got
+    farthest (on a running median of 5: one noisy orientation does not start it). None when
+    they turn less than ``min_turn_deg`` in all."""
+    q4 = np.asarray(quats, float)
+    if len(q4) < 5:
+        return None
+    rv = (Rotation.from_quat(q4) * Rotation.from_quat(q4[0]).inv()).as_rotvec()
+    n = np.linalg.svd(rv - np.median(rv, axis=0), full_matrices=False)[2][0]
+    q = rv @ n
+    if math.degrees(float(np.ptp(q))) < min_turn_deg:
+        return None
+    if q[-1] < q[0]:
+        n, q = -n, -q
+    qs = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(q, 2, mode="edge"), 5), 1)
+    d = np.abs(qs - np.median(qs[:5]))
+    still = np.flatnonzero(d[: int(np.argmax(d))] <= math.radians(min_turn_deg) / 2)
+    return n, q, int(still[-1]) if len(still) else 0
+
+
+def turn_seed(
+    points: np.ndarray, quats: np.ndarray, min_turn_deg: float, since_turn: bool = True
+) -> tuple[np.ndarray, int] | None:
+    """A revolute row ``[c, n, r]`` from the orientations' turn, not the arc's curvature, and
+    the first observation it used.
+
+    With the axis ``n`` and angles ``q_i`` of :func:`turn_angles`, centre and radius solve
+    ``p_i = c + R(n, q_i) u`` by least squares (robustly reweighted; ``c`` on the plane
+    through the observations' mean normal to ``n``) over the observations since the leaf
+    turned (``since_turn``, else all): once the angle is known every observation, however short the arc, says where the
+    hinge is, and a bias that moves with the leaf changes ``u`` only; what the track did
+    before the leaf turned (a hand arriving over the handle) says nothing about the hinge.
+    None when the orientations turn less than ``min_turn_deg`` or fewer than 5 observations
+    are left.
+    """
+    pts = np.asarray(points, float)
+    turn = turn_angles(quats, min_turn_deg)
+    if len(pts) < 5 or turn is None:
+        return None
+    n, q, start = turn
+    start = start if since_turn else 0
+    pts, q = pts[start:], q[start:]
+    m = len(pts)
+    if m < 5:
+        return None
+    a = np.zeros((3 * m + 1, 6))
+    a[: 3 * m, :3] = np.tile(np.eye(3), (m, 1))
+    a[: 3 * m, 3:] = Rotation.from_rotvec(q[:, None] * n).as_matrix().reshape(-1, 3)
+    a[-1, :3] = n
+    b = np.append(pts.ravel(), n @ pts.mean(axis=0))
+    w = np.ones(m)
+    for _ in range(5):  # reweighted: observations off by more than 2.5 sigma count less
+        sw = np.sqrt(np.append(np.repeat(w, 3), 1.0))
+        x = np.linalg.lstsq(a * sw[:, None], b * sw, rcond=None)[0]
+        res = np.linalg.norm((a[: 3 * m] @ x - b[: 3 * m]).reshape(m, 3), axis=1)
+        s = 1.4826 * float(np.median(res)) + 1e-4
+        w = np.minimum(1.0, 2.5 * s / np.maximum(res, 1e-12))
+    u = x[3:]
+    r = float(np.linalg.norm(u - (u @ n) * n))
+    if not (np.isfinite(r) and r > 0):
+        return None
+    return np.concatenate([x[:3], n, [r]]), start
+
+
+def _twist_score(model: RevoluteModel, pts: np.ndarray, tw: np.ndarray, floor: float) -> float:
+    """Twist log-likelihood of a revolute model: the hand turns by the model's angle."""
+    arc = model.configuration(pts)
+    d = tw - (arc - arc[0])
+    return twist_loglik(d - np.median(d), floor)
+
+
+def seed_from_turn(
+    sel: Selection, pts: np.ndarray, q: np.ndarray, cfg: ArticulationConfig, since_turn: bool
+) -> None:
+    """The revolute fit replaced by the turn's (:func:`turn_seed`) when that one scores better
+    on positions and turn together, both over the observations :func:`turn_seed` used (in
+    place): a short or biased arc fits a wrong circle on positions alone, whose axis the turn
+    then contradicts."""
+    rev = sel.fits["revolute"]
+    found = turn_seed(pts, q, cfg.turn_seed_min_deg, since_turn)
+    if found is None or rev.row is None or rev.model is None:
+        return
+    row, start = found
+    lp = plaus.log_prior("revolute", row, cfg)
+    if not math.isfinite(lp):
+        return
+    floor = math.radians(cfg.turn_sigma_floor_deg)
+    p, qq = pts[start:], q[start:]
+
+    def score(r: np.ndarray, model: RevoluteModel, prior: float) -> float:
+        e = RevoluteModel.row_errors(r[None], p)[0]
+        ll = final_loglik(e, cfg, "revolute", r, p)[0]
+        return ll + prior + _twist_score(model, p, hand_twist(qq, model.axis), floor)
+
+    seed = RevoluteModel.from_row(row, p, np.ones(len(p)))
+    if score(row, seed, lp) <= score(rev.row, rev.model, rev.log_prior):
+        return
+    e = RevoluteModel.row_errors(row[None], pts)[0]
+    ll, gamma, z, sigma = final_loglik(e, cfg, "revolute", row, pts)
+    sel.fits["revolute"] = FitResult(
+        "revolute",
+        rev.n,
+        rev.k,
+        RevoluteModel.from_row(row, pts, z),
+        float(ll),
+        float(gamma),
+        z > cfg.inlier_threshold,
+        row,
+        sigma=float(sigma),
+        log_prior=float(lp),
+        explained=float(np.mean(e <= 2.5 * cfg.sigma)),
+    )
+    sel.bic["revolute"] = bic(ll + lp, rev.k, sel.n)
+    sel.warnings.append(f"revolute fit from the turn of the orientations (observation {start} on)")
+
+
 def turn_evidence(
-    sel: Selection, points: np.ndarray, quats: np.ndarray | None, cfg: ArticulationConfig
+    sel: Selection,
+    points: np.ndarray,
+    quats: np.ndarray | None,
+    cfg: ArticulationConfig,
+    since_turn: bool = False,
 ) -> Selection:
     """``sel`` re-scored with the hand's turn about the fitted hinge axis (in place).
 
@@ -242,7 +368,9 @@ def turn_evidence(
     are recomputed (``terms``' ``turn_loglik``; ``decided_by`` may say ``hand_turn``). A short
     slide whose bias bows it like an arc, which positions alone call revolute, keeps the hand
     still and is a slide. Nothing changes unless ``cfg.turn_evidence`` is set, the revolute
-    model was fitted and every orientation is valid.
+    model was fitted and every orientation is valid. With ``cfg.turn_seed`` the revolute fit
+    may first come from the turn itself (:func:`seed_from_turn`; ``since_turn``: on what the
+    track did since the leaf turned).
     """
     rev = sel.fits.get("revolute")
     if not cfg.turn_evidence or rev is None or not rev.ok:
@@ -251,6 +379,9 @@ def turn_evidence(
     if data is None:
         return sel
     pts, q = data
+    if cfg.turn_seed:
+        seed_from_turn(sel, pts, q, cfg, since_turn)
+        rev = sel.fits["revolute"]
     model = rev.model
     assert model is not None
     tw = hand_twist(q, model.axis)
@@ -274,7 +405,11 @@ def turn_evidence(
 
 
 def refine_selection(
-    sel: Selection, points: np.ndarray, quats: np.ndarray | None, cfg: ArticulationConfig
+    sel: Selection,
+    points: np.ndarray,
+    quats: np.ndarray | None,
+    cfg: ArticulationConfig,
+    since_turn: bool = False,
 ) -> Selection:
     """``sel`` with its selected revolute model refined on the hand's orientations (in place).
 
@@ -282,7 +417,8 @@ def refine_selection(
     ``quats`` their hand orientations (x, y, z, w) (:func:`aligned`). Nothing changes unless
     ``cfg.turn_refine`` is set, the selected model is revolute and every orientation is valid;
     ``sel.refined`` then says what the orientations contributed, or a warning why they were not
-    used.
+    used. ``since_turn``: refined on the observations since the leaf turned
+    (:func:`turn_angles`; a perceived front, whose handle a hand arrived over before).
     """
     if not cfg.turn_refine or sel.best != "revolute":
         return sel
@@ -294,7 +430,9 @@ def refine_selection(
     w = np.asarray(fit.inliers, float)
     if len(w) != len(pts) or w.sum() < 3:
         w = np.ones(len(pts))
-    ref = refine_revolute(fit.model, pts, q, w, fit.sigma, cfg)
+    turn = turn_angles(q, cfg.turn_seed_min_deg) if since_turn else None
+    k = turn[2] if turn is not None and len(pts) - turn[2] >= 5 else 0
+    ref = refine_revolute(fit.model, pts[k:], q[k:], w[k:], fit.sigma, cfg)
     if ref is None:
         sel.warnings.append(
             "hand orientation not used: the hand did not turn rigidly with the door "
@@ -308,8 +446,14 @@ def refine_selection(
 
 
 def use_hand(
-    sel: Selection, points: np.ndarray, quats: np.ndarray | None, cfg: ArticulationConfig
+    sel: Selection,
+    points: np.ndarray,
+    quats: np.ndarray | None,
+    cfg: ArticulationConfig,
+    since_turn: bool = False,
 ) -> Selection:
     """:func:`turn_evidence`, then :func:`refine_selection`: what the articulation stage and
-    ``doorlog fit`` do with the hand's (or a marker's) orientations."""
-    return refine_selection(turn_evidence(sel, points, quats, cfg), points, quats, cfg)
+    ``doorlog fit`` do with the hand's (or a marker's, or a perceived front's: ``since_turn``)
+    orientations."""
+    sel = turn_evidence(sel, points, quats, cfg, since_turn)
+    return refine_selection(sel, points, quats, cfg, since_turn)

@@ -268,11 +268,14 @@ def opening_points(out: Path, min_step: float = 0.005) -> tuple[np.ndarray, pd.D
 
 
 def hand_orientations(traj: pd.DataFrame) -> np.ndarray | None:
-    """The palm quaternions (x, y, z, w) of a robot trajectory's rows, None for a human demo."""
-    cols = ["palm_qx", "palm_qy", "palm_qz", "palm_qw"]
-    if not len(traj) or traj.source.iloc[0] != "robot_fk":
+    """Quaternions (x, y, z, w) that turn with the leaf, one per row: a robot's palm, or a
+    human demo's perceived handle frame (its door front); None when a row has none (a
+    hand-held recording without TF)."""
+    if not len(traj):
         return None
-    return traj[cols].to_numpy(float)
+    pre = "palm_q" if traj.source.iloc[0] == "robot_fk" else "handle_q"
+    q = traj[[f"{pre}{c}" for c in "xyzw"]].to_numpy(float)
+    return q if np.isfinite(q).all() else None
 
 
 def held_front(out: Path, pts: np.ndarray, traj: pd.DataFrame) -> tuple[np.ndarray | None, int]:
@@ -315,7 +318,8 @@ def articulation(ctx: StageContext) -> None:
         )
         ctx.warn("articulation: too few handle observations to fit a model")
         return
-    sel = use_hand(fit_all(pts, cfg), pts, hand_orientations(traj), cfg)
+    human = bool(len(traj)) and traj.source.iloc[0] != "robot_fk"  # a perceived front turns
+    sel = use_hand(fit_all(pts, cfg), pts, hand_orientations(traj), cfg, since_turn=human)
     normal, frames = held_front(ctx.out, pts, traj)
     sel = refine_slide(sel, pts, normal, cfg, frames)
     write_output(
