@@ -29,6 +29,7 @@ human:
   link_gap_s: 3.0          # a track starting this soon after another ended ...
   link_speed_m_s: 0.1      # ... no farther than gate + this x gap from its end continues it
   span_margin_s: 1.0       # fitted span: this long before the handle moved to after it stopped
+  spike_m: 0.03            # span rows off its running median by 3 x the noise and this: dropped
 egomotion:
   stride: 2
   min_range_m: 0.3

@@ -97,3 +97,21 @@ def test_nothing_moved_and_a_track_that_ends_early():
     short = rows(arc(0.0, 1.0, 8, seed=8), 1)  # a handle seen moving for 8 frames only
     _, summ = moving_handle(pd.concat([still_a, short]))
     assert not summ["moved"] and "10 frames or more" in summ["status"]
+
+
+def test_a_jump_onto_the_hand_for_a_frame_is_dropped():
+    """Two single frames of the opening jump 5 cm (onto the person's hand; within the 6 cm
+    clustering distance, so the thesis' clustering keeps them): they leave the trajectory
+    (``spikes``), every other row stays, and a jump is no spike with ``spike_m: 0`` or at the
+    track's ends."""
+    path = np.r_[arc(0.0, 0.0, 15), arc(0.0, 1.0, 70, seed=9)]
+    jumped = path.copy()
+    jumped[[40, 60]] += [0.0, 0.0, 0.05]
+    traj, summ = moving_handle(rows(jumped, 1))
+    kept, summ0 = moving_handle(rows(jumped, 1), HumanDemoConfig(spike_m=0.0))
+    assert summ["spikes"] == 2 and summ0["spikes"] == 0
+    assert set(kept.stamp_ns) - set(traj.stamp_ns) == {40 * FRAME_NS, 60 * FRAME_NS}
+    end = path.copy()
+    end[-1] += [0.0, 0.0, 0.05]
+    _, summ = moving_handle(rows(end, 1))
+    assert summ["spikes"] == 0

@@ -67,6 +67,9 @@ class HumanDemoConfig:
     # the fitted span: from ``span_margin_s`` before the handle left its first position to as
     # long after it reached its last (the approach and the release are trimmed)
     span_margin_s: float = bounded(1.0, ge=0.0)
+    # rows of the fitted span off its running median by more than noise_factor x the track's
+    # noise and this (a jump onto the hand or a neighbour for a frame or two) are dropped (0: none)
+    spike_m: float = bounded(0.03, ge=0.0)
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,24 @@ def euclidean_clusters(points: np.ndarray, distance: float) -> np.ndarray:
     return connected_components(graph, directed=False)[1]
 
 
+def _smoothed(
+    stamp_ns: np.ndarray, xyz: np.ndarray, window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(frame of each row, per-frame mean positions, the running median over ``window``
+    frames around each frame) of one track in time order; None with fewer frames."""
+    frames, inverse = np.unique(np.asarray(stamp_ns), return_inverse=True)
+    inverse = inverse.reshape(-1)
+    window = max(int(window), 1)
+    if len(frames) < window:
+        return None
+    per_frame = np.zeros((len(frames), 3))
+    np.add.at(per_frame, inverse, np.asarray(xyz, float))
+    per_frame /= np.bincount(inverse, minlength=len(frames))[:, None]
+    smooth = np.median(np.lib.stride_tricks.sliding_window_view(per_frame, window, axis=0), axis=-1)
+    around = np.clip(np.arange(len(frames)) - window // 2, 0, len(smooth) - 1)
+    return inverse, per_frame, smooth[around]
+
+
 def track_motion(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> tuple[float, float]:
     """(displacement, noise) of one handle's observations, in m.
 
@@ -55,18 +73,26 @@ def track_motion(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> tuple[fl
     that flickers between two spots in a quarter of the frames or more has a noise as large as
     the flicker). (0, 0) with fewer than ``window`` frames.
     """
-    frames, inverse = np.unique(np.asarray(stamp_ns), return_inverse=True)
-    inverse = inverse.reshape(-1)
-    window = max(int(window), 1)
-    if len(frames) < window:
+    sm = _smoothed(stamp_ns, xyz, window)
+    if sm is None:
         return 0.0, 0.0
-    per_frame = np.zeros((len(frames), 3))
-    np.add.at(per_frame, inverse, np.asarray(xyz, float))
-    per_frame /= np.bincount(inverse, minlength=len(frames))[:, None]
-    smooth = np.median(np.lib.stride_tricks.sliding_window_view(per_frame, window, axis=0), axis=-1)
-    around = np.clip(np.arange(len(frames)) - window // 2, 0, len(smooth) - 1)
-    noise = float(np.percentile(np.linalg.norm(per_frame - smooth[around], axis=1), 75))
+    _, per_frame, smooth = sm
+    noise = float(np.percentile(np.linalg.norm(per_frame - smooth, axis=1), 75))
     return float(np.linalg.norm(smooth - smooth[0], axis=1).max()), noise
+
+
+def off_path(stamp_ns: np.ndarray, xyz: np.ndarray, window: int, limit: float) -> np.ndarray:
+    """Rows farther than ``limit`` from the running median of their track centred on their
+    frame (a jump onto the hand or a neighbour for a frame or two); none with fewer frames,
+    and none in the first and last ``window // 2`` frames (no centred window there: a handle
+    still moving at the end would lead its median)."""
+    sm = _smoothed(stamp_ns, xyz, window)
+    if sm is None or not limit > 0:
+        return np.zeros(len(xyz), bool)
+    inverse, per_frame, smooth = sm
+    half = max(int(window), 1) // 2
+    inner = (inverse >= half) & (inverse < len(per_frame) - half)
+    return inner & (np.linalg.norm(np.asarray(xyz, float) - smooth[inverse], axis=1) > limit)
 
 
 def clean_track(xyz: np.ndarray, voxel_m: float, cluster_m: float) -> np.ndarray:
@@ -240,7 +266,12 @@ def moving_handle(
     t, n, moved_m, noise_m, _, g = moving[0]
     g = g.sort_values("stamp_ns")
     s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
-    traj = g[(g.stamp_ns >= s0) & (g.stamp_ns <= s1)].drop(columns="track").reset_index(drop=True)
+    traj = g[(g.stamp_ns >= s0) & (g.stamp_ns <= s1)].drop(columns="track")
+    limit = max(cfg.noise_factor * noise_m, cfg.spike_m) if cfg.spike_m > 0 else 0.0
+    spikes = off_path(
+        traj.stamp_ns.to_numpy(), traj[["x", "y", "z"]].to_numpy(float), cfg.median_frames, limit
+    )
+    traj = traj[~spikes].reset_index(drop=True)
     summary.update(
         track=t,
         n_points=int(len(traj)),
@@ -249,7 +280,8 @@ def moving_handle(
         extent_m=float(np.linalg.norm(np.ptp(traj[["x", "y", "z"]].to_numpy(), axis=0))),
         span_start_ns=s0,
         span_end_ns=s1,
-        trimmed=int(len(g) - len(traj)),
+        trimmed=int(len(g) - len(traj) - spikes.sum()),
+        spikes=int(spikes.sum()),
         reason=f"track {t} moved farthest ({moved_m:.3f} m over {n} frames) of the "
         f"{len(moving)} track(s) seen moving",
     )
