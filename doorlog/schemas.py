@@ -236,7 +236,7 @@ GRASPS = _table(
     f"""
 stamp_ns | int64 | {STAMP}
 det_index | int64 | index of the box among the frame's detections
-handle_id | int64 | track id of the physical handle (0, 1, ...); -1 for rows not ok
+handle_id | int64 | track id of the physical handle (0, 1, ...); -1 for rows not ok, except `covered by a hand` (the track of the handle the hand covers)
 object_id | string | the true object's id for truth boxes, else empty
 source | string | `detector`, `truth` or `proposal` (as in features)
 score | float64 | detector confidence (1 for truth boxes, `fallbacks.proposal_score` for proposals)
@@ -254,7 +254,7 @@ handle_height_m | float64 | the handle points' mean height in front of the door 
 occluded_ends | int64 | grown handles: ends beyond which something nearer than the handle (a hand) lies: 0, 1 or 2; -1 for a handle not twice as long as wide (no ends)
 touched | bool | grown handles: something nearer than the handle (a hand) lies within 4.5 cm of it in the image
 completed_m | float64 | how far the handle (and grasp) was moved towards a hidden end to the track's whole length (0: not)
-status | string | `ok` for a good grasp, else why not (a short fixed phrase, as in features; `covered by a hand`: higher off the door than its track's handle)
+status | string | `ok` for a good grasp, else why not (a short fixed phrase, as in features; `covered by a hand`: the hand over its track's handle, see docs/grasp.md)
 detail | string | the figures behind a status that is not `ok`, else empty
 """,
 )

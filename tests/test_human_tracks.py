@@ -115,3 +115,25 @@ def test_a_jump_onto_the_hand_for_a_frame_is_dropped():
     end[-1] += [0.0, 0.0, 0.05]
     _, summ = moving_handle(rows(end, 1))
     assert summ["spikes"] == 0
+
+
+def test_rows_a_hand_covers_count_for_the_motion_not_the_trajectory():
+    """The hand covers the handle for most of the opening: its rows (``covered``, 4 cm off
+    the handle) show the door moving, so the track is the moving handle, while the trajectory
+    keeps only the handle's own rows; a still handle's track stays still."""
+    path = np.r_[arc(0.0, 0.0, 20), arc(0.0, 0.8, 60, seed=10)]
+    door = rows(path, 1).assign(covered=False)
+    held = np.arange(len(path)) % 6 != 0  # 5 in 6 rows of the opening are the hand's
+    held[:20] = False
+    door.loc[held, "covered"] = True
+    door.loc[held, "x"] += 0.04
+    still_h = rows(still([2.1, -0.4, 0.9], 80, 0.004, 11), 0).assign(covered=False)
+    traj, summ = moving_handle(pd.concat([still_h, door]))
+    assert summ["moved"] and summ["track"] == 1 and summ["covered"] > 0
+    assert not set(traj.stamp_ns) & set(door.stamp_ns[held]) and "covered" not in traj
+    d = np.linalg.norm(traj[["x", "y", "z"]].to_numpy() - path[traj.stamp_ns // FRAME_NS], axis=1)
+    assert d.max() < 0.02  # only the handle's own rows
+    # without the covered rows the opening is seen once in 6 frames, 5-6 cm apart: the track's
+    # clustering (6 cm) keeps only its still start, and nothing moved
+    _, summ = moving_handle(pd.concat([still_h, door[~door.covered]]))
+    assert not summ["moved"]

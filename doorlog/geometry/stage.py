@@ -418,13 +418,11 @@ def assign_tracks(
     ids, done, covered = associate_completing(
         stamps, pos, valid, cfg.tracks.gate, _carrier(grips), ends=ends
     )
-    if covered.any():  # a hand over the handle: its points are the hand's
+    if covered.any():  # a hand over the handle: its points are the hand's (the track kept)
         grasps.loc[covered, "status"] = "covered by a hand"
         grasps.loc[covered, "detail"] = [
-            f"{h:.3f} m off the door, its track's handle lower"
-            for h in grasps["handle_height_m"][covered]
+            f"{h:.3f} m off the door" for h in grasps["handle_height_m"][covered]
         ]
-        ids = np.where(covered, -1, ids)
     move = np.nan_to_num(done - pos)
     if np.any(move):  # a hand hid one end: the handle and its grasp moved to the whole handle
         for prefix in ("handle_", "grasp_"):

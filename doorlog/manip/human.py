@@ -262,11 +262,14 @@ def moving_handle(
             displacement_m=float(moved_m),
             noise_m=float(noise_m),
         )
-        return obs.iloc[0:0].drop(columns="track"), summary
+        return obs.iloc[0:0].drop(columns=[c for c in ("track", "covered") if c in obs]), summary
     t, n, moved_m, noise_m, _, g = moving[0]
     g = g.sort_values("stamp_ns")
     s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
-    traj = g[(g.stamp_ns >= s0) & (g.stamp_ns <= s1)].drop(columns="track")
+    inside = (g.stamp_ns >= s0) & (g.stamp_ns <= s1)
+    covered = g.covered if "covered" in g else pd.Series(False, index=g.index)
+    # the hand's points moved with the handle, but are not its trajectory
+    traj = g[inside & ~covered].drop(columns=[c for c in ("track", "covered") if c in g])
     limit = max(cfg.noise_factor * noise_m, cfg.spike_m) if cfg.spike_m > 0 else 0.0
     spikes = off_path(
         traj.stamp_ns.to_numpy(), traj[["x", "y", "z"]].to_numpy(float), cfg.median_frames, limit
@@ -277,10 +280,13 @@ def moving_handle(
         n_points=int(len(traj)),
         displacement_m=float(moved_m),
         noise_m=float(noise_m),
-        extent_m=float(np.linalg.norm(np.ptp(traj[["x", "y", "z"]].to_numpy(), axis=0))),
+        extent_m=float(np.linalg.norm(np.ptp(traj[["x", "y", "z"]].to_numpy(), axis=0)))
+        if len(traj)
+        else 0.0,
         span_start_ns=s0,
         span_end_ns=s1,
-        trimmed=int(len(g) - len(traj) - spikes.sum()),
+        trimmed=int((~inside).sum()),
+        covered=int((inside & covered).sum()),
         spikes=int(spikes.sum()),
         reason=f"track {t} moved farthest ({moved_m:.3f} m over {n} frames) of the "
         f"{len(moving)} track(s) seen moving",

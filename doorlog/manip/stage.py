@@ -62,17 +62,20 @@ def run_unlatch(
 
 
 HANDLE_Q = ["handle_qx", "handle_qy", "handle_qz", "handle_qw"]
+OK, COVERED = "ok", "covered by a hand"  # grasps.parquet statuses
 
 
 def handle_observations(grasps: Path) -> pd.DataFrame:
     """Per-frame handle centroids in odom from the grasp stage's ``grasps.parquet``, with their
-    track (``handle_id``) and handle frame orientation (``handle_q*``: it turns with the leaf)."""
+    track (``handle_id``) and handle frame orientation (``handle_q*``: it turns with the leaf);
+    rows a hand covers (``covered``: the hand's points, on the track of the handle it holds)
+    too, for the motion only."""
     if not grasps.is_file():
         raise DoorlogError(
             f"{grasps}: no grasp-stage output (run `doorlog grasp LOG --out DIR` first)"
         )
     g = read_table(grasps, GRASPS)
-    g = g[g.status.eq("ok")]
+    g = g[g.status.isin([OK, COVERED])]
     return pd.DataFrame(
         {
             "stamp_ns": g.stamp_ns.to_numpy(np.int64),
@@ -81,6 +84,7 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
             "z": g.handle_z.to_numpy(),
             "track": g.handle_id.fillna(-1).to_numpy(np.int64),
             **{c: g[c].to_numpy(float) for c in HANDLE_Q},
+            "covered": g.status.eq(COVERED).to_numpy(bool),
         }
     )
 
