@@ -265,9 +265,10 @@ def turn_seed(
     With the axis ``n`` and angles ``q_i`` of :func:`turn_angles`, centre and radius solve
     ``p_i = c + R(n, q_i) u`` by least squares (robustly reweighted; ``c`` on the plane
     through the observations' mean normal to ``n``) over the observations since the leaf
-    turned (``since_turn``, else all): once the angle is known every observation, however short the arc, says where the
-    hinge is, and a bias that moves with the leaf changes ``u`` only; what the track did
-    before the leaf turned (a hand arriving over the handle) says nothing about the hinge.
+    turned (``since_turn``, else all): once the angle is known every observation, however
+    short the arc, says where the hinge is, and a bias that moves with the leaf changes ``u``
+    only; what the track did before the leaf turned (a hand arriving over the handle) says
+    nothing about the hinge.
     None when the orientations turn less than ``min_turn_deg`` or fewer than 5 observations
     are left.
     """
@@ -385,15 +386,15 @@ def turn_evidence(
     model = rev.model
     assert model is not None
     tw = hand_twist(q, model.axis)
-    arc = model.configuration(pts)
     floor = math.radians(cfg.turn_sigma_floor_deg)
     turn: dict[str, float] = {}
     for name, f in sel.fits.items():
         if not f.ok:
             continue
-        pred = arc - arc[0] if name == "revolute" else np.zeros(len(tw))
-        d = tw - pred
-        turn[name] = twist_loglik(d - np.median(d), floor)
+        if name == "revolute":
+            turn[name] = _twist_score(model, pts, tw, floor)
+        else:  # a slide or a still handle: the twist stays constant
+            turn[name] = twist_loglik(tw - np.median(tw), floor)
     sel.turn_loglik = turn
     for name, f in sel.fits.items():
         if name in turn:
