@@ -69,6 +69,11 @@ def test_prior_build_and_eval(cli, tmp_path):
     assert code == 0, err
     res = json.loads(out)[0]
     assert res["model_prior"][-1] == "revolute" and any(res["merged"])
+    code, out, err = cli("prior", "build", "--store", str(store), "--class", "door", "--json",
+                         files[2])  # fmt: skip
+    assert code == 0, err
+    built = json.loads(out)
+    assert built["files"][0]["merged"] and built["class_entries"] == built["entries"] == 1
     code, _, err = cli("prior", "build", "--store", str(store), "--class", "garage", files[0])
     assert code == 3 and "door class" in err
 
@@ -81,6 +86,10 @@ def test_map_commands(cli, tmp_path):
     code, out, err = cli("map", "add", f, "--map", m, "--class", "door", "--id", "kitchen")
     assert code == 0, err
     assert "kitchen" in out
+    code, out, err = cli("map", "add", f, "--map", m, "--class", "door", "--json")  # a revisit
+    assert code == 0, err
+    added = json.loads(out)
+    assert (added["door_id"], added["visits"], added["doors"]) == ("kitchen", 2, 1)
     code, out, _ = cli("map", "show", "--map", m, "--json")
     shown = json.loads(out)
     assert shown[0]["door_id"] == "kitchen" and shown[0]["model"] == "revolute"

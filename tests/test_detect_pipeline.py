@@ -84,10 +84,16 @@ def test_resume_continues_epochs(trained, tmp_path, cli):
         "--epochs",
         "2",
         "--no-progress",
+        "--json",
     )
     assert code == 0, err
     ck = torch.load(tmp_path / "work" / "last.pt", weights_only=True)
     assert ck["epoch"] == 2 and [h["epoch"] for h in ck["history"]] == [1, 2]
+    doc = json.loads(out)  # the per-epoch lines went to stderr
+    assert doc["weights"] == str(tmp_path / "w2.pt") and [h["epoch"] for h in doc["history"]] == [
+        1,
+        2,
+    ]
     # a compact (shipped) checkpoint resumes too: weights and epoch count, a fresh optimiser
     code, out, err = cli(
         "train",
@@ -299,10 +305,13 @@ def test_detect_on_log_writes_parquet(trained, tmp_path, cli):
     bag = tmp_path / "s.bag"
     write_ros1_bag(bag, n_frames=3)
     code, out, err = cli(
-        "detect", bag, "--out", tmp_path / "o", "--weights", root / "w.pt", "--conf", "0.0"
-    )
+        "detect", bag, "--out", tmp_path / "o", "--weights", root / "w.pt", "--conf", "0.0",
+        "--json",
+    )  # fmt: skip
     assert code == 0, err
     df = pd.read_parquet(tmp_path / "o" / "detections.parquet")
+    doc = json.loads(out)
+    assert doc["detections"] == len(df) and doc["frames_with_boxes"] == df["stamp_ns"].nunique()
     assert list(df.columns) == ["stamp_ns", "class", "score", "x1", "y1", "x2", "y2"]
     assert df["stamp_ns"].nunique() == 3 and set(df["class"]) <= {
         "door",
@@ -355,8 +364,9 @@ def test_onnx_export_matches_torch(trained, tmp_path, cli):
     from doorlog.detect.infer import Predictor
 
     root, data, _ = trained
-    code, _, err = cli("export", "--weights", root / "w.pt", "--out", tmp_path / "m.onnx")
+    code, out, err = cli("export", "--weights", root / "w.pt", "-o", tmp_path / "m.onnx", "--json")
     assert code == 0, err
+    assert json.loads(out)["bytes"] == (tmp_path / "m.onnx").stat().st_size
     pt = Predictor.from_weights(root / "w.pt")
     ox = OnnxBackend(tmp_path / "m.onnx").predictor()
     batch = np.random.default_rng(0).random((2, 3, 64, 64), dtype=np.float32)

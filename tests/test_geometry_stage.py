@@ -93,10 +93,14 @@ def test_missing_tf_is_a_status(small_log, tmp_path):
 
 def test_cli_grasp_and_ik(cli, small_log, tmp_path):
     d = _dets(tmp_path / "d.parquet")
-    code, out, err = cli("grasp", small_log, "--out", tmp_path / "o", "--detections", d)
+    code, out, err = cli("grasp", small_log, "--out", tmp_path / "o", "--detections", d, "--json")
     assert code == 0, err
     for name in ("features", "grasps", "ik"):
         assert (tmp_path / "o" / f"{name}.parquet").is_file()
+    doc = json.loads(out)  # one document: the summary json plus the counts
+    grasps = pd.read_parquet(tmp_path / "o" / "grasps.parquet")
+    assert doc["ok_grasps"] == int((grasps.status == "ok").sum()) and doc["boxes"] == "detections"
+    assert doc["ik_tracks"] == len(pd.read_parquet(tmp_path / "o" / "ik.parquet"))
     code, out, err = cli("ik", "--json", "--", "1.2", "0.0", "0.8", "0.5", "0.5", "0.5", "0.5")
     assert code == 0, err
     r = json.loads(out)

@@ -54,7 +54,7 @@ def test_missing_topic(tmp_path, cli):
     cfg = tmp_path / "c.yaml"
     cfg.write_text("topics:\n  depth: [/no/such/depth]\n")
     code, out, err = cli(
-        "frames", tmp_path / "a.bag", "--out", tmp_path / "f.parquet", "--config", cfg
+        "frames", tmp_path / "a.bag", "--out", tmp_path / "f.parquet", "--log-config", cfg
     )
     _one_line_error(code, out, err)
     assert "/no/such/depth" in err
@@ -70,7 +70,7 @@ def test_bad_config(tmp_path, cli, text):
     cfg = tmp_path / "c.yaml"
     cfg.write_text(text)
     _one_line_error(
-        *cli("frames", tmp_path / "a.bag", "--out", tmp_path / "f.parquet", "--config", cfg)
+        *cli("frames", tmp_path / "a.bag", "--out", tmp_path / "f.parquet", "--log-config", cfg)
     )
 
 

@@ -63,6 +63,15 @@ def test_bad_pipeline_and_config(tmp_path, cli, bag):
     assert code == 3
 
 
+def test_run_json_names_every_stage(tmp_path, cli, bag):
+    code, out, err = cli("run", bag, "-o", tmp_path / "o", "--json")
+    doc = json.loads(out)  # stdout is the one document; stage lines went to stderr
+    assert [s["stage"] for s in doc["stages"]] == list(load_pipeline("default").names)
+    assert doc["ok"] == (code == 0) and code in (0, 4), err
+    assert all(s["status"] in ("done", "cached", "failed", "skipped") for s in doc["stages"])
+    assert doc["report"] == str(tmp_path / "o" / "report.md")
+
+
 def _tables(out):
     return {f.name: pd.read_parquet(f) for f in sorted(out.glob("*.parquet"))}
 

@@ -82,6 +82,12 @@ def test_view_command_writes_a_recording(processed, cli, tmp_path):
     code, stdout, err = cli("view", out, "--save", tmp_path / "x.rrd", "--every", "3")
     assert code == 0, err
     assert (tmp_path / "x.rrd").stat().st_size > 0 and "rerun" in stdout
+    code, stdout, err = cli("view", out, "--save", tmp_path / "y.rrd", "--every", "3", "--json")
+    assert code == 0, err
+    doc = json.loads(stdout)
+    assert doc["recording"] == str(tmp_path / "y.rrd") and doc["entries"] == sum(
+        doc["per_entity"].values()
+    )
 
 
 def test_batch_over_all_scenarios_same_on_both_executors(sim_log, tmp_path):

@@ -127,6 +127,23 @@ def test_rosbags_reader(robot_log):
     assert BASE_TOPICS <= set(counts)
 
 
+def test_channels_offer_ros2_qos(robot_log):
+    """rosbags parses each channel's offered_qos_profiles: /tf_static and /robot_description
+    latch (transient_local, so a replay hands them to late subscribers), the rest are volatile."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import QosDurability, QosReliability
+
+    with AnyReader([robot_log]) as reader:
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert BASE_TOPICS <= set(qos)
+    for topic, profiles in qos.items():
+        assert len(profiles) == 1, topic
+        latched = topic in {TOPIC_TF_STATIC, "/robot_description"}
+        want = QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE
+        assert profiles[0].durability == want, topic
+        assert profiles[0].reliability == QosReliability.RELIABLE, topic
+
+
 def test_doorlog_reader(robot_log):
     from doorlog.io import open_log
 

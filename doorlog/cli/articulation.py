@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import sys
@@ -12,13 +11,14 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from doorlog.cli.jsonout import JsonOpt, emit
 from doorlog.errors import DoorlogError
 
 log = logging.getLogger("doorlog.articulation")
 
 ConfigOpt = Annotated[
     Path | None,
-    typer.Option("--config", help="YAML overrides of configs/articulation.yaml settings."),
+    typer.Option("--config", "-c", help="YAML overrides of configs/articulation.yaml settings."),
 ]
 SigmaOpt = Annotated[
     float | None, typer.Option("--sigma", help="Inlier noise standard deviation [m].")
@@ -26,7 +26,6 @@ SigmaOpt = Annotated[
 ClassOpt = Annotated[
     str, typer.Option("--class", help="Door class: door, cabinet_door or refrigerator_door.")
 ]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
 MapOpt = Annotated[Path, typer.Option("--map", help="Semantic map Parquet file.")]
 
 
@@ -89,7 +88,7 @@ def fit(
         _warn(sel.warnings, f"{f}: ")
         results.append(sel.to_dict(file=f))
     if as_json:
-        typer.echo(json.dumps(results))
+        emit(results)
         return
     width = max([4, *(len(r["file"]) for r in results)])
     typer.echo(f"{'file':{width}s} {'n':>6s} {'model':10s} {'posterior':>9s} {'radius':>8s}")
@@ -116,6 +115,7 @@ def prior_build(
     fresh: Annotated[bool, typer.Option("--fresh", help="Ignore an existing store.")] = False,
     sigma: SigmaOpt = None,
     config: ConfigOpt = None,
+    as_json: JsonOpt = False,
 ) -> None:
     """Merge each trajectory into the store of its class by Algorithm 6.2 (or add it).
 
@@ -129,16 +129,25 @@ def prior_build(
     check_class(door_class)
     st = PriorStore.load(store, cfg) if store.exists() and not fresh else PriorStore(cfg)
     rng = np.random.default_rng(cfg.seed)
+    added = []
     for f in files:
         traj = read_trajectory(f)
         _warn(traj.warnings)
         res = st.add(to_handle_frame(traj.positions), door_class, source=f, rng=rng)
-        action = f"merged into entry {res.entry_id}" if res.merged else f"new entry {res.entry_id}"
-        typer.echo(
-            f"{f}: {action} (model {res.model}, gain {_fmt(res.gain, '.1f')}, "
-            f"{res.refits} joint refit(s) of {res.candidates})"
-        )
+        added.append({"file": f, "entry_id": res.entry_id, "merged": res.merged,
+                      "model": res.model, "gain": res.gain, "refits": res.refits,
+                      "candidates": res.candidates})  # fmt: skip
+        if not as_json:
+            action = "merged into entry" if res.merged else "new entry"
+            typer.echo(
+                f"{f}: {action} {res.entry_id} (model {res.model}, gain {_fmt(res.gain, '.1f')}, "
+                f"{res.refits} joint refit(s) of {res.candidates})"
+            )
     st.save(store)
+    if as_json:
+        emit({"store": store, "door_class": door_class, "files": added,
+              "class_entries": len(st.entries[door_class]), "entries": len(st)})  # fmt: skip
+        return
     typer.echo(f"{store}: {len(st.entries[door_class])} {door_class} entr(ies), {len(st)} in all")
 
 
@@ -195,7 +204,7 @@ def prior_eval(
             for a in aggs
         ]
         if as_json:
-            typer.echo(json.dumps(out))
+            emit(out)
             return
         for o in out:
             typer.echo(f"{o['scenario']} / true {o['truth']}")
@@ -227,7 +236,7 @@ def prior_eval(
             }
         )
     if as_json:
-        typer.echo(json.dumps(out))
+        emit(out)
         return
     for o in out:
         typer.echo(o["file"])
@@ -274,6 +283,7 @@ def map_add(
     ] = None,
     sigma: SigmaOpt = None,
     config: ConfigOpt = None,
+    as_json: JsonOpt = False,
 ) -> None:
     """Fit an opening and add it to the map (a handle near a stored one is a revisit)."""
     from doorlog.articulation.semantic_map import SemanticMap, parse_pose
@@ -286,6 +296,9 @@ def map_add(
     pos, quat = parse_pose(handle) if handle else (None, None)
     rec = smap.add(traj.positions, door_class, door_id, pos, quat)
     smap.save(map_path)
+    if as_json:
+        emit({**_door_dict(rec), "map": map_path, "doors": len(smap)})
+        return
     typer.echo(
         f"{rec.door_id}: {rec.model} (posterior {rec.posterior:.3f}), visits {rec.visits}; "
         f"{len(smap)} door(s) in {map_path}"
@@ -302,7 +315,7 @@ def map_show(map_path: MapOpt, as_json: JsonOpt = False) -> None:
     smap = SemanticMap.load(map_path)
     doors = [_door_dict(d) for d in smap.doors.values()]
     if as_json:
-        typer.echo(json.dumps(doors))
+        emit(doors)
         return
     for d in doors:
         radius = d["params"].get("radius")
@@ -334,9 +347,10 @@ def map_lookup(
         raise DoorlogError(f"no stored door near {pos.tolist()}")
     d = _door_dict(door)
     d["distance"] = float(np.linalg.norm(door.handle_position - pos))
-    typer.echo(
-        json.dumps(d) if as_json else f"{d['door_id']} ({d['model']}) at {d['distance']:.3f} m"
-    )
+    if as_json:
+        emit(d)
+        return
+    typer.echo(f"{d['door_id']} ({d['model']}) at {d['distance']:.3f} m")
 
 
 @map_app.command("plan")
@@ -349,7 +363,7 @@ def map_plan(
         float | None, typer.Option("--target", help="Final configuration (rad or m).")
     ] = None,
     out: Annotated[
-        Path | None, typer.Option("--out", help="Write the plan (text or .parquet).")
+        Path | None, typer.Option("--out", "-o", help="Write the plan (text or .parquet).")
     ] = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -366,15 +380,13 @@ def map_plan(
     if out is not None:
         write_trajectory(Trajectory(plan.positions, plan.orientations), out)
     if as_json:
-        typer.echo(
-            json.dumps(
-                {
-                    "door_id": plan.door_id,
-                    "model": plan.model,
-                    "configurations": plan.configurations.tolist(),
-                    "positions": plan.positions.tolist(),
-                }
-            )
+        emit(
+            {
+                "door_id": plan.door_id,
+                "model": plan.model,
+                "configurations": plan.configurations,
+                "positions": plan.positions,
+            }
         )
         return
     typer.echo(f"# {plan.door_id} ({plan.model}): {len(plan.positions)} poses")

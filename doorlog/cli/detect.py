@@ -11,6 +11,7 @@ from pathlib import Path
 
 import typer
 
+from doorlog.cli.jsonout import JsonOpt, emit
 from doorlog.errors import DoorlogError
 
 log = logging.getLogger(__name__)
@@ -20,7 +21,9 @@ def train_cmd(
     data: list[Path] = typer.Option(
         ..., "--data", help="YOLO dataset folder (images/, labels/); repeat to mix."
     ),
-    out: Path = typer.Option(..., "--out", help="Best checkpoint (compact, fp16 EMA weights)."),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Best checkpoint (compact, fp16 EMA weights)."
+    ),
     val_fraction: float | None = typer.Option(
         None, "--val-fraction", help="Part held out for validation (by file-name hash)."
     ),
@@ -30,7 +33,7 @@ def train_cmd(
     ),
     batch_size: int | None = typer.Option(None, "--batch-size", help="Images per step."),
     config: Path | None = typer.Option(
-        None, "--config", help="Detector YAML (default: built-in = configs/detector.yaml)."
+        None, "--config", "-c", help="Detector YAML (default: built-in = configs/detector.yaml)."
     ),
     work_dir: Path | None = typer.Option(
         None, "--work-dir", help="Where last.pt and history.csv go (default: OUT stem + _work)."
@@ -54,6 +57,7 @@ def train_cmd(
     time_limit: float | None = typer.Option(
         None, "--time-limit", help="Minutes: fewer epochs (same schedule shape) to end in time."
     ),
+    as_json: JsonOpt = False,
 ) -> None:
     """Train the door/handle detector on YOLO folders; validation mAP is printed after each epoch."""
     from doorlog.detect.config import load_config
@@ -95,6 +99,10 @@ def train_cmd(
         time_limit_s=time_limit * 60 if time_limit is not None else None,
         init=init,
     )
+    if as_json:
+        emit({"weights": out, "best_map": res.best_map, "best_epoch": res.best_epoch,
+              "epochs_done": res.epochs_done, "history": res.history})  # fmt: skip
+        return
     typer.echo(f"best val mAP {res.best_map:.4f} at epoch {res.best_epoch}; weights: {out}")
 
 
@@ -156,14 +164,22 @@ def detect_cmd(
         ..., help="An image, a folder of images, or a log (MCAP, ROS 1 bag, ROS 2 bag folder)."
     ),
     out: Path = typer.Option(
-        ..., "--out", help="Output folder: NAME.txt per image, or detections.parquet for a log."
+        ...,
+        "--out",
+        "-o",
+        help="Output folder: NAME.txt per image, or detections.parquet for a log.",
     ),
     weights: Path | None = typer.Option(
         None,
         "--weights",
         help="Checkpoint (.pt) or exported model (.onnx); default: the shipped model.",
     ),
-    conf: float | None = typer.Option(None, "--conf", help="Score threshold (default 0.001)."),
+    conf: float = typer.Option(
+        0.25,
+        "--conf",
+        help="Score threshold, as the pipeline's and `doorlog grasp`'s; for mAP with "
+        "`doorlog evaluate` keep nearly all boxes: 0.001.",
+    ),
     iou_nms: float | None = typer.Option(
         None, "--iou-nms", help="NMS IoU threshold (default 0.6)."
     ),
@@ -173,7 +189,7 @@ def detect_cmd(
     max_det: int | None = typer.Option(
         None, "--max-det", help="Most detections per image (default 300)."
     ),
-    batch: int = typer.Option(8, "--batch", help="Images per forward pass."),
+    batch: int = typer.Option(8, "--batch-size", help="Images per forward pass."),
     darknet_cfg: Path | None = typer.Option(
         None, "--darknet-cfg", help="Darknet .cfg (the thesis's yolo-obj.cfg)."
     ),
@@ -191,6 +207,7 @@ def detect_cmd(
     threads: int = typer.Option(
         1, "--threads", help="CPU threads (1 is fastest on a busy 2-core machine; 0: all cores)."
     ),
+    as_json: JsonOpt = False,
 ) -> None:
     """Detect doors, handles, cabinet and refrigerator doors.
 
@@ -200,12 +217,12 @@ def detect_cmd(
 
     if not input.exists():
         raise DoorlogError(f"{input}: no such file or directory")
-    if conf is not None and not 0.0 <= conf <= 1.0:
+    if not 0.0 <= conf <= 1.0:
         raise DoorlogError("--conf must be in [0, 1]")
     if iou_nms is not None and not 0.0 < iou_nms <= 1.0:
         raise DoorlogError("--iou-nms must be in (0, 1]")
     if batch < 1:
-        raise DoorlogError("--batch must be at least 1")
+        raise DoorlogError("--batch-size must be at least 1")
     if threads < 0:
         raise DoorlogError("--threads must be >= 0")
     import cv2
@@ -223,25 +240,45 @@ def detect_cmd(
         det.tta = True
     out.mkdir(parents=True, exist_ok=True)
     if _is_log(input):
-        from doorlog.detect.logs import detect_log
-
-        # the pipeline's detect path; the detector already applied --conf (default 0.001)
-        df = detect_log(
-            input,
-            out / "detections.parquet",
-            conf=0.0 if conf is None else conf,
-            batch=batch,
-            detector=det,
-            class_names=list(names),
-            warn=lambda w: typer.echo(f"warning: {w}", err=True),
+        res = _detect_log(input, out, det, list(names), conf, batch)
+        line = f"{res['detections']} detections in {res['out']}"
+    else:
+        written, skipped = _detect_images(input, out, det, batch)
+        res = {"out": out, "prediction_files": written, "skipped": skipped}
+        line = f"{written} prediction files in {out}" + (
+            f" ({skipped} unreadable images skipped)" if skipped else ""
         )
-        typer.echo(f"{len(df)} detections in {out / 'detections.parquet'}")
+    if as_json:
+        emit(res)
         return
-    _detect_images(input, out, det, batch)
+    typer.echo(line)
 
 
-def _detect_images(input: Path, out: Path, det, batch: int) -> None:
-    """One ``NAME.txt`` per image of ``input`` (a file or a folder) in ``out``."""
+def _detect_log(input: Path, out: Path, det, names: list[str], conf: float, batch: int) -> dict:
+    """``OUT/detections.parquet`` of a log, by the pipeline's detect path; returns the figures."""
+    from doorlog.detect.logs import detect_log
+
+    path = out / "detections.parquet"
+    df = detect_log(
+        input,
+        path,
+        conf=conf,  # the detector already applied it
+        batch=batch,
+        detector=det,
+        class_names=names,
+        warn=lambda w: typer.echo(f"warning: {w}", err=True),
+    )
+    return {
+        "out": path,
+        "detections": len(df),
+        "frames_with_boxes": int(df["stamp_ns"].nunique()),
+        "per_class": df["class"].value_counts().to_dict(),
+    }
+
+
+def _detect_images(input: Path, out: Path, det, batch: int) -> tuple[int, int]:
+    """One ``NAME.txt`` per image of ``input`` (a file or a folder) in ``out``; returns the
+    files written and the unreadable images skipped."""
     from tqdm import tqdm
 
     from doorlog.detect.data import list_images, read_image
@@ -273,10 +310,7 @@ def _detect_images(input: Path, out: Path, det, batch: int) -> None:
             written += 1
         bar.update(len(paths[i : i + batch]))
     bar.close()
-    typer.echo(
-        f"{written} prediction files in {out}"
-        + (f" ({skipped} unreadable images skipped)" if skipped else "")
-    )
+    return written, skipped
 
 
 def evaluate_cmd(
@@ -287,14 +321,15 @@ def evaluate_cmd(
         ..., "--pred", help="Predictions folder (NAME.txt: class cx cy w h conf)."
     ),
     iou: float = typer.Option(0.5, "--iou", help="IoU threshold of a true positive."),
-    as_json: bool = typer.Option(False, "--json", help="Print exactly one JSON object."),
+    as_json: JsonOpt = False,
     plots: Path | None = typer.Option(None, "--plots", help="Write a PR-curve PNG per class here."),
     coco: bool = typer.Option(True, "--coco/--no-coco", help="Also compute COCO mAP@[.5:.95]."),
 ) -> None:
-    """VOC 2012 all-point AP and 11-point AP per class, mAP, and COCO mAP@[.5:.95] (pycocotools)."""
-    import json
-    import math
+    """VOC 2012 all-point AP and 11-point AP per class, mAP, and COCO mAP@[.5:.95] (pycocotools).
 
+    Predictions should keep nearly every box (`doorlog detect --conf 0.001`): a folder whose
+    lowest score is 0.1 or more gets a warning, since a threshold cuts the PR curve short.
+    """
     from doorlog.detect.classes import CLASS_NAMES
     from doorlog.detect.evaluate import evaluate, load_folder_pair, save_pr_plots
 
@@ -307,10 +342,7 @@ def evaluate_cmd(
     if plots is not None:
         save_pr_plots(res, plots)
     if as_json:
-        obj = res.to_json()
-        if obj["coco_mAP"] is not None and math.isnan(obj["coco_mAP"]):
-            obj["coco_mAP"] = None
-        typer.echo(json.dumps(obj))
+        emit(res.to_json())  # a NaN COCO mAP (no ground truth) becomes null
         return
     typer.echo(f"{'class':<20} {'n_gt':>6} {'AP':>7} {'AP11':>7}")
     for name, r in res.classes.items():
@@ -321,21 +353,25 @@ def evaluate_cmd(
 
 
 def export_cmd(
-    out: Path = typer.Option(..., "--out", help="Output .onnx file."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output .onnx file."),
     weights: Path | None = typer.Option(
         None, "--weights", help="Checkpoint to export (default: the shipped model)."
     ),
     img_size: int | None = typer.Option(
         None, "--img-size", help="Input size (default: the model's)."
     ),
+    as_json: JsonOpt = False,
 ) -> None:
-    """Export a detector checkpoint to ONNX (use it with ``doorlog detect --weights M.onnx``)."""
+    """Export a detector checkpoint to ONNX (use it with `doorlog detect --weights M.onnx`)."""
     from doorlog.detect.export import export_onnx
     from doorlog.detect.infer import default_weights
 
     if img_size is not None and (img_size < 32 or img_size % 32):
         raise DoorlogError("--img-size must be a positive multiple of 32")
     p = export_onnx(weights or default_weights(), out, img_size)
+    if as_json:
+        emit({"out": p, "bytes": p.stat().st_size})
+        return
     typer.echo(f"wrote {p}")
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import typer
 
+from doorlog.cli.jsonout import JsonOpt, emit
 from doorlog.errors import DoorlogError
 from doorlog.util.progress import progress
 
@@ -35,7 +35,9 @@ def grasp(
     weights: Path | None = typer.Option(
         None, "--weights", help="Detector checkpoint to run on each RGB image."
     ),
-    min_score: float = typer.Option(0.25, "--min-score", help="Detector boxes below are dropped."),
+    conf: float = typer.Option(
+        0.25, "--conf", help="Detector boxes scoring below are dropped (as `doorlog detect`'s)."
+    ),
     urdf: Path | None = typer.Option(
         None, "--urdf", help="Robot URDF for the IK (default: doorlog's own HSR model)."
     ),
@@ -46,6 +48,7 @@ def grasp(
         None, "--log-config", help="Log layout YAML (topics, frames; see configs/hsr.yaml)."
     ),
     no_ik: bool = typer.Option(False, "--no-ik", help="Skip the whole-body IK."),
+    as_json: JsonOpt = False,
 ) -> None:
     """Door planes, handle positions, grasp poses in odom and whole-body IK per handle.
 
@@ -65,6 +68,8 @@ def grasp(
     from doorlog.geometry.stage import run_stage, validate, write_outputs
     from doorlog.outputs import write_output
 
+    if not 0.0 <= conf <= 1.0:
+        raise DoorlogError("--conf must be in [0, 1]")
     cfg = load_grasp_config(config)
     validate(cfg)
     lcfg = load_config(LogConfig, log_config)
@@ -78,9 +83,9 @@ def grasp(
     elif weights is not None:
         if not weights.is_file():
             raise DoorlogError(f"{weights}: weights file not found")
-        source, what = detector_source(weights, min_score), f"detector {weights}"
+        source, what = detector_source(weights, conf), f"detector {weights}"
     else:
-        source, what = detector_source(None, min_score), "the default detector"
+        source, what = detector_source(None, conf), "the default detector"
     typer.echo(f"detections from {what}", err=True)
     from doorlog.io import open_log
 
@@ -98,6 +103,10 @@ def grasp(
     ok = int((g["status"] == "ok").sum()) if len(g) else 0
     reach = int(res.ik["reachable"].sum()) if len(res.ik) else 0
     fps = res.frames / res.geometry_seconds if res.geometry_seconds > 0 else float("nan")
+    if as_json:
+        emit({**summary.to_json(), "out": out, "boxes_total": len(res.features),
+              "ik_tracks": len(res.ik), "reachable": reach, "geometry_frames_per_s": fps})  # fmt: skip
+        return
     typer.echo(
         f"{res.frames} frames with boxes, {len(res.features)} boxes, {ok}/{len(g)} handle grasps "
         f"ok, {len(res.ik)} handle tracks ({reach} reachable); geometry {fps:.0f} frames/s -> {out}"
@@ -108,7 +117,7 @@ def ik(
     pose: list[float] = typer.Argument(..., help="Goal x y z qx qy qz qw of the gripper in odom."),
     urdf: Path | None = typer.Option(None, "--urdf", help="Robot URDF (default: doorlog's HSR)."),
     config: Path | None = typer.Option(None, "--config", "-c", help="Stage parameters YAML."),
-    as_json: bool = typer.Option(False, "--json", help="Print exactly one JSON object."),
+    as_json: JsonOpt = False,
 ) -> None:
     """Whole-body IK (base x, y, yaw and arm joints) for one gripper pose in odom."""
     import numpy as np
@@ -134,7 +143,7 @@ def ik(
         "ms": r.seconds * 1e3,
     }
     if as_json:
-        typer.echo(json.dumps(out))
+        emit(out)
         return
     typer.echo("reachable" if r.reachable else "unreachable")
     typer.echo(f"position error    {r.position_error * 1e3:.3f} mm")

@@ -33,6 +33,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode="markdown",
 )
 
 
@@ -53,6 +54,7 @@ def _root(
     """doorlog: offline analysis of mobile-manipulator door-opening logs."""
     level = logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
+    logging.getLogger("numexpr").setLevel(logging.WARNING)  # pandas' accelerator says hello
     if quiet:
         os.environ["DOORLOG_QUIET"] = "1"
 

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from doorlog.cli.jsonout import JsonOpt, emit
+
 
 def register(app: typer.Typer) -> None:
     app.command("trajectories")(trajectories)
@@ -13,23 +15,35 @@ def register(app: typer.Typer) -> None:
     app.command("replan")(replan)
 
 
-def _cfgs(config: Path | None):
-    from doorlog.config import LogConfig, from_dict, load_yaml
+LOG_CONFIG_HELP = "Log layout YAML (topics, frames; see configs/hsr.yaml)."
+CONFIG_HELP = "Stage parameters YAML (phases, unlatch, trajectory, human; see configs/manip.yaml)."
+
+
+def _cfgs(config: Path | None, log_config: Path | None = None):
+    """The log layout (``--log-config``) and the manipulation settings (``--config``)."""
+    from doorlog.config import LogConfig, load_config, load_yaml
+    from doorlog.errors import ConfigError
     from doorlog.manip.config import ManipConfig
 
     data = load_yaml(config)
-    log_cfg = from_dict(
-        LogConfig, {k: data[k] for k in ("topics", "frames") if k in data}, str(config)
-    )
-    man = from_dict(
-        ManipConfig, {k: v for k, v in data.items() if k not in ("topics", "frames")}, str(config)
-    )
-    return log_cfg, man
+    misplaced = sorted(k for k in ("topics", "frames") if k in data)
+    if misplaced:
+        raise ConfigError(
+            f"{config}: {', '.join(misplaced)} belong(s) in --log-config (configs/hsr.yaml), "
+            "not --config"
+        )
+    return load_config(LogConfig, log_config), load_config(ManipConfig, config)
 
 
-def _report(res) -> None:
+def _report(res, as_json: bool, **figures) -> None:
+    """Warnings on stderr; the files written, or under ``--json`` one object with
+    ``figures``, the stage summary, the files and the warnings."""
     for w in res.warnings:
         typer.echo(f"warning: {w}", err=True)
+    if as_json:
+        emit({**figures, "summary": res.summary, "files": [str(f) for f in res.files],
+              "warnings": list(res.warnings)})  # fmt: skip
+        return
     for f in res.files:
         typer.echo(f"wrote {f}")
 
@@ -42,34 +56,36 @@ def trajectories(
         "--grasps",
         help="grasps.parquet of the grasp stage (human demos; default OUT/grasps.parquet).",
     ),
-    config: Path | None = typer.Option(
-        None, "--config", "-c", help="YAML: topics, frames, phases, unlatch, trajectory, human."
-    ),
+    config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
+    log_config: Path | None = typer.Option(None, "--log-config", help=LOG_CONFIG_HELP),
+    as_json: JsonOpt = False,
 ) -> None:
     """Handle trajectory: the robot's hand by FK while it held the handle, or a human demo's moving handle."""
     from doorlog.manip.stage import run_trajectories
 
-    log_cfg, cfg = _cfgs(config)
-    _report(run_trajectories(log, out, grasps, log_cfg, cfg))
+    log_cfg, cfg = _cfgs(config, log_config)
+    _report(run_trajectories(log, out, grasps, log_cfg, cfg), as_json)
 
 
 def unlatch(
     log: Path = typer.Argument(..., help="MCAP file, ROS 1 .bag, or ROS 2 bag folder."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
-    config: Path | None = typer.Option(
-        None, "--config", "-c", help="YAML: topics, frames, phases, unlatch, trajectory."
-    ),
+    config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
+    log_config: Path | None = typer.Option(None, "--log-config", help=LOG_CONFIG_HELP),
+    as_json: JsonOpt = False,
 ) -> None:
     """Session phases and the unlatch analysis: turn attempts, mechanism, pull or push."""
     from doorlog.manip.stage import run_unlatch
 
-    log_cfg, cfg = _cfgs(config)
+    log_cfg, cfg = _cfgs(config, log_config)
     res = run_unlatch(log, out, log_cfg, cfg)
     s = res.summary
-    typer.echo(
-        f"mechanism {s['mechanism']}, {s['direction']}, {s['n_attempts']} attempt(s), {s['n_blocked']} blocked"
-    )
-    _report(res)
+    if not as_json:
+        typer.echo(
+            f"mechanism {s['mechanism']}, {s['direction']}, {s['n_attempts']} attempt(s), "
+            f"{s['n_blocked']} blocked"
+        )
+    _report(res, as_json)
 
 
 def replan(
@@ -79,14 +95,14 @@ def replan(
     urdf: Path | None = typer.Option(
         None, "--urdf", help="Robot URDF (default: the project's HSR model)."
     ),
-    config: Path | None = typer.Option(
-        None, "--config", "-c", help="YAML: trajectory (grasp offset)."
-    ),
+    config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
+    as_json: JsonOpt = False,
 ) -> None:
     """Replan the opening under the door's TSR with whole-body IK; compare with what was executed."""
     from doorlog.manip.stage import run_replan
 
     _, cfg = _cfgs(config)
     res = run_replan(folder, urdf, cfg)
-    typer.echo(f"replan: {res.summary.get('status')}")
-    _report(res)
+    if not as_json:
+        typer.echo(f"replan: {res.summary.get('status')}")
+    _report(res, as_json)

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import typer
 
 from doorlog.cli import exitcodes
+from doorlog.cli.jsonout import JsonOpt, emit
 
 DEFAULT_SCENARIO = "cabinet-left"
 
@@ -43,6 +45,7 @@ def run(
     ),
     force: bool = typer.Option(False, "--force", help="Re-run every stage, ignoring the cache."),
     from_stage: str | None = typer.Option(None, "--from", help="Re-run from this stage on."),
+    as_json: JsonOpt = False,
 ) -> None:
     """Run a pipeline over LOG: every stage cached and resumable, results as Parquet in OUT."""
     from doorlog.config import load_yaml
@@ -64,14 +67,16 @@ def run(
         result = run_pipeline(
             pipe, log_path, out, force=force, from_stage=from_stage, on_stage=show
         )
-    typer.echo(f"outputs in {out}")
-    for name, what in (
-        ("report.md", "report"),
-        ("recording.rrd", "recording (open with: rerun FILE)"),
-    ):
-        if (out / name).exists():
-            typer.echo(f"{what}: {out / name}")
-
+    files = {n: out / f for n, f in (("report", "report.md"), ("recording", "recording.rrd"))}
+    files = {n: f for n, f in files.items() if f.exists()}
+    if as_json:
+        emit({"out": out, "log": log_path, "pipeline": pipe.name, "ok": result.ok,
+              "stages": [dataclasses.asdict(r) for r in result.records], **files})  # fmt: skip
+    else:
+        typer.echo(f"outputs in {out}")
+        for name, f in files.items():
+            what = "recording (open with: rerun FILE)" if name == "recording" else name
+            typer.echo(f"{what}: {f}")
     if not result.ok:
         failed = [r.stage for r in result.unfinished]
         typer.echo(f"doorlog: {len(failed)} stage(s) did not finish: {', '.join(failed)}", err=True)
@@ -83,7 +88,7 @@ def batch(
         ..., help="Logs, ROS 2 bag folders, or directories searched recursively."
     ),
     out: Path = typer.Option(
-        ..., "--out", "-o", help="Output folder: logs/<id>/, summary.parquet, datasets/."
+        ..., "--out", "-o", help="Output folder: `logs/ID/`, summary.parquet, datasets/."
     ),
     pipeline: str = typer.Option(
         "default", "--pipeline", "-p", help="Pipeline name in pipelines/ or a YAML path."
@@ -99,6 +104,7 @@ def batch(
         None, "--address", help="Ray cluster address (default: a local Ray)."
     ),
     force: bool = typer.Option(False, "--force", help="Re-run every stage, ignoring caches."),
+    as_json: JsonOpt = False,
 ) -> None:
     """Run a pipeline over many logs; a failed log never stops the others."""
     from doorlog.config import load_yaml
@@ -120,8 +126,12 @@ def batch(
         )
     per_log = summary[summary.stage == "(log)"]
     ok = int((per_log.status == "ok").sum())
-    typer.echo(f"{ok} of {len(per_log)} logs ok; summary: {out / 'summary.parquet'}")
     failed = per_log[per_log.status != "ok"]
+    if as_json:
+        emit({"out": out, "summary": out / "summary.parquet", "logs": len(per_log), "ok": ok,
+              "failed": [{"log": r.log, "reason": r.reason} for _, r in failed.iterrows()]})  # fmt: skip
+    else:
+        typer.echo(f"{ok} of {len(per_log)} logs ok; summary: {out / 'summary.parquet'}")
     for _, r in failed.iterrows():
         typer.echo(f"  failed: {r.log}: {r.reason}", err=True)
     if len(failed):
@@ -138,12 +148,17 @@ def view(
         None, "--log", help="The log (default: the one info.json names)."
     ),
     every: int = typer.Option(1, "--every", min=1, help="Log every n-th camera image."),
+    as_json: JsonOpt = False,
 ) -> None:
     """A rerun recording of a processed log: images, boxes, depth, poses, trajectory, model, wrench."""
     from doorlog.report.view import build_recording
 
     path = save or folder / "recording.rrd"
     counts = build_recording(folder, path, log, every)
+    if as_json:
+        emit({"recording": path, "entities": len(counts), "entries": sum(counts.values()),
+              "per_entity": counts})  # fmt: skip
+        return
     typer.echo(
         f"recording: {path} ({sum(counts.values())} entries in {len(counts)} entities); open it with: rerun {path}"
     )

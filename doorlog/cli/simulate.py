@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 
+from doorlog.cli.jsonout import JsonOpt, emit
 from doorlog.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -35,7 +36,9 @@ def register(app: typer.Typer) -> None:
         fps: float | None = typer.Option(None, "--fps", help="RGB-D frame rate (default 15)."),
         width: int | None = typer.Option(None, "--width", help="Image width (scales intrinsics)."),
         height: int | None = typer.Option(None, "--height", help="Image height."),
-        config: Path | None = typer.Option(None, "--config", help="Simulator YAML config."),
+        config: Path | None = typer.Option(
+            None, "--config", "-c", help="Simulator YAML (default: configs/simulator.yaml values)."
+        ),
         compressed: bool = typer.Option(
             False,
             "--compressed",
@@ -49,6 +52,7 @@ def register(app: typer.Typer) -> None:
         no_tf: bool = typer.Option(
             False, "--no-tf", help=("Leave out /tf and /tf_static (a hand-held-like recording).")
         ),
+        as_json: JsonOpt = False,
     ) -> None:
         """Simulate an HSR session (or a human demonstration) and write an MCAP log.
 
@@ -87,6 +91,11 @@ def register(app: typer.Typer) -> None:
             res = simulate(opts, cfg, out, progress=True)
         finally:
             signal.signal(signal.SIGTERM, previous)
+        if as_json:
+            emit({"log": res.path, "truth": res.truth, "frames": res.frames,
+                  "messages": res.messages, "target": res.target, "seconds": res.seconds,
+                  "frames_per_s": res.fps})  # fmt: skip
+            return
         typer.echo(
             f"wrote {res.path} ({res.frames} frames, {res.messages} messages, target "
             f"{res.target}) in {res.seconds:.1f} s ({res.fps:.1f} frames/s); truth "

@@ -292,6 +292,11 @@ def coco_map(
     return float(np.mean(per_class)) if per_class else 0.0
 
 
+#: predictions whose lowest score is at least this were cut at a working threshold (0.25), not
+#: the near-zero one mAP needs
+THRESHOLDED_SCORE = 0.1
+
+
 def load_folder_pair(
     labels_dir: str | Path, pred_dir: str | Path, num_classes: int
 ) -> tuple[list[str], list[ImageBoxes], list[ImageBoxes], list[str]]:
@@ -333,6 +338,12 @@ def load_folder_pair(
         dets.append(ImageBoxes.from_labels(pl))
     if pred_files:
         warnings.append(f"{len(pred_files)} prediction files have no label file and are ignored")
+    scores = [float(d.scores.min()) for d in dets if len(d.scores)]
+    if scores and min(scores) >= THRESHOLDED_SCORE:
+        warnings.append(
+            f"the lowest prediction score is {min(scores):.3f}: the predictions look cut at a "
+            "score threshold, which lowers AP (for mAP detect with --conf 0.001)"
+        )
     return names, gts, dets, warnings
 
 

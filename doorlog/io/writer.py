@@ -1,4 +1,4 @@
-"""Write ROS 2 MCAP logs (CDR messages, ``ros2msg`` schemas), atomically.
+"""Write ROS 2 MCAP logs (CDR messages, ``ros2msg`` schemas, QoS metadata), atomically.
 
 Messages are rosbags message objects of the ROS 2 Humble typestore (see :mod:`doorlog.io.msgs`
 for builders). The file is written under a temporary name and renamed on a clean close, so a killed
@@ -12,12 +12,40 @@ import os
 from pathlib import Path
 from typing import Any
 
+import yaml
 from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from doorlog.util.atomic import temp_beside
 
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
+
+#: Topics whose publishers latch (``transient_local``): a replay must hand their last message to
+#: late subscribers, as ``tf2_ros.StaticTransformBroadcaster`` and ``robot_state_publisher`` do.
+LATCHED_TOPICS: frozenset[str] = frozenset({"/tf_static", "/robot_description"})
+
+_INFINITE = {"sec": 2147483647, "nsec": 4294967295}  # rmw's "infinite" duration
+
+
+def offered_qos_profiles(topic: str) -> str:
+    """The ``offered_qos_profiles`` channel metadata rosbag2 (Humble) records for ``topic``.
+
+    A YAML list with one profile (rmw enum values): reliable, ``transient_local`` for
+    :data:`LATCHED_TOPICS`, else volatile; history unknown and depth 0, as rosbag2 stores a
+    publisher's offered profile. ``ros2 bag play`` republishes each topic with it.
+    """
+    profile = {
+        "history": 3,  # unknown: rosbag2 does not see a publisher's history
+        "depth": 0,
+        "reliability": 1,  # reliable
+        "durability": 1 if topic in LATCHED_TOPICS else 2,  # transient_local / volatile
+        "deadline": dict(_INFINITE),
+        "lifespan": dict(_INFINITE),
+        "liveliness": 1,  # automatic
+        "liveliness_lease_duration": dict(_INFINITE),
+        "avoid_ros_namespace_conventions": False,
+    }
+    return yaml.safe_dump([profile], sort_keys=False).strip()
 
 
 class McapLogWriter:
@@ -63,7 +91,9 @@ class McapLogWriter:
 
                 sid = self._writer.register_schema(msgtype, "ros2msg", text.encode())
                 self._schemas[msgtype] = sid
-            cid = self._writer.register_channel(topic, "cdr", sid)
+            cid = self._writer.register_channel(
+                topic, "cdr", sid, metadata={"offered_qos_profiles": offered_qos_profiles(topic)}
+            )
             self._channels[topic] = cid
         return cid
 

@@ -164,6 +164,26 @@ def _local(
     return [results[i] for i in range(len(jobs))]
 
 
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A clear error, instead of Ray's minutes of retries, when nothing listens at ``host:port``
+    (``auto`` and ``ray://`` client addresses are left to Ray)."""
+    import socket
+
+    if address == "auto" or "://" in address:
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        raise DoorlogError(f"--address {address!r}: expected HOST:PORT of a Ray head (or auto)")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise DoorlogError(
+            f"no Ray cluster at {address} ({exc.strerror or exc}); start one with "
+            "`ray start --head` (docs/pipeline.md)"
+        ) from None
+
+
 def _ray(
     jobs: Sequence[LogJob], workers: int, address: str | None, on_done: Callable[[], None]
 ) -> list[list[dict[str, Any]]]:
@@ -258,6 +278,10 @@ def run_batch(
     logs = discover(inputs)
     if not logs:
         raise DoorlogError("no logs found in the inputs (*.mcap, *.bag, ROS 2 bag folders)")
+    if executor not in ("local", "ray"):
+        raise DoorlogError(f"unknown executor {executor!r} (local or ray)")
+    if executor == "ray" and address:
+        _check_reachable(address)  # before the output folder is touched
     with folder_lock(out, f"doorlog batch ({len(logs)} logs)"):
         return _run_batch_locked(
             logs, out, pipeline, overrides, executor, workers, address, force, on_done, art
