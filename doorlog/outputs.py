@@ -157,6 +157,7 @@ class GraspSummary(_Output):
     handle_tracks: int = 0
     ring_plane: int = 0  # handle rows segmented on a depth ring (no door box)
     reason: str | None = None
+    robot: dict[str, str] | None = None  # the IK's robot model: source (log, file, doorlog), where
 
     BOXES: ClassVar[tuple[str, ...]] = ("detections", "truth")
     STATUSES: ClassVar[tuple[str, ...]] = ("ok", "no detections", "no handle grasps")

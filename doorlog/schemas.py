@@ -414,6 +414,7 @@ executed_duration_s | float64 | executed opening duration, s
 peak_radial_n | float64 | peak radial hand force while opening, N
 mean_radial_n | float64 | mean radial hand force, N
 mean_abs_tangential_n | float64 | mean |tangential| hand force, N
+robot | string | the IK's robot model: `log` (the log's `/robot_description`), `file` (`--urdf`) or `doorlog` (its own HSR model)
 """,
 )
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections import Counter
 
 import pandas as pd
 import pytest
@@ -46,35 +45,23 @@ def test_default_pipeline_report_and_scores(processed):
 
 
 def test_recording_reads_back_with_rerun(processed):
-    from rerun.chunk import RrdReader
+    from recording_checks import check_recording
 
     log, out, _ = processed
-    rows: Counter = Counter()
-    for chunk in RrdReader(out / "recording.rrd").stream():
-        rows[chunk.entity_path] += chunk.num_rows
-    frames = pd.read_parquet(out / "frames.parquet")
-    wrench = pd.read_parquet(out / "wrench.parquet")
-    series = pd.read_parquet(out / "articulation_series.parquet")
-    assert rows["/camera/rgb"] == len(frames) and rows["/camera/depth"] == len(frames)
-    assert rows["/world/camera"] == int(frames.cam_x.notna().sum())
-    assert rows["/plots/wrench/fz"] == len(wrench) and rows["/plots/wrench/tz"] == len(wrench)
-    assert rows["/plots/posterior/revolute"] == len(series)
+    rows = check_recording(out / "recording.rrd", out, log)
     for entity in (
         "/world/trajectory",
         "/world/model",
         "/world/model/axis",
-        "/world/robot/palm",
         "/world/handles",
+        "/world/roi",
+        "/world/plane",
+        "/world/grasp_frames/0",
     ):
         assert rows[entity] > 0, entity
-    for entity in ("/world/roi", "/world/plane", "/world/grasp_frames/0"):
-        assert rows[entity] > 0, entity
-    dets = pd.read_parquet(out / "detections.parquet")
-
-    assert rows["/camera/rgb/boxes"] == dets.stamp_ns.nunique()
     feats = pd.read_parquet(out / "features.parquet")
     props = feats[feats.source == "proposal"]
-    assert rows.get("/camera/rgb/proposals", 0) == props.stamp_ns.nunique()
+    assert rows.get("/world/camera/image/proposals", 0) == props.stamp_ns.nunique()
 
 
 def test_view_command_writes_a_recording(processed, cli, tmp_path):
@@ -88,6 +75,49 @@ def test_view_command_writes_a_recording(processed, cli, tmp_path):
     assert doc["recording"] == str(tmp_path / "y.rrd") and doc["entries"] == sum(
         doc["per_entity"].values()
     )
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # a streamed save has none
+def test_view_streams_to_a_running_viewer(processed, cli, tmp_path):
+    """--connect sends the same recording to a rerun gRPC server (here a headless one that saves
+    what it receives) as --save writes."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from recording_checks import read_recording
+
+    rerun_bin = Path(sys.executable).parent / "rerun"
+    if not rerun_bin.exists():
+        pytest.skip("no rerun executable")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    received = tmp_path / "received.rrd"
+    proc = subprocess.Popen([str(rerun_bin), "--port", str(port), "--save", str(received)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
+    try:
+        for _ in range(100):
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        _, out, _ = processed
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        code, _, err = cli("view", out, "--save", tmp_path / "x.rrd", "--connect", url)
+        assert code == 0, err
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)  # the server finishes the file on Ctrl-C
+        proc.wait(timeout=30)
+    assert read_recording(received)[0] == read_recording(tmp_path / "x.rrd")[0]
+    code, _, err = cli("view", out, "--spawn", "--connect", url)
+    assert code == 3 and "choose one" in err
 
 
 def test_batch_over_all_scenarios_same_on_both_executors(sim_log, tmp_path):

@@ -281,7 +281,7 @@ def test_configured_topics_are_honoured_by_every_stage(tmp_path):
     # `doorlog view` on that folder later reads the images from the configured topic too
     from doorlog.report.view import build_recording
 
-    assert build_recording(tmp_path / "b", tmp_path / "b.rrd").get("camera/rgb", 0) == 10
+    assert build_recording(tmp_path / "b", tmp_path / "b.rrd").get("world/camera/image/rgb", 0) == 10
     # the same through the top-level `log` section
     top = run_pipeline(
         load_pipeline("default", {"log": cfg["ingest"]["log"]}), moved, tmp_path / "c"
@@ -313,7 +313,7 @@ def test_info_path_is_absolute_and_view_works_from_elsewhere(session, tmp_path, 
     from doorlog.report.view import build_recording
 
     counts = build_recording(out, tmp_path / "w.rrd")
-    assert counts.get("camera/rgb", 0) > 0
+    assert counts.get("world/camera/image/rgb", 0) > 0
 
 
 def test_out_that_is_a_file(session, tmp_path, cli):

@@ -66,3 +66,8 @@ def test_the_wheel_runs_the_main_job(tmp_path):
     assert (out / "report.md").is_file() and (out / "recording.rrd").is_file()
     art = json.loads((out / "articulation.json").read_text())
     assert art["model"] in ("prismatic", "revolute")
+    # the default session's recording: read back with rerun's reader, at most 40 MB
+    from recording_checks import check_recording
+
+    check_recording(out / "recording.rrd", out, out / "session.mcap")
+    assert (out / "recording.rrd").stat().st_size <= 40e6

@@ -39,7 +39,9 @@ def grasp(
         0.25, "--conf", help="Detector boxes scoring below are dropped (as `doorlog detect`'s)."
     ),
     urdf: Path | None = typer.Option(
-        None, "--urdf", help="Robot URDF for the IK (default: doorlog's own HSR model)."
+        None,
+        "--urdf",
+        help="Robot URDF for the IK (default: the log's /robot_description, else doorlog's HSR model).",
     ),
     config: Path | None = typer.Option(
         None, "--config", "-c", help="Stage parameters YAML (default: configs/grasp.yaml values)."

@@ -17,6 +17,7 @@ def register(app: typer.Typer) -> None:
 
 LOG_CONFIG_HELP = "Log layout YAML (topics, frames; see configs/hsr.yaml)."
 CONFIG_HELP = "Stage parameters YAML (phases, unlatch, trajectory, human; see configs/manip.yaml)."
+URDF_HELP = "Robot URDF for FK (default: the log's /robot_description, else doorlog's HSR model)."
 
 
 def _cfgs(config: Path | None, log_config: Path | None = None):
@@ -58,13 +59,14 @@ def trajectories(
     ),
     config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
     log_config: Path | None = typer.Option(None, "--log-config", help=LOG_CONFIG_HELP),
+    urdf: Path | None = typer.Option(None, "--urdf", help=URDF_HELP),
     as_json: JsonOpt = False,
 ) -> None:
     """Handle trajectory: the robot's hand by FK while it held the handle, or a human demo's moving handle."""
     from doorlog.manip.stage import run_trajectories
 
     log_cfg, cfg = _cfgs(config, log_config)
-    _report(run_trajectories(log, out, grasps, log_cfg, cfg), as_json)
+    _report(run_trajectories(log, out, grasps, log_cfg, cfg, urdf), as_json)
 
 
 def unlatch(
@@ -72,13 +74,14 @@ def unlatch(
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
     config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
     log_config: Path | None = typer.Option(None, "--log-config", help=LOG_CONFIG_HELP),
+    urdf: Path | None = typer.Option(None, "--urdf", help=URDF_HELP),
     as_json: JsonOpt = False,
 ) -> None:
     """Session phases and the unlatch analysis: turn attempts, mechanism, pull or push."""
     from doorlog.manip.stage import run_unlatch
 
     log_cfg, cfg = _cfgs(config, log_config)
-    res = run_unlatch(log, out, log_cfg, cfg)
+    res = run_unlatch(log, out, log_cfg, cfg, urdf)
     s = res.summary
     if not as_json:
         typer.echo(
@@ -93,7 +96,10 @@ def replan(
         ..., help="Output folder of `doorlog trajectories` and `doorlog unlatch`."
     ),
     urdf: Path | None = typer.Option(
-        None, "--urdf", help="Robot URDF (default: the project's HSR model)."
+        None,
+        "--urdf",
+        help="Robot URDF for IK (default: the /robot_description of the log info.json names, "
+        "else doorlog's HSR model).",
     ),
     config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
     as_json: JsonOpt = False,

@@ -9,6 +9,7 @@ import typer
 
 from doorlog.cli import exitcodes
 from doorlog.cli.jsonout import JsonOpt, emit
+from doorlog.errors import DoorlogError
 
 DEFAULT_SCENARIO = "cabinet-left"
 
@@ -49,7 +50,6 @@ def run(
 ) -> None:
     """Run a pipeline over LOG: every stage cached and resumable, results as Parquet in OUT."""
     from doorlog.config import load_yaml
-    from doorlog.errors import DoorlogError
     from doorlog.pipeline import load_pipeline, run_pipeline
     from doorlog.pipeline.lock import folder_lock
 
@@ -148,13 +148,28 @@ def view(
         None, "--log", help="The log (default: the one info.json names)."
     ),
     every: int = typer.Option(1, "--every", min=1, help="Log every n-th camera image."),
+    depth_every: int = typer.Option(
+        6, "--depth-every", min=1, help="Depth on every n-th frame (the bulk of the file)."
+    ),
+    spawn: bool = typer.Option(False, "--spawn", help="Also show it in a new rerun viewer."),
+    connect: str | None = typer.Option(
+        None,
+        "--connect",
+        help="Also stream it to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.",
+    ),
     as_json: JsonOpt = False,
 ) -> None:
-    """A rerun recording of a processed log: images, boxes, depth, poses, trajectory, model, wrench."""
-    from doorlog.report.view import build_recording
+    """A rerun recording of a processed log: camera with images, depth and boxes, the robot from
+    its URDF, grasps, trajectory, model, wrench, with a default layout (blueprint)."""
+    from doorlog.report.view import ViewOptions, build_recording
 
+    if spawn and connect:
+        raise DoorlogError("--spawn and --connect: choose one")
+    if spawn:
+        connect = _spawn_viewer()
     path = save or folder / "recording.rrd"
-    counts = build_recording(folder, path, log, every)
+    opts = ViewOptions(image_every=every, depth_every=depth_every, connect=connect)
+    counts = build_recording(folder, path, log, options=opts)
     if as_json:
         emit({"recording": path, "entities": len(counts), "entries": sum(counts.values()),
               "per_entity": counts})  # fmt: skip
@@ -162,3 +177,16 @@ def view(
     typer.echo(
         f"recording: {path} ({sum(counts.values())} entries in {len(counts)} entities); open it with: rerun {path}"
     )
+
+
+def _spawn_viewer() -> str:
+    """Start a rerun viewer (the ``rerun`` executable of rerun-sdk); its gRPC URL."""
+    import rerun as rr
+
+    try:
+        rr.spawn(connect=False)
+    except Exception as exc:  # noqa: BLE001 - no executable, no display, ...
+        raise DoorlogError(
+            f"cannot start a rerun viewer ({exc}); use --save and open the file"
+        ) from None
+    return "rerun+http://127.0.0.1:9876/proxy"

@@ -21,6 +21,7 @@ import numpy as np
 
 from doorlog.errors import DoorlogError
 from doorlog.geometry.config import IKConfig
+from doorlog.robot.description import RobotDescription
 
 ARM_JOINTS: tuple[str, ...] = (
     "arm_lift_joint",
@@ -51,7 +52,11 @@ class IKResult:
 class WholeBodyIK:
     """IK for a frame of the HSR (default ``hand_palm_link``) over base and arm joints."""
 
-    def __init__(self, urdf: str | Path | None = None, config: IKConfig | None = None) -> None:
+    def __init__(
+        self, urdf: str | Path | RobotDescription | None = None, config: IKConfig | None = None
+    ) -> None:
+        """``urdf``: a URDF file, a :class:`RobotDescription` (e.g. the log's), or None for
+        doorlog's HSR model."""
         import pinocchio as pin
 
         from doorlog.robot import HSRModel
@@ -59,9 +64,10 @@ class WholeBodyIK:
         self.pin = pin
         self.cfg = config or IKConfig()
         try:
-            hsr = HSRModel(urdf)
+            hsr = urdf.model() if isinstance(urdf, RobotDescription) else HSRModel(urdf)
         except (OSError, ValueError, RuntimeError) as exc:
-            raise DoorlogError(f"cannot build a robot model from {urdf}: {exc}") from None
+            where = urdf.where if isinstance(urdf, RobotDescription) else urdf
+            raise DoorlogError(f"cannot build a robot model from {where}: {exc}") from None
         full = hsr.model
         missing = [j for j in ARM_JOINTS if not full.existJointName(j)]
         if missing:

@@ -9,6 +9,7 @@ average grasp (:mod:`doorlog.geometry.ik`). Columns are documented in ``docs/gra
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -32,8 +33,11 @@ from doorlog.geometry.tracks import (
     stitch,
 )
 from doorlog.outputs import GraspSummary
+from doorlog.robot import description as robot_description
 from doorlog.schemas import FEATURES, GRASPS, IK, write_table
 from doorlog.util.geometry import matrix_to_quat
+
+_log = logging.getLogger(__name__)
 
 _XYZ = ("x", "y", "z")
 _Q = ("qx", "qy", "qz", "qw")
@@ -58,6 +62,7 @@ class StageResult:
     frames: int  # frames with at least one detection
     geometry_seconds: float  # features + grasps, without decoding or detection
     frames_seen: int = 0  # RGB-D frames of the log
+    robot: dict | None = None  # the robot model of the IK (RobotDescription.to_json)
 
     def summary(self, boxes: str) -> GraspSummary:
         """The stage's :class:`~doorlog.outputs.GraspSummary` (``boxes``: where boxes came from)."""
@@ -86,6 +91,7 @@ class StageResult:
             handle_tracks=int(g.loc[g["handle_id"] >= 0, "handle_id"].nunique()),
             ring_plane=int((f["handle_plane"] == "ring").sum()),
             reason=reason,
+            robot=self.robot,
         )
 
 
@@ -455,6 +461,9 @@ def run_stage(
     n_frames, n_seen, secs = 0, 0, 0.0
     grips: dict[int, np.ndarray] = {}  # per frame: where the hand would hold a handle (odom)
     with open_log(log_path) as reader:
+        robot = robot_description.resolve(
+            reader, log_cfg.topics.robot_description, urdf, _log.warning
+        )
         tf = load_tf(reader, log_cfg)
         for fr in iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames):
             n_seen += 1
@@ -511,9 +520,9 @@ def run_stage(
     if solve_ik and len(grasps):
         from doorlog.geometry.ik import WholeBodyIK
 
-        solver = WholeBodyIK(urdf, cfg.ik)
+        solver = WholeBodyIK(robot, cfg.ik)
     ik = track_table(grasps, cfg, solver)
-    return StageResult(features, grasps, ik, n_frames, secs, n_seen)
+    return StageResult(features, grasps, ik, n_frames, secs, n_seen, robot.to_json())
 
 
 def write_outputs(res: StageResult, out: str | Path) -> dict[str, Path]:

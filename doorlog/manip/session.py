@@ -198,7 +198,10 @@ def analyse_session(
         return SessionAnalysis(
             ph, _empty_unlatch("no joint states"), empty_att, empty_traj, warnings
         )
-    model = model or HSRModel()
+    if model is None:  # the log's own URDF, else doorlog's HSR model
+        from doorlog.robot.description import resolve
+
+        model = resolve(reader, log_cfg.topics.robot_description, warn=warnings.append).model()
     poses = palm_poses(sig, model)
     phases = find_phases(sig.joints.t_ns, _hand_signal(sig.joints, cfg), cfg.phases)
     if phases.grasp is None:

@@ -41,14 +41,28 @@ class StageOutput:
     summary: dict = field(default_factory=dict)
 
 
+def _robot(reader, log_cfg: LogConfig | None, urdf: str | Path | None, warnings: list[str]):
+    """The robot model of FK: ``urdf``, else the log's ``/robot_description``, else doorlog's."""
+    from doorlog.robot.description import resolve
+
+    topic = (log_cfg or LogConfig()).topics.robot_description
+    return resolve(reader, topic, urdf, warnings.append)
+
+
 def run_unlatch(
-    log: Path, out: Path, log_cfg: LogConfig | None = None, cfg: ManipConfig | None = None
+    log: Path,
+    out: Path,
+    log_cfg: LogConfig | None = None,
+    cfg: ManipConfig | None = None,
+    urdf: str | Path | None = None,
 ) -> StageOutput:
     """``phases.parquet``, ``unlatch.parquet``, ``unlatch_attempts.parquet`` and ``wrench.parquet``
-    (bias-compensated, palm frame)."""
+    (bias-compensated, palm frame). FK uses ``urdf``, else the log's URDF, else doorlog's."""
+    warnings: list[str] = []
     with open_log(log) as reader:
-        a = analyse_session(reader, log_cfg, cfg)
-    res = StageOutput(warnings=a.warnings)
+        robot = _robot(reader, log_cfg, urdf, warnings)
+        a = analyse_session(reader, log_cfg, cfg, robot.model())
+    res = StageOutput(warnings=warnings + a.warnings)
     for schema, df in (
         (PHASES, a.phases),
         (UNLATCH, a.unlatch),
@@ -57,7 +71,7 @@ def run_unlatch(
         (ROBOT_TRAJECTORY, a.trajectory),
     ):
         res.files.append(write_table(df, out / schema.file, schema))
-    res.summary = a.unlatch.iloc[0].to_dict()
+    res.summary = {**a.unlatch.iloc[0].to_dict(), "robot": robot.to_json()}
     return res
 
 
@@ -191,13 +205,16 @@ def run_trajectories(
     grasps: Path | None = None,
     log_cfg: LogConfig | None = None,
     cfg: ManipConfig | None = None,
+    urdf: str | Path | None = None,
 ) -> StageOutput:
     """``trajectory.parquet`` (the handle while the robot held it, or the human demo's moving
     handle), ``trajectory_summary.json`` and ``phases.parquet``."""
     cfg = cfg or ManipConfig()
+    warnings: list[str] = []
     with open_log(log) as reader:
-        a = analyse_session(reader, log_cfg, cfg)
-    res = StageOutput(warnings=list(a.warnings))
+        robot = _robot(reader, log_cfg, urdf, warnings)
+        a = analyse_session(reader, log_cfg, cfg, robot.model())
+    res = StageOutput(warnings=warnings + list(a.warnings))
     res.files.append(write_table(a.phases, out / PHASES.file, PHASES))
     traj, summary, warnings = trajectory_from(
         a.trajectory,
@@ -233,13 +250,33 @@ def _articulation(folder: Path) -> ArticulationResult:
     return ArticulationResult.load(folder)
 
 
+def _replan_robot(folder: Path, log: Path | None, urdf: Path | None, res: StageOutput):
+    """The IK's robot: ``urdf``, else the URDF of the log (given, or the one ``info.json``
+    names), else doorlog's."""
+    from doorlog.outputs import LogInfo
+    from doorlog.robot.description import builtin, from_file
+
+    if urdf is not None:
+        return from_file(urdf)
+    if log is None and (info := LogInfo.load_or_none(folder)) is not None:
+        log = Path(info.path) if Path(info.path).exists() else None
+    if log is None:
+        return builtin()
+    with open_log(log) as reader:
+        return _robot(reader, None, None, res.warnings)
+
+
 def run_replan(
-    folder: Path, urdf: Path | None = None, cfg: ManipConfig | None = None
+    folder: Path,
+    urdf: Path | None = None,
+    cfg: ManipConfig | None = None,
+    log: Path | None = None,
 ) -> StageOutput:
     """Replan the executed opening under the door's TSR: ``replan.parquet`` (joint path),
     ``replan_summary.parquet`` (planned vs executed, compliance) and ``compliance.parquet``.
 
-    The door's model is the articulation stage's fit (``articulation.json``): one fit per door."""
+    The door's model is the articulation stage's fit (``articulation.json``): one fit per door.
+    The IK's robot is ``urdf``, else the log's URDF, else doorlog's HSR model."""
     from doorlog.articulation.models import model_from_params
     from doorlog.geometry.ik import WholeBodyIK
     from doorlog.manip import compliance
@@ -292,7 +329,9 @@ def run_replan(
                 door = door_tsr_from_model(
                     model, params, palm0, cfg.trajectory.grasp_offset_m, amount, push
                 )
-                ik = WholeBodyIK(urdf)
+                robot = _replan_robot(folder, log, urdf, res)
+                ik = WholeBodyIK(robot, None)
+                row["robot"] = robot.source
                 start = ik.solve(palm0)
                 path, summ = plan_opening(door, ik, start.values if start.reachable else None)
                 row.update(

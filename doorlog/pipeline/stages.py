@@ -60,7 +60,9 @@ class GraspParams:
     # detections: the detector's boxes (default); truth: the simulator's, for ablations only
     boxes: str = bounded("detections", choices=("detections", "truth"))
     config: GraspConfig = field(default_factory=GraspConfig)
-    urdf: str | None = None  # robot model for IK (None: doorlog's HSR model)
+    urdf: str | None = (
+        None  # robot model for IK (None: the log's /robot_description, else doorlog's)
+    )
 
     def __post_init__(self) -> None:
         _exists(self.urdf, "grasp.urdf")
@@ -69,6 +71,12 @@ class GraspParams:
 @dataclass(frozen=True)
 class ManipParams:
     config: ManipConfig = field(default_factory=ManipConfig)
+    urdf: str | None = (
+        None  # robot model for FK (None: the log's /robot_description, else doorlog's)
+    )
+
+    def __post_init__(self) -> None:
+        _exists(self.urdf, "urdf")
 
 
 @dataclass(frozen=True)
@@ -88,6 +96,7 @@ class ArticulationParams:
 @dataclass(frozen=True)
 class ViewParams:
     every: int = bounded(1, ge=1)  # log every n-th camera image
+    depth_every: int = bounded(6, ge=1)  # depth on every n-th frame (the bulk of the recording)
 
 
 def _default_weights() -> Path:
@@ -206,13 +215,14 @@ def grasp(ctx: StageContext) -> None:
         "robot_trajectory.parquet",
     ),
     params=ManipParams,
+    key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [],
 )
 def unlatch(ctx: StageContext) -> None:
     """Session phases, the unlatch analysis (mechanism, pull or push) and the robot's handle
     trajectory while held (one pass over the joint states and the wrench)."""
     from doorlog.manip.stage import run_unlatch
 
-    res = run_unlatch(ctx.log, ctx.out, ctx.log_config, ctx.params.config)
+    res = run_unlatch(ctx.log, ctx.out, ctx.log_config, ctx.params.config, ctx.params.urdf)
     ctx.warnings.extend(res.warnings)
 
 
@@ -342,7 +352,7 @@ def articulation(ctx: StageContext) -> None:
 
 @stage(
     "replan",
-    inputs=("trajectory.parquet", "unlatch.parquet", "articulation.json"),
+    inputs=(LOG, "trajectory.parquet", "unlatch.parquet", "articulation.json"),
     outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
     params=ReplanParams,
     key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [],
@@ -352,7 +362,7 @@ def replan(ctx: StageContext) -> None:
     planned vs executed; compliance."""
     from doorlog.manip.stage import run_replan
 
-    res = run_replan(ctx.out, ctx.params.urdf, ctx.params.config)
+    res = run_replan(ctx.out, ctx.params.urdf, ctx.params.config, ctx.log)
     ctx.warnings.extend(res.warnings)
     if res.summary.get("status") != "ok":
         ctx.warn(f"replan: {res.summary.get('status')}")
@@ -402,13 +412,14 @@ def report(ctx: StageContext) -> None:
 )
 def view(ctx: StageContext) -> None:
     """The rerun recording of the processed log (``recording.rrd``; open with ``rerun``)."""
-    from doorlog.report.view import build_recording
+    from doorlog.report.view import ViewOptions, build_recording
 
+    opts = ViewOptions(image_every=ctx.params.every, depth_every=ctx.params.depth_every)
     build_recording(
         ctx.out,
         ctx.path("recording.rrd"),
         ctx.log,
-        ctx.params.every,
         log_cfg=ctx.log_config,
         warn=ctx.warn,
+        options=opts,
     )

@@ -1,19 +1,29 @@
 """A rerun recording of a processed log: the log's timeline with every stage's results.
 
-Entities: ``camera/rgb`` (images) with ``camera/rgb/boxes`` (detections), ``camera/depth``;
-``world/camera`` (pose) and ``world/camera/image`` (pinhole), ``world/robot/palm`` (hand pose by FK);
-``world/handles`` (centroids), ``world/normals`` (door normals), ``world/grasps`` (gripper goals)
-and ``world/grasp_frames/<handle_id>`` (their frames) per frame; ``world/roi`` and ``world/plane``
-(each door box's ROI points and plane inliers, every ``roi_every``-th frame);
- ``world/trajectory`` (the handle's path), ``world/model`` (the fitted line, or arc
-and axis); ``plots/wrench/{fx,fy,fz,tx,ty,tz}``; ``plots/posterior/{rigid,prismatic,revolute}``
-over the ``observations`` timeline.
+Entities (all in ``world``, odom, z up):
+
+- ``world/camera``: the camera pose per frame; ``world/camera/image``: its pinhole, with the
+  RGB image (``rgb``, JPEG), the depth (``depth``, a ``DepthImage`` in mm, every
+  ``depth_every``-th frame, which rerun back-projects into the 3-D view), the detections
+  (``boxes``) and the grasp stage's handle proposals (``proposals``) under it;
+- ``world/robot/links/<link>``: every link of the log's own URDF (``/robot_description``, else
+  doorlog's HSR model) posed by FK of the logged joint states and odometry, with its axes, and
+  ``world/robot/skeleton`` joining each link to its parent;
+- ``world/handles`` (centroids), ``world/normals`` (door normals), ``world/grasps`` (gripper
+  goals) and ``world/grasp_frames/<handle_id>`` per frame; ``world/roi`` and ``world/plane``
+  (each door box's ROI points and plane inliers, every ``roi_every``-th frame);
+  ``world/trajectory`` (the handle's path), ``world/model`` (the fitted line, or arc and axis);
+- ``plots/wrench/{fx,fy,fz,tx,ty,tz}`` and ``plots/posterior/{rigid,prismatic,revolute}`` (over
+  the ``observations`` timeline), sent as columns.
+
+A default blueprint lays out the 3-D view, the camera view and the two plots.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +36,14 @@ from doorlog.report.tables import table_or_none
 from doorlog.util.atomic import atomic_path
 
 TIMELINE = "log_time"
+CAMERA = "world/camera"  # the camera pose in odom
+IMAGE = f"{CAMERA}/image"  # its pinhole; the image plane's entities below
+RGB, DEPTH = f"{IMAGE}/rgb", f"{IMAGE}/depth"
+BOXES, PROPOSALS = f"{IMAGE}/boxes", f"{IMAGE}/proposals"
+ROBOT = "world/robot"
+#: depth on every 6th frame (2.5 Hz at 15 fps): the default 30 s session's recording stays
+#: under 40 MB (a depth frame is about 245 kB in the file, the rest of the session about 17 MB)
+DEPTH_EVERY = 6
 _log = logging.getLogger(__name__)
 
 
@@ -142,38 +160,42 @@ def _log_images(
     rec,
     log: Path,
     cfg: LogConfig,
-    image_every: int,
-    roi_every: int,
+    every: tuple[int, int, int],
     doors: pd.DataFrame | None,
     poses: dict[int, np.ndarray],
     counts: dict[str, int],
 ) -> None:
-    """RGB and depth images of the log, the ROI points and (once) the camera model."""
+    """RGB and depth under the camera's pinhole, the ROI points, and (once) the pinhole.
+    ``every``: the image, depth and ROI strides in frames."""
     import rerun as rr
 
     from doorlog.io import iter_rgbd_frames, open_log
 
+    image_every, depth_every, roi_every = every
     with open_log(log) as reader:
         pinhole = False
         for i, fr in enumerate(iter_rgbd_frames(reader, cfg.topics, cfg.frames)):
             if i % image_every:
                 continue
             _time(rec, fr.stamp_ns)
-            rec.log("camera/rgb", rr.Image(fr.rgb).compress(jpeg_quality=80))
-            rec.log("camera/depth", rr.DepthImage(np.nan_to_num(fr.depth, nan=0.0), meter=1.0))
-            _count(counts, "camera/rgb")
-            _count(counts, "camera/depth")
+            rec.log(RGB, rr.Image(fr.rgb).compress(jpeg_quality=80))
+            _count(counts, RGB)
+            if i % depth_every == 0:
+                mm = np.nan_to_num(fr.depth * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
+                rec.log(DEPTH, rr.DepthImage(np.clip(mm, 0, 65535).astype(np.uint16), meter=1000.0))
+                _count(counts, DEPTH)
             if doors is not None and i % roi_every == 0 and fr.info is not None:
                 n_pts = _log_roi(rec, fr, doors, poses)
                 if n_pts:
                     _count(counts, "world/roi")
             if fr.info is not None and not pinhole:
-                # the camera model, once: the frustum under the moving camera pose
+                # the camera model, once: RGB, depth and boxes live in its image plane
                 rec.log(
-                    "world/camera/image",
+                    IMAGE,
                     rr.Pinhole(
                         image_from_camera=fr.info.k,
                         resolution=[fr.rgb.shape[1], fr.rgb.shape[0]],
+                        image_plane_distance=0.3,
                     ),
                     static=True,
                 )
@@ -190,13 +212,13 @@ def _log_camera(rec, frames: pd.DataFrame | None, counts: dict[str, int]) -> Non
         if np.isfinite(r.cam_x):
             _time(rec, r.stamp_ns)
             rec.log(
-                "world/camera",
+                CAMERA,
                 rr.Transform3D(
                     translation=[r.cam_x, r.cam_y, r.cam_z],
                     quaternion=[r.cam_qx, r.cam_qy, r.cam_qz, r.cam_qw],
                 ),
             )
-            _count(counts, "world/camera")
+            _count(counts, CAMERA)
 
 
 def _log_boxes(rec, entity: str, t_ns: int, g: pd.DataFrame, labels: list[str],
@@ -224,7 +246,7 @@ def _log_detections(rec, dets: pd.DataFrame | None, counts: dict[str, int]) -> N
         return
     for t, g in dets.groupby("stamp_ns"):
         labels = [f"{c} {s:.2f}" for c, s in zip(g["class"], g.score, strict=True)]
-        _log_boxes(rec, "camera/rgb/boxes", int(t), g, labels, counts)
+        _log_boxes(rec, BOXES, int(t), g, labels, counts)
 
 
 def _log_proposals(rec, feats: pd.DataFrame | None, counts: dict[str, int]) -> None:
@@ -235,7 +257,7 @@ def _log_proposals(rec, feats: pd.DataFrame | None, counts: dict[str, int]) -> N
     props = feats[feats["source"] == "proposal"]
     for t, g in props.groupby("stamp_ns"):
         labels = [f"proposal: {s}" for s in g["status"]]
-        _log_boxes(rec, "camera/rgb/proposals", int(t), g, labels, counts, [0, 200, 255])
+        _log_boxes(rec, PROPOSALS, int(t), g, labels, counts, [0, 200, 255])
 
 
 def _log_grasps(rec, grasps: pd.DataFrame | None, counts: dict[str, int]) -> None:
@@ -282,7 +304,7 @@ def _log_grasps(rec, grasps: pd.DataFrame | None, counts: dict[str, int]) -> Non
 
 
 def _log_trajectory(rec, traj: pd.DataFrame | None, counts: dict[str, int]) -> None:
-    """The handle's path, and the palm pose (at most about 200 of them) when known."""
+    """The handle's path."""
     import rerun as rr
 
     if traj is None or not len(traj):
@@ -293,18 +315,6 @@ def _log_trajectory(rec, traj: pd.DataFrame | None, counts: dict[str, int]) -> N
         static=True,
     )
     _count(counts, "world/trajectory")
-    held = traj[traj.palm_x.notna()]  # a human demonstration has no palm poses
-    if len(held):
-        for r in held.iloc[:: max(1, len(held) // 200)].itertuples():
-            _time(rec, r.stamp_ns)
-            rec.log(
-                "world/robot/palm",
-                rr.Transform3D(
-                    translation=[r.palm_x, r.palm_y, r.palm_z],
-                    quaternion=[r.palm_qx, r.palm_qy, r.palm_qz, r.palm_qw],
-                ),
-            )
-            _count(counts, "world/robot/palm")
 
 
 def _log_model(rec, art: ArticulationResult | None, counts: dict[str, int]) -> None:
@@ -331,29 +341,122 @@ def _log_model(rec, art: ArticulationResult | None, counts: dict[str, int]) -> N
 
 
 def _log_posterior(rec, series: pd.DataFrame | None, counts: dict[str, int]) -> None:
-    """The model posteriors over the ``observations`` timeline."""
+    """The model posteriors over the ``observations`` timeline (one column per model)."""
     import rerun as rr
 
-    if series is None:
+    if series is None or not len(series):
         return
-    for r in series.itertuples():
-        rec.set_time("observations", sequence=int(r.n))
-        for m in ("rigid", "prismatic", "revolute"):
-            rec.log(f"plots/posterior/{m}", rr.Scalars(float(getattr(r, f"p_{m}"))))
-        _count(counts, "plots/posterior", 3)
+    index = [rr.TimeColumn("observations", sequence=series["n"].to_numpy(dtype=np.int64))]
+    for m in ("rigid", "prismatic", "revolute"):
+        values = series[f"p_{m}"].to_numpy(dtype=float)
+        rec.send_columns(
+            f"plots/posterior/{m}", indexes=index, columns=rr.Scalars.columns(scalars=values)
+        )
+        _count(counts, f"plots/posterior/{m}", len(values))
 
 
 def _log_wrench(rec, wrench: pd.DataFrame | None, counts: dict[str, int]) -> None:
-    """The six wrench components over the log timeline."""
+    """The six wrench components over the log timeline (one column each)."""
     import rerun as rr
 
-    if wrench is None:
+    if wrench is None or not len(wrench):
         return
-    for r in wrench.itertuples():
-        _time(rec, r.stamp_ns)
-        for c in ("fx", "fy", "fz", "tx", "ty", "tz"):
-            rec.log(f"plots/wrench/{c}", rr.Scalars(float(getattr(r, c))))
-    _count(counts, "plots/wrench", 6 * len(wrench))
+    index = [_time_column(wrench["stamp_ns"].to_numpy())]
+    for c in ("fx", "fy", "fz", "tx", "ty", "tz"):
+        values = wrench[c].to_numpy(dtype=float)
+        rec.send_columns(
+            f"plots/wrench/{c}", indexes=index, columns=rr.Scalars.columns(scalars=values)
+        )
+        _count(counts, f"plots/wrench/{c}", len(values))
+
+
+def _time_column(stamps_ns: np.ndarray):
+    import rerun as rr
+
+    return rr.TimeColumn(
+        TIMELINE, timestamp=np.asarray(stamps_ns, dtype=np.int64).astype("datetime64[ns]")
+    )
+
+
+def _log_robot(
+    rec, log: Path, cfg: LogConfig, hz: float, counts: dict[str, int], warn: Callable[[str], None]
+) -> None:
+    """Every link of the log's URDF posed by FK of the logged joints and odometry, about ``hz``
+    times a second: a transform column per link (with its axes) and the skeleton per sample."""
+    import rerun as rr
+    from scipy.spatial.transform import Rotation
+
+    from doorlog.io import open_log
+    from doorlog.manip.signals import read_signals
+    from doorlog.robot import BasePose
+    from doorlog.robot.description import resolve
+
+    with open_log(log) as reader:
+        desc = resolve(reader, cfg.topics.robot_description, warn=warn)
+        sig = read_signals(reader, cfg.topics)
+    js = sig.joints
+    if js is None or not len(js):
+        return
+    model = desc.model()
+    span = float(js.t_ns[-1] - js.t_ns[0]) / 1e9
+    idx = np.unique(np.linspace(0, len(js) - 1, max(2, int(span * hz) + 1)).astype(int))
+    t = js.t_ns[idx]
+    base = sig.base.at(t) if sig.base is not None else np.zeros((len(t), 3))
+    poses = [model.poses(js.at(i), BasePose(*b)) for i, b in zip(idx, base, strict=True)]
+    index = [_time_column(t)]
+    for link in poses[0]:
+        m = np.stack([p[link] for p in poses])
+        entity = f"{ROBOT}/links/{link}"
+        rec.log(entity, rr.TransformAxes3D(0.04), static=True)
+        quat = Rotation.from_matrix(m[:, :3, :3]).as_quat()
+        rec.send_columns(
+            entity,
+            indexes=index,
+            columns=rr.Transform3D.columns(translation=m[:, :3, 3], quaternion=quat),
+        )
+        _count(counts, entity, len(t))
+    edges = [(a, b) for a, b in model.link_edges() if a in poses[0] and b in poses[0]]
+    for k, p in enumerate(poses):
+        _time(rec, int(t[k]))
+        rec.log(
+            f"{ROBOT}/skeleton",
+            rr.LineStrips3D(
+                [[p[a][:3, 3], p[b][:3, 3]] for a, b in edges], colors=[200, 200, 210], radii=0.01
+            ),
+        )
+    _count(counts, f"{ROBOT}/skeleton", len(poses))
+    rec.log(ROBOT, rr.TextDocument(f"robot model: {desc.source} ({desc.where})"), static=True)
+
+
+def blueprint():
+    """The default layout: the 3-D scene beside the camera view, the wrench and the posteriors."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="scene (odom)", origin="world"),
+            rrb.Vertical(
+                rrb.Spatial2DView(name="camera", origin=IMAGE),
+                rrb.TimeSeriesView(name="wrench", origin="plots/wrench"),
+                rrb.TimeSeriesView(name="posterior", origin="plots/posterior"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=False,
+    )
+
+
+@dataclass(frozen=True)
+class ViewOptions:
+    """What the recording holds: every ``image_every``-th camera image, depth on every
+    ``depth_every``-th of those frames, ROI points every ``roi_every``-th, the robot ``robot_hz``
+    times a second; ``connect``: also stream to a viewer at this gRPC URL."""
+
+    image_every: int = 1
+    depth_every: int = DEPTH_EVERY
+    roi_every: int = 10
+    robot_hz: float = 15.0
+    connect: str | None = None
 
 
 def build_recording(
@@ -364,29 +467,33 @@ def build_recording(
     roi_every: int = 10,
     log_cfg: LogConfig | None = None,
     warn: Callable[[str], None] | None = None,
+    options: ViewOptions | None = None,
 ) -> dict[str, int]:
-    """Write ``save`` (.rrd) from the outputs in ``folder`` (and the log's images); entity counts."""
+    """Write ``save`` (.rrd) from the outputs in ``folder`` (and the log's images); entity counts.
+    ``options`` (when given) overrides ``image_every`` and ``roi_every``."""
     import rerun as rr
 
     folder = Path(folder)
     if not folder.is_dir():
         raise DoorlogError(f"{folder}: no such output folder")
+    opts = options or ViewOptions(image_every=image_every, roi_every=roi_every)
+    warn = warn or _log.warning
     counts: dict[str, int] = {}
     rec = rr.RecordingStream("doorlog", recording_id=folder.resolve().name)
     with atomic_path(save) as tmp:
-        rec.save(str(tmp))
+        sinks = [rr.FileSink(str(tmp))] + ([rr.GrpcSink(opts.connect)] if opts.connect else [])
+        rec.set_sinks(*sinks, default_blueprint=blueprint())
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         frames = table_or_none(folder, "frames.parquet")
         feats = table_or_none(folder, "features.parquet")
-        doors = _door_rows(feats)
-        poses = _camera_poses(frames)
-        dets = table_or_none(folder, "detections.parquet")
         log = _find_log(folder, log, warn)
         if log is not None:
             cfg = log_cfg or _log_config_of(folder)
-            _log_images(rec, log, cfg, image_every, roi_every, doors, poses, counts)
+            every = (opts.image_every, opts.depth_every, opts.roi_every)
+            _log_images(rec, log, cfg, every, _door_rows(feats), _camera_poses(frames), counts)
+            _log_robot(rec, log, cfg, opts.robot_hz, counts, warn)
         _log_camera(rec, frames, counts)
-        _log_detections(rec, dets, counts)
+        _log_detections(rec, table_or_none(folder, "detections.parquet"), counts)
         _log_proposals(rec, feats, counts)
         _log_grasps(rec, table_or_none(folder, "grasps.parquet"), counts)
         _log_trajectory(rec, table_or_none(folder, "trajectory.parquet"), counts)

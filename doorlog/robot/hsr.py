@@ -361,11 +361,16 @@ class BasePose:
 class HSRModel:
     """Forward kinematics of the HSR: named frame poses in ``odom`` from joints and base pose."""
 
-    def __init__(self, urdf_path: str | Path | None = None) -> None:
+    def __init__(self, urdf_path: str | Path | None = None, *, xml: str | None = None) -> None:
+        """From a URDF file, a URDF string (``xml``, e.g. a log's ``/robot_description``), or
+        doorlog's own table when neither is given."""
         import pinocchio as pin
 
         self._pin = pin
-        self.urdf = urdf_string() if urdf_path is None else Path(urdf_path).read_text()
+        if xml is not None:
+            self.urdf = xml
+        else:
+            self.urdf = urdf_string() if urdf_path is None else Path(urdf_path).read_text()
         self.model = pin.buildModelFromXML(self.urdf, pin.JointModelPlanar())
         self.data = self.model.createData()
         self.mimic = _mimics_from_urdf(self.urdf)
@@ -446,11 +451,16 @@ class HSRModel:
             if f.type != pin.FrameType.BODY or f.name == ROOT_LINK:
                 continue
             p, moving = f.parentFrame, False
-            while frames[p].type != pin.FrameType.BODY:
+            while p != 0 and frames[p].type != pin.FrameType.BODY:
                 moving |= frames[p].type == pin.FrameType.JOINT
                 p = frames[p].parentFrame
-            edges.append((frames[p].name, f.name, p, i, moving))
+            if p != 0:  # frame 0, the universe, is no link (a root other than base_footprint)
+                edges.append((frames[p].name, f.name, p, i, moving))
         return edges
+
+    def link_edges(self) -> list[tuple[str, str]]:
+        """(parent link, child link) of every link below the root: the robot's tree."""
+        return [(parent, child) for parent, child, *_ in self._tf_edges]
 
     def link_transforms(
         self, joints: Mapping[str, float], moving: bool | None = None
