@@ -77,6 +77,39 @@ def test_view_command_writes_a_recording(processed, cli, tmp_path):
     )
 
 
+def test_depth_at_a_lower_resolution_has_its_own_pinhole(processed, tmp_path):
+    import numpy as np
+    from rerun.chunk import RrdReader
+
+    from doorlog.report.view import ViewOptions, build_recording
+
+    log, out, _ = processed
+    counts = build_recording(out, tmp_path / "half.rrd", log,
+                             options=ViewOptions(depth_every=1, depth_scale=0.5))  # fmt: skip
+    frames = pd.read_parquet(out / "frames.parquet")
+    assert (
+        counts["world/camera/depth/image"] == len(frames)
+        and "world/camera/image/depth" not in counts
+    )
+    got = {}
+    for chunk in RrdReader(tmp_path / "half.rrd").stream():
+        if chunk.entity_path in ("/world/camera/depth", "/world/camera/image"):
+            b = chunk.to_record_batch()
+            got[chunk.entity_path] = (
+                np.array(b.column("Pinhole:image_from_camera").to_pylist()[0][0]).reshape(3, 3).T,
+                b.column("Pinhole:resolution").to_pylist()[0][0],
+            )
+        if chunk.entity_path == "/world/camera/depth/image":
+            fmt = chunk.to_record_batch().column("DepthImage:format").to_pylist()[0][0]
+    (k, (w, h)), (ks, (ws, hs)) = got["/world/camera/image"], got["/world/camera/depth"]
+    assert (ws, hs) == (round(w / 2), round(h / 2)) and (fmt["width"], fmt["height"]) == (ws, hs)
+    # a scaled pixel's centre sees along the ray of the full-resolution point it covers
+    for u, v in ((0, 0), (ws - 1, hs - 1), (ws // 3, hs // 2)):
+        ray_s = np.linalg.solve(ks, [u, v, 1.0])
+        ray = np.linalg.solve(k, [(u + 0.5) * 2 - 0.5, (v + 0.5) * 2 - 0.5, 1.0])
+        np.testing.assert_allclose(ray_s / ray_s[2], ray / ray[2], atol=1e-9)
+
+
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # a streamed save has none
 def test_view_streams_to_a_running_viewer(processed, cli, tmp_path):
     """--connect sends the same recording to a rerun gRPC server (here a headless one that saves

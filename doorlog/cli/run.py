@@ -151,6 +151,13 @@ def view(
     depth_every: int = typer.Option(
         6, "--depth-every", min=1, help="Depth on every n-th frame (the bulk of the file)."
     ),
+    depth_scale: float = typer.Option(
+        1.0,
+        "--depth-scale",
+        min=0.05,
+        max=1.0,
+        help="Depth resolution, a fraction of the image's (below 1: under a pinhole of its own).",
+    ),
     spawn: bool = typer.Option(False, "--spawn", help="Also show it in a new rerun viewer."),
     connect: str | None = typer.Option(
         None,
@@ -168,7 +175,9 @@ def view(
     if spawn:
         connect = _spawn_viewer()
     path = save or folder / "recording.rrd"
-    opts = ViewOptions(image_every=every, depth_every=depth_every, connect=connect)
+    opts = ViewOptions(
+        image_every=every, depth_every=depth_every, depth_scale=depth_scale, connect=connect
+    )
     counts = build_recording(folder, path, log, options=opts)
     if as_json:
         emit({"recording": path, "entities": len(counts), "entries": sum(counts.values()),

@@ -447,8 +447,10 @@ def run_stage(
     urdf: str | Path | None = None,
     solve_ik: bool = True,
     on_frame: Callable[[], None] | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> StageResult:
-    """Run the stage on a log with detections from ``source(stamp_ns, rgb)``."""
+    """Run the stage on a log with detections from ``source(stamp_ns, rgb)``; ``warn`` gets
+    what the caller should report (an unusable robot description)."""
     from doorlog.io import iter_rgbd_frames, open_log
     from doorlog.io.frame_table import load_tf
 
@@ -462,7 +464,7 @@ def run_stage(
     grips: dict[int, np.ndarray] = {}  # per frame: where the hand would hold a handle (odom)
     with open_log(log_path) as reader:
         robot = robot_description.resolve(
-            reader, log_cfg.topics.robot_description, urdf, _log.warning
+            reader, log_cfg.topics.robot_description, urdf, warn or _log.warning
         )
         tf = load_tf(reader, log_cfg)
         for fr in iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames):

@@ -210,11 +210,11 @@ def run_trajectories(
     """``trajectory.parquet`` (the handle while the robot held it, or the human demo's moving
     handle), ``trajectory_summary.json`` and ``phases.parquet``."""
     cfg = cfg or ManipConfig()
-    warnings: list[str] = []
+    robot_warnings: list[str] = []
     with open_log(log) as reader:
-        robot = _robot(reader, log_cfg, urdf, warnings)
+        robot = _robot(reader, log_cfg, urdf, robot_warnings)
         a = analyse_session(reader, log_cfg, cfg, robot.model())
-    res = StageOutput(warnings=warnings + list(a.warnings))
+    res = StageOutput(warnings=robot_warnings + list(a.warnings))
     res.files.append(write_table(a.phases, out / PHASES.file, PHASES))
     traj, summary, warnings = trajectory_from(
         a.trajectory,
@@ -250,7 +250,9 @@ def _articulation(folder: Path) -> ArticulationResult:
     return ArticulationResult.load(folder)
 
 
-def _replan_robot(folder: Path, log: Path | None, urdf: Path | None, res: StageOutput):
+def _replan_robot(
+    folder: Path, log: Path | None, urdf: Path | None, log_cfg: LogConfig | None, res: StageOutput
+):
     """The IK's robot: ``urdf``, else the URDF of the log (given, or the one ``info.json``
     names), else doorlog's."""
     from doorlog.outputs import LogInfo
@@ -263,7 +265,7 @@ def _replan_robot(folder: Path, log: Path | None, urdf: Path | None, res: StageO
     if log is None:
         return builtin()
     with open_log(log) as reader:
-        return _robot(reader, None, None, res.warnings)
+        return _robot(reader, log_cfg, None, res.warnings)
 
 
 def run_replan(
@@ -271,6 +273,7 @@ def run_replan(
     urdf: Path | None = None,
     cfg: ManipConfig | None = None,
     log: Path | None = None,
+    log_cfg: LogConfig | None = None,
 ) -> StageOutput:
     """Replan the executed opening under the door's TSR: ``replan.parquet`` (joint path),
     ``replan_summary.parquet`` (planned vs executed, compliance) and ``compliance.parquet``.
@@ -329,7 +332,7 @@ def run_replan(
                 door = door_tsr_from_model(
                     model, params, palm0, cfg.trajectory.grasp_offset_m, amount, push
                 )
-                robot = _replan_robot(folder, log, urdf, res)
+                robot = _replan_robot(folder, log, urdf, log_cfg, res)
                 ik = WholeBodyIK(robot, None)
                 row["robot"] = robot.source
                 start = ik.solve(palm0)

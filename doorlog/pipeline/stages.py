@@ -71,12 +71,15 @@ class GraspParams:
 @dataclass(frozen=True)
 class ManipParams:
     config: ManipConfig = field(default_factory=ManipConfig)
-    urdf: str | None = (
-        None  # robot model for FK (None: the log's /robot_description, else doorlog's)
-    )
+
+
+@dataclass(frozen=True)
+class UnlatchParams:
+    config: ManipConfig = field(default_factory=ManipConfig)
+    urdf: str | None = None  # FK's robot (None: the log's /robot_description, else doorlog's)
 
     def __post_init__(self) -> None:
-        _exists(self.urdf, "urdf")
+        _exists(self.urdf, "unlatch.urdf")
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,7 @@ class ArticulationParams:
 class ViewParams:
     every: int = bounded(1, ge=1)  # log every n-th camera image
     depth_every: int = bounded(6, ge=1)  # depth on every n-th frame (the bulk of the recording)
+    depth_scale: float = bounded(1.0, gt=0.0, le=1.0)  # depth resolution
 
 
 def _default_weights() -> Path:
@@ -196,7 +200,7 @@ def grasp(ctx: StageContext) -> None:
     if kind == "truth":
         ctx.warn("grasp: boxes from the simulator's ground truth (LOG.truth.parquet)")
     p: GraspParams = ctx.params
-    res = run_stage(ctx.log, source, p.config, ctx.log_config, p.urdf)
+    res = run_stage(ctx.log, source, p.config, ctx.log_config, p.urdf, warn=ctx.warn)
     write_outputs(res, ctx.out)
     summary = res.summary(kind)
     if summary.status != "ok":
@@ -214,7 +218,7 @@ def grasp(ctx: StageContext) -> None:
         "wrench.parquet",
         "robot_trajectory.parquet",
     ),
-    params=ManipParams,
+    params=UnlatchParams,
     key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [],
 )
 def unlatch(ctx: StageContext) -> None:
@@ -362,7 +366,7 @@ def replan(ctx: StageContext) -> None:
     planned vs executed; compliance."""
     from doorlog.manip.stage import run_replan
 
-    res = run_replan(ctx.out, ctx.params.urdf, ctx.params.config, ctx.log)
+    res = run_replan(ctx.out, ctx.params.urdf, ctx.params.config, ctx.log, ctx.log_config)
     ctx.warnings.extend(res.warnings)
     if res.summary.get("status") != "ok":
         ctx.warn(f"replan: {res.summary.get('status')}")
@@ -414,7 +418,8 @@ def view(ctx: StageContext) -> None:
     """The rerun recording of the processed log (``recording.rrd``; open with ``rerun``)."""
     from doorlog.report.view import ViewOptions, build_recording
 
-    opts = ViewOptions(image_every=ctx.params.every, depth_every=ctx.params.depth_every)
+    p = ctx.params
+    opts = ViewOptions(image_every=p.every, depth_every=p.depth_every, depth_scale=p.depth_scale)
     build_recording(
         ctx.out,
         ctx.path("recording.rrd"),

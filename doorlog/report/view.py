@@ -40,6 +40,10 @@ CAMERA = "world/camera"  # the camera pose in odom
 IMAGE = f"{CAMERA}/image"  # its pinhole; the image plane's entities below
 RGB, DEPTH = f"{IMAGE}/rgb", f"{IMAGE}/depth"
 BOXES, PROPOSALS = f"{IMAGE}/boxes", f"{IMAGE}/proposals"
+#: depth below full resolution gets a pinhole of its own (rerun back-projects a depth image
+#: through its pinhole's intrinsics, which must be those of the depth image's pixels)
+DEPTH_CAMERA = f"{CAMERA}/depth"
+DEPTH_SCALED = f"{DEPTH_CAMERA}/image"
 ROBOT = "world/robot"
 #: depth on every 6th frame (2.5 Hz at 15 fps): the default 30 s session's recording stays
 #: under 40 MB (a depth frame is about 245 kB in the file, the rest of the session about 17 MB)
@@ -156,22 +160,53 @@ def _find_log(folder: Path, log: Path | None, warn: Callable[[str], None] | None
     return log
 
 
+def _scaled_pinhole(k: np.ndarray, width: int, height: int, scale: float):
+    """The pinhole of the image resized by ``scale`` (pixel centres kept)."""
+    import rerun as rr
+
+    ks = np.array(k, dtype=float).reshape(3, 3).copy()
+    ks[0, 0] *= scale
+    ks[1, 1] *= scale
+    ks[0, 2] = (ks[0, 2] + 0.5) * scale - 0.5
+    ks[1, 2] = (ks[1, 2] + 0.5) * scale - 0.5
+    size = [max(1, round(width * scale)), max(1, round(height * scale))]
+    return rr.Pinhole(image_from_camera=ks, resolution=size, image_plane_distance=0.3), size
+
+
+def _log_depth(rec, fr, scale: float, counts: dict[str, int]) -> None:
+    """The frame's depth in mm: under the RGB's pinhole, or (``scale`` < 1) resized under
+    :data:`DEPTH_CAMERA`'s pinhole."""
+    import cv2
+    import rerun as rr
+
+    mm = np.nan_to_num(fr.depth * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
+    mm = np.clip(mm, 0, 65535).astype(np.uint16)
+    entity = DEPTH
+    if scale < 1.0 and fr.info is not None:
+        pinhole, size = _scaled_pinhole(fr.info.k, mm.shape[1], mm.shape[0], scale)
+        if DEPTH_CAMERA not in counts:
+            rec.log(DEPTH_CAMERA, pinhole, static=True)
+            counts[DEPTH_CAMERA] = 1
+        mm, entity = cv2.resize(mm, tuple(size), interpolation=cv2.INTER_NEAREST), DEPTH_SCALED
+    rec.log(entity, rr.DepthImage(mm, meter=1000.0))
+    _count(counts, entity)
+
+
 def _log_images(
     rec,
     log: Path,
     cfg: LogConfig,
-    every: tuple[int, int, int],
+    opts: ViewOptions,
     doors: pd.DataFrame | None,
     poses: dict[int, np.ndarray],
     counts: dict[str, int],
 ) -> None:
-    """RGB and depth under the camera's pinhole, the ROI points, and (once) the pinhole.
-    ``every``: the image, depth and ROI strides in frames."""
+    """RGB and depth under the camera's pinhole, the ROI points, and (once) the pinhole."""
     import rerun as rr
 
     from doorlog.io import iter_rgbd_frames, open_log
 
-    image_every, depth_every, roi_every = every
+    image_every, depth_every, roi_every = opts.image_every, opts.depth_every, opts.roi_every
     with open_log(log) as reader:
         pinhole = False
         for i, fr in enumerate(iter_rgbd_frames(reader, cfg.topics, cfg.frames)):
@@ -181,9 +216,7 @@ def _log_images(
             rec.log(RGB, rr.Image(fr.rgb).compress(jpeg_quality=80))
             _count(counts, RGB)
             if i % depth_every == 0:
-                mm = np.nan_to_num(fr.depth * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
-                rec.log(DEPTH, rr.DepthImage(np.clip(mm, 0, 65535).astype(np.uint16), meter=1000.0))
-                _count(counts, DEPTH)
+                _log_depth(rec, fr, opts.depth_scale, counts)
             if doors is not None and i % roi_every == 0 and fr.info is not None:
                 n_pts = _log_roi(rec, fr, doors, poses)
                 if n_pts:
@@ -454,6 +487,7 @@ class ViewOptions:
 
     image_every: int = 1
     depth_every: int = DEPTH_EVERY
+    depth_scale: float = 1.0  # depth resolution (0, 1]: below 1 under a pinhole of its own
     roi_every: int = 10
     robot_hz: float = 15.0
     connect: str | None = None
@@ -489,8 +523,7 @@ def build_recording(
         log = _find_log(folder, log, warn)
         if log is not None:
             cfg = log_cfg or _log_config_of(folder)
-            every = (opts.image_every, opts.depth_every, opts.roi_every)
-            _log_images(rec, log, cfg, every, _door_rows(feats), _camera_poses(frames), counts)
+            _log_images(rec, log, cfg, opts, _door_rows(feats), _camera_poses(frames), counts)
             _log_robot(rec, log, cfg, opts.robot_hz, counts, warn)
         _log_camera(rec, frames, counts)
         _log_detections(rec, table_or_none(folder, "detections.parquet"), counts)
