@@ -148,9 +148,38 @@ def test_view_streams_to_a_running_viewer(processed, cli, tmp_path):
     finally:
         os.killpg(proc.pid, signal.SIGINT)  # the server finishes the file on Ctrl-C
         proc.wait(timeout=30)
-    assert read_recording(received)[0] == read_recording(tmp_path / "x.rrd")[0]
+    got, want = read_recording(received)[0], read_recording(tmp_path / "x.rrd")[0]
+    for rows in (got, want):  # the stream's own recording properties, not the recording's data
+        rows.pop("/__properties", None)
+    assert got == want and len(got) > 20
     code, _, err = cli("view", out, "--spawn", "--connect", url)
     assert code == 3 and "choose one" in err
+    # nothing listens any more: a one-line error, and the file is written all the same
+    code, _, err = cli("view", out, "--save", tmp_path / "z.rrd", "--connect", url)
+    assert code == 3 and "no rerun viewer at" in err and (tmp_path / "z.rrd").stat().st_size > 0
+
+
+def test_view_spawn_opens_the_written_file(processed, cli, tmp_path, monkeypatch):
+    """--spawn starts the viewer on the finished file; a viewer that cannot start (no display)
+    is a warning, not a lost recording."""
+    import subprocess
+
+    started = []
+
+    class Viewer:
+        def __init__(self, args, **kw):
+            started.append(args)
+            assert kw.get("start_new_session")
+
+        def wait(self, timeout=None):
+            return 1  # as rerun exits on a machine without a display
+
+    monkeypatch.setattr(subprocess, "Popen", Viewer)
+    _, out, _ = processed
+    code, _, err = cli("view", out, "--save", tmp_path / "s.rrd", "--spawn")
+    assert code == 0, err
+    assert started and started[0][-1] == str(tmp_path / "s.rrd") and started[0][0].endswith("rerun")
+    assert "viewer exited with code 1" in err and (tmp_path / "s.rrd").stat().st_size > 0
 
 
 def test_batch_over_all_scenarios_same_on_both_executors(sim_log, tmp_path):

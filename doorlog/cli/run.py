@@ -172,13 +172,13 @@ def view(
 
     if spawn and connect:
         raise DoorlogError("--spawn and --connect: choose one")
-    if spawn:
-        connect = _spawn_viewer()
     path = save or folder / "recording.rrd"
     opts = ViewOptions(
         image_every=every, depth_every=depth_every, depth_scale=depth_scale, connect=connect
     )
     counts = build_recording(folder, path, log, options=opts)
+    if spawn:
+        _spawn_viewer(path)
     if as_json:
         emit({"recording": path, "entities": len(counts), "entries": sum(counts.values()),
               "per_entity": counts})  # fmt: skip
@@ -188,14 +188,22 @@ def view(
     )
 
 
-def _spawn_viewer() -> str:
-    """Start a rerun viewer (the ``rerun`` executable of rerun-sdk); its gRPC URL."""
-    import rerun as rr
+def _spawn_viewer(path: Path) -> None:
+    """Open the written recording in a new rerun viewer (rerun-sdk's ``rerun`` executable)."""
+    import shutil
+    import subprocess
+    import sys
 
+    exe = Path(sys.executable).parent / "rerun"
+    exe = exe if exe.exists() else shutil.which("rerun")
+    if exe is None:
+        raise DoorlogError(f"no rerun viewer executable; open {path} with rerun yourself")
+    proc = subprocess.Popen([str(exe), str(path)], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
-        rr.spawn(connect=False)
-    except Exception as exc:  # noqa: BLE001 - no executable, no display, ...
-        raise DoorlogError(
-            f"cannot start a rerun viewer ({exc}); use --save and open the file"
-        ) from None
-    return "rerun+http://127.0.0.1:9876/proxy"
+        code = proc.wait(timeout=2.0)
+    except subprocess.TimeoutExpired:
+        return  # the viewer is up
+    if code:
+        typer.echo(f"warning: the rerun viewer exited with code {code} (no display?); "
+                   f"the recording is in {path}", err=True)  # fmt: skip

@@ -515,8 +515,7 @@ def build_recording(
     counts: dict[str, int] = {}
     rec = rr.RecordingStream("doorlog", recording_id=folder.resolve().name)
     with atomic_path(save) as tmp:
-        sinks = [rr.FileSink(str(tmp))] + ([rr.GrpcSink(opts.connect)] if opts.connect else [])
-        rec.set_sinks(*sinks, default_blueprint=blueprint())
+        rec.set_sinks(rr.FileSink(str(tmp)), default_blueprint=blueprint())
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         frames = table_or_none(folder, "frames.parquet")
         feats = table_or_none(folder, "features.parquet")
@@ -535,4 +534,35 @@ def build_recording(
         _log_wrench(rec, table_or_none(folder, "wrench.parquet"), counts)
         rec.flush()
         rec.disconnect()
+    if opts.connect:
+        stream_recording(Path(save), opts.connect, folder.resolve().name)
     return counts
+
+
+def stream_recording(path: Path, url: str, recording_id: str) -> None:
+    """Send the finished recording ``path`` to the viewer or server at ``url`` (after the file is
+    written, so a viewer that is not there never costs the file)."""
+    import socket
+    from urllib.parse import urlparse
+
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    where = urlparse(url.replace("rerun+", "", 1))
+    try:
+        socket.create_connection((where.hostname or "127.0.0.1", where.port or 9876), 5).close()
+    except OSError as exc:
+        raise DoorlogError(
+            f"no rerun viewer at {url} ({exc.strerror or exc}); the recording is in {path}"
+        ) from None
+    rec = rr.RecordingStream("doorlog", recording_id=recording_id)
+    try:
+        rec.connect_grpc(url, default_blueprint=blueprint())
+        rec.send_chunks(RrdReader(path).stream())
+        rec.flush()
+    except RuntimeError as exc:
+        raise DoorlogError(
+            f"streaming to {url} failed ({exc}); the recording is in {path}"
+        ) from None
+    finally:
+        rec.disconnect()
