@@ -138,3 +138,12 @@ def test_logs_layout_is_log_config_not_config(sim_log, tmp_path, cli):
     doc = _one_document(out)
     assert doc["summary"]["status"] == "no wrench topic"
     assert any("wrist wrench" in w for w in doc["warnings"]) and "wrist wrench" in err
+
+
+def test_view_depth_rate_has_one_default():
+    from doorlog.pipeline.stages import ViewParams
+    from doorlog.report.view import DEPTH_EVERY, ViewOptions
+
+    view = dict(LEAVES)[("view",)]
+    assert _options(view)["--depth-every"].default == ViewParams().depth_every == DEPTH_EVERY
+    assert ViewOptions().depth_every == DEPTH_EVERY

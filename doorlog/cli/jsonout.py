@@ -40,7 +40,3 @@ def emit(obj: Any) -> None:
     """Print ``obj`` as one line of strict JSON on stdout."""
     typer.echo(json.dumps(jsonable(obj), allow_nan=False))
 
-
-def say(message: str, as_json: bool) -> None:
-    """A human-readable line: stdout normally, stderr under ``--json``."""
-    typer.echo(message, err=as_json)

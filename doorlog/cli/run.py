@@ -149,7 +149,7 @@ def view(
     ),
     every: int = typer.Option(1, "--every", min=1, help="Log every n-th camera image."),
     depth_every: int = typer.Option(
-        6, "--depth-every", min=1, help="Depth on every n-th frame (the bulk of the file)."
+        8, "--depth-every", min=1, help="Depth on every n-th frame (the bulk of the file)."
     ),
     depth_scale: float = typer.Option(
         1.0,

@@ -167,21 +167,18 @@ def _local(
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
     """A clear error, instead of Ray's minutes of retries, when nothing listens at ``host:port``
     (``auto`` and ``ray://`` client addresses are left to Ray)."""
-    import socket
+    from doorlog.util.net import not_listening
 
     if address == "auto" or "://" in address:
         return
     host, sep, port = address.rpartition(":")
     if not sep or not port.isdigit():
         raise DoorlogError(f"--address {address!r}: expected HOST:PORT of a Ray head (or auto)")
-    try:
-        with socket.create_connection((host, int(port)), timeout=timeout_s):
-            pass
-    except OSError as exc:
+    if (why := not_listening(host, int(port), timeout_s)) is not None:
         raise DoorlogError(
-            f"no Ray cluster at {address} ({exc.strerror or exc}); start one with "
-            "`ray start --head` (docs/pipeline.md)"
-        ) from None
+            f"no Ray cluster at {address} ({why}); start one with `ray start --head` "
+            "(docs/pipeline.md)"
+        )
 
 
 def _ray(

@@ -99,7 +99,7 @@ class ArticulationParams:
 @dataclass(frozen=True)
 class ViewParams:
     every: int = bounded(1, ge=1)  # log every n-th camera image
-    depth_every: int = bounded(6, ge=1)  # depth on every n-th frame (the bulk of the recording)
+    depth_every: int = bounded(8, ge=1)  # depth on every n-th frame (= report.view.DEPTH_EVERY)
     depth_scale: float = bounded(1.0, gt=0.0, le=1.0)  # depth resolution
 
 

@@ -21,6 +21,7 @@ A default blueprint lays out the 3-D view, the camera view and the two plots.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -45,9 +46,9 @@ BOXES, PROPOSALS = f"{IMAGE}/boxes", f"{IMAGE}/proposals"
 DEPTH_CAMERA = f"{CAMERA}/depth"
 DEPTH_SCALED = f"{DEPTH_CAMERA}/image"
 ROBOT = "world/robot"
-#: depth on every 6th frame (2.5 Hz at 15 fps): the default 30 s session's recording stays
-#: under 40 MB (a depth frame is about 245 kB in the file, the rest of the session about 17 MB)
-DEPTH_EVERY = 6
+#: depth on every 8th frame (1.9 Hz at 15 fps): 30 s sessions' recordings stay under 40 MB (a
+#: depth frame is about 245 kB in the file, the rest of a session 15-25 MB; docs/pipeline.md)
+DEPTH_EVERY = 8
 _log = logging.getLogger(__name__)
 
 
@@ -426,7 +427,8 @@ def _log_robot(
 
     with open_log(log) as reader:
         desc = resolve(reader, cfg.topics.robot_description, warn=warn)
-        sig = read_signals(reader, cfg.topics)
+        # joints and odometry only: the wrench is not drawn
+        sig = read_signals(reader, dataclasses.replace(cfg.topics, wrench=[]))
     js = sig.joints
     if js is None or not len(js):
         return
@@ -542,19 +544,16 @@ def build_recording(
 def stream_recording(path: Path, url: str, recording_id: str) -> None:
     """Send the finished recording ``path`` to the viewer or server at ``url`` (after the file is
     written, so a viewer that is not there never costs the file)."""
-    import socket
     from urllib.parse import urlparse
 
     import rerun as rr
     from rerun.chunk import RrdReader
 
+    from doorlog.util.net import not_listening
+
     where = urlparse(url.replace("rerun+", "", 1))
-    try:
-        socket.create_connection((where.hostname or "127.0.0.1", where.port or 9876), 5).close()
-    except OSError as exc:
-        raise DoorlogError(
-            f"no rerun viewer at {url} ({exc.strerror or exc}); the recording is in {path}"
-        ) from None
+    if (why := not_listening(where.hostname or "127.0.0.1", where.port or 9876)) is not None:
+        raise DoorlogError(f"no rerun viewer at {url} ({why}); the recording is in {path}")
     rec = rr.RecordingStream("doorlog", recording_id=recording_id)
     try:
         rec.connect_grpc(url, default_blueprint=blueprint())

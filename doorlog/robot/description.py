@@ -9,7 +9,7 @@ without one, or with one that lacks what the stages need (then with a warning).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -32,11 +32,15 @@ class RobotDescription:
     xml: str
     source: str
     where: str  # the topic, the file, or doorlog's module
+    _model: HSRModel | None = field(default=None, init=False, repr=False, compare=False)
 
     def model(self) -> HSRModel:
-        from doorlog.robot.hsr import HSRModel
+        """The Pinocchio model, built once (:func:`check` and the stages share it)."""
+        if self._model is None:
+            from doorlog.robot.hsr import HSRModel
 
-        return HSRModel(xml=self.xml)
+            object.__setattr__(self, "_model", HSRModel(xml=self.xml))
+        return self._model
 
     def to_json(self) -> dict[str, str]:
         return {"source": self.source, "where": self.where}
