@@ -39,4 +39,3 @@ def jsonable(o: Any) -> Any:
 def emit(obj: Any) -> None:
     """Print ``obj`` as one line of strict JSON on stdout."""
     typer.echo(json.dumps(jsonable(obj), allow_nan=False))
-
