@@ -3,7 +3,8 @@
 Run: ``.venv/bin/python bench/articulation.py [--repeats 20] [--json]``. Single-threaded numpy
 is recommended for stable figures (``OMP_NUM_THREADS=1``, set below when unset). Targets
 (issue 6): under 20 ms per fit at 500 observations; under 2 s to merge a new trajectory against
-1000 stored ones. Also timed: the hinged door's refinement on the hand's orientations
+1000 stored ones. Issue 18: the semantic map's association of a batch of 1000 logs under 1 s;
+the prior store built from 1000 trajectories by Algorithm 6.2 (``PriorStore.add``). Also timed: the hinged door's refinement on the hand's orientations
 (``hand_turn.refine_selection``, the pipeline's robot sessions only), against ``fit_all`` on the
 same arcs.
 """
@@ -129,11 +130,87 @@ def bench_merge(store: PriorStore, cfg: ArticulationConfig, repeats: int = 5) ->
     }
 
 
+def make_signatures(size: int, rng: np.random.Generator) -> list:
+    """``size`` door signatures of simulated scenes' doors (truth), with observation noise."""
+    from dataclasses import replace
+
+    from doorlog.articulation.signature import DoorSignature
+    from doorlog.sim.scene import build_scene
+    from doorlog.sim.truth import door_table
+
+    sigs = []
+    seed = 700_000
+    while len(sigs) < size:
+        for d in door_table(build_scene(seed), "", False).itertuples():
+            rev = d.joint == "revolute"
+            nan3 = np.full(3, np.nan)
+            sig = DoorSignature(
+                d.cls, d.joint, np.array([d.handle_x, d.handle_y, d.handle_z]),
+                np.array([d.normal_x, d.normal_y, 0.0]), d.hinge_side,
+                np.array([d.origin_x, d.origin_y, d.origin_z]) if rev else nan3,
+                d.radius if rev else float("nan"),
+                nan3 if rev else np.array([d.axis_x, d.axis_y, d.axis_z]),
+                d.width, d.height, d.handle_orientation,
+            )  # fmt: skip
+            sigs.append(replace(sig, handle=sig.handle + rng.normal(0, 0.005, 3)))
+        seed += 1
+    return sigs[:size]
+
+
+def bench_map_lookup(size: int, cfg: ArticulationConfig) -> dict[str, float]:
+    """A batch of ``size`` logs associated against a map of ``size`` doors: seconds for all
+    lookups (``SemanticMap.associate``), and for the same lookups interleaved with adding each
+    door (the batch's pattern: the signature table is rebuilt after every add)."""
+    from doorlog.articulation.semantic_map import DoorRecord, SemanticMap
+
+    rng = np.random.default_rng(11)
+    stored, queries = make_signatures(size, rng), make_signatures(size, rng)
+    smap = SemanticMap(cfg)
+    traj = np.zeros((2, 3))
+    for i, s in enumerate(stored):
+        smap.doors[f"d{i}"] = DoorRecord(f"d{i}", s.door_class, s.handle, None, s.model, 1.0, {},
+                                         traj, signature=s)  # fmt: skip
+    smap._table = None
+    t0 = time.perf_counter()
+    found = sum(smap.associate(q)[0] is not None for q in queries)
+    lookup_s = time.perf_counter() - t0
+    grow = SemanticMap(cfg)
+    t0 = time.perf_counter()
+    for i, q in enumerate(queries):
+        grow.associate(q)
+        grow.doors[f"d{i}"] = DoorRecord(f"d{i}", q.door_class, q.handle, None, q.model, 1.0, {},
+                                         traj, signature=q)  # fmt: skip
+        grow._table = None  # what ``add`` does
+    batch_s = time.perf_counter() - t0
+    return {"doors": float(size), "lookup_s": lookup_s, "batch_s": batch_s,
+            "matched": float(found)}  # fmt: skip
+
+
+def bench_store_build(size: int, cfg: ArticulationConfig, n_obs: int = 60) -> dict[str, float]:
+    """Algorithm 6.2 over ``size`` trajectories (``PriorStore.add``: own fit, pruning, joint
+    refits), the way a batch builds its store."""
+    rng = np.random.default_rng(13)
+    trajs = []
+    for i in range(size):
+        if i % 3 == 2:
+            trajs.append(sim.drawer_in_handle_frame(n_obs, rng.uniform(0.2, 0.6), 0.004, rng,
+                                                    tilt_deg=rng.uniform(-60, 60)).positions)  # fmt: skip
+        else:
+            trajs.append(sim.door_in_handle_frame(n_obs, rng.uniform(0.3, 1.2), rng.uniform(0.8, 1.6),
+                                                  0.004, bool(i % 2), rng).positions)  # fmt: skip
+    store = PriorStore(cfg)
+    t0 = time.perf_counter()
+    merged = sum(store.add(p, "door", source=f"t{i}").merged for i, p in enumerate(trajs))
+    return {"trajectories": float(size), "build_s": time.perf_counter() - t0,
+            "entries": float(len(store)), "merged": float(merged)}  # fmt: skip
+
+
 def main() -> None:
     """Print the figures (a table, or JSON with --json)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--store-size", type=int, default=1000)
+    ap.add_argument("--build-size", type=int, default=1000, help="Trajectories added by 6.2.")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     cfg = ArticulationConfig()
@@ -146,6 +223,8 @@ def main() -> None:
     store = make_store(args.store_size, cfg)
     build_s = time.perf_counter() - t0
     merge = bench_merge(store, cfg)
+    lookup = bench_map_lookup(args.store_size, cfg)
+    built = bench_store_build(args.build_size, cfg)
     if args.json:
         print(
             json.dumps(
@@ -155,6 +234,8 @@ def main() -> None:
                     "merge": merge,
                     "incremental": inc,
                     "turn": turn,
+                    "map_lookup": lookup,
+                    "store_add": built,
                     "load": load0,
                 }
             )
@@ -189,6 +270,16 @@ def main() -> None:
         f"max {merge['merge_max_s']:.3f} s, "
         f"{merge['joint_refits']:.1f} joint refits, merged {merge['merged_fraction']:.0%} "
         f"(store built in {build_s:.1f} s)"
+    )
+    print(
+        f"map association, {int(lookup['doors'])} logs against {int(lookup['doors'])} doors: "
+        f"{lookup['lookup_s']:.3f} s ({int(lookup['matched'])} matched); with an add after each "
+        f"lookup (a batch): {lookup['batch_s']:.3f} s"
+    )
+    print(
+        f"prior store by Algorithm 6.2 from {int(built['trajectories'])} trajectories: "
+        f"{built['build_s']:.1f} s ({int(built['entries'])} entries, {int(built['merged'])} "
+        f"merged)"
     )
 
 

@@ -55,5 +55,12 @@ merge_max_radius_ratio: 2.0 # prune revolute models whose radius ratio exceeds t
 merge_max_center_dist: 0.5  # prune revolute models whose centres (handle frame) differ more [m]
 
 # Semantic map
-map_match_radius: 0.15    # a handle within this distance of a stored one (same class) is a revisit [m]
+map_match_radius: 0.15    # `doorlog map lookup/plan`: the nearest handle within this distance [m]
+# An opening is the revisit of a stored door when every observed key agrees within (docs/articulation.md):
+map_tol_position: 0.03    # closed handle position [m]
+map_tol_hinge: 0.04       # hinge line, horizontal distance [m]
+map_tol_radius: 0.025     # hinge radius [m]
+map_tol_angle_deg: 10.0   # door normal, opening direction [deg]
+map_tol_width: 0.05       # door front width [m]
+map_tol_handle_length: 0.03  # grown handle's visible length [m]
 plan_steps: 20            # poses in an open-loop plan

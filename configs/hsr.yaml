@@ -28,6 +28,7 @@ topics:
 frames:
   pair_tolerance_s: 0.02
   odom_frame: odom
+  map_frame: map           # when TF has it, the semantic map's frame (empty: always odom)
   camera_frame: ''
   tf_max_gap_s: 1.0
   depth_min_m: 0.05

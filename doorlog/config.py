@@ -64,6 +64,7 @@ class FrameConfig:
 
     pair_tolerance_s: float = 0.02  # max |RGB stamp - depth stamp| for a pair
     odom_frame: str = "odom"
+    map_frame: str = "map"  # when TF has it: the semantic map's frame (info.json map_from_odom)
     camera_frame: str = ""  # empty: the RGB image's header frame_id
     tf_max_gap_s: float = 1.0  # longer gaps between TF samples are lookup failures
     depth_min_m: float = 0.05

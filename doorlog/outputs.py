@@ -123,6 +123,7 @@ class LogInfo(_Output):
     topics: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     log_config: dict[str, Any] | None = None
+    map_from_odom: list[list[float]] = field(default_factory=list)  # stamp, x y z, qx qy qz qw
 
     def _check(self, where: str) -> None:
         self.start_ns, self.end_ns = int(self.start_ns), int(self.end_ns)

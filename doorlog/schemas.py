@@ -529,18 +529,23 @@ n_warnings | int64 | warnings the stage reported
 
 KNOWLEDGE = _table(
     "knowledge",
-    "`doorlog batch`: one row per log whose door was learned, in the order of the logs' start times",
+    "`doorlog batch`: one row per log whose door moved, in the order of the logs' start times",
     """
 log_id | string | the log
 start_ns | int64 | the log's start (ns)
-door_id | string | the semantic map's door
-door_class | string | `door`, `cabinet_door` or `refrigerator_door`
-revisit | bool | the door was already in the map
-prior | string | `map`, `class` or `none`: the prior used
-model | string | the final model
-n_observations | int64 | observations of the opening
-n_needed_without | int64 | observations until the final model keeps a posterior >= 0.9 without a prior (-1 never)
+door_id | string | the semantic map's door (empty: not learned, see `status`)
+door_class | string | `door`, `cabinet_door` or `refrigerator_door` (empty: unknown)
+kind | string | the class, or `drawer` (a cabinet door whose model is prismatic)
+revisit | bool | the door was already in the map (its signature matched a stored door's)
+match_distance | float64 | revisits: the worst key's difference over its tolerance (<= 1); NaN otherwise
+prior | string | `map` (the door's stored opening), `class` (the prior store of the kind the front suggests) or `none`
+prior_kind | string | the store the prior came from (`drawer` for a cabinet door front wider than tall); empty without a prior
+model | string | the articulation stage's model
+model_with | string | the model selected with the prior after all observations (empty when not learned)
+n_observations | int64 | observations of the opening (one per 5 mm of motion)
+n_needed_without | int64 | observations after which `model` keeps a posterior >= 0.9 without a prior (the articulation stage's settings; -1 never)
 n_needed_with | int64 | the same with the prior (-1 never)
+status | string | `ok` (a revisit), `new door` (with why the nearest stored door of the class did not match), or why the log was not learned
 """,
 )
 
@@ -550,6 +555,7 @@ PRIORS = _table(
     """
 entry_id | int64 | id, unique in the store
 door_class | string | `door`, `cabinet_door` or `refrigerator_door`
+kind | string | the store the entry is kept in: its class, or `drawer` (a cabinet door whose fitted model is prismatic)
 n | int64 | number of observations (after merges)
 model | string | selected model
 bic loglik | float64 | BIC and log-likelihood of the selected model
@@ -568,6 +574,16 @@ door_id | string | door id (given, or `<class>_<k>`)
 door_class | string | `door`, `cabinet_door` or `refrigerator_door`
 handle_x handle_y handle_z | float64 | handle position when the door was closed [m] (default: first observation)
 handle_qx handle_qy handle_qz handle_qw | float64 | handle orientation (NaN when unknown)
+kind | string | the class, or `drawer` for a cabinet door whose model is prismatic
+frame | string | the frame of the positions: `map` when the log had one, else `odom`
+normal_x normal_y normal_z | float64 | inward door normal, horizontal (NaN when unknown)
+hinge_side | string | revolute: `left` or `right` seen from the front; else empty
+hinge_x hinge_y hinge_z | float64 | revolute: the hinge axis at the handle's height, m (NaN otherwise)
+radius | float64 | revolute: handle to hinge axis, m (NaN otherwise)
+direction_x direction_y direction_z | float64 | prismatic: unit opening direction (NaN otherwise)
+width height | float64 | door front size from its boxes on the door plane, m (NaN when not seen whole)
+handle_orientation | string | `horizontal`, `vertical` or empty
+handle_length | float64 | visible length of the grown handle, m (NaN when unknown)
 model | string | `rigid`, `prismatic` or `revolute`
 posterior | float64 | posterior of that model
 params | string | JSON of the model parameters

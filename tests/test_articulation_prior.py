@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from doorlog.articulation import simulate as sim
@@ -98,15 +99,36 @@ def test_store_round_trip(tmp_path):
     p = store.save(tmp_path / "prior.parquet")
     back = PriorStore.load(p, CFG)
     assert len(back) == 2
-    e0, e1 = back.entries["door"][0], back.entries["cabinet_door"][0]
+    # a prismatic cabinet door is kept with the drawers
+    assert back.entries["cabinet_door"] == [] and len(back.entries["drawer"]) == 1
+    e0, e1 = back.entries["door"][0], back.entries["drawer"][0]
     assert np.allclose(e0.points, store.entries["door"][0].points)
     assert e0.model == "revolute" and e1.model == "prismatic" and e1.sources == ["b"]
+    assert (e1.door_class, e1.kind) == ("cabinet_door", "drawer")
     assert e0.bic == store.entries["door"][0].bic
     # The loaded store merges like the original.
     new = _door(rng)
     assert back.evaluate(new, "door").merged == store.evaluate(new, "door").merged
     with pytest.raises(DoorlogError):
         PriorStore.load(tmp_path / "missing.parquet")
+    # a store written before kinds existed is refused with a one-line reason
+    pd.read_parquet(p).drop(columns="kind").to_parquet(tmp_path / "old.parquet")
+    with pytest.raises(DoorlogError, match="not a prior store.*kind"):
+        PriorStore.load(tmp_path / "old.parquet", CFG)
+
+
+def test_drawers_and_hinged_cabinet_doors_do_not_share_priors():
+    rng = np.random.default_rng(7)
+    store = PriorStore(CFG)
+    store.add(_door(rng, 0.4), "cabinet_door", "hinged")
+    store.add(_drawer(rng), "cabinet_door", "drawer")
+    assert [len(store.entries[k]) for k in ("cabinet_door", "drawer")] == [1, 1]
+    drawer = _drawer(rng)
+    assert store.evaluate(drawer, "cabinet_door", kind="drawer").merged
+    res = store.evaluate(drawer, "cabinet_door", kind="cabinet_door")
+    assert not res.merged and res.candidates == 1  # only the hinged door was compared
+    with pytest.raises(DoorlogError, match="unknown door kind"):
+        store.evaluate(drawer, "cabinet_door", kind="sliding")
 
 
 def test_handle_frame_and_prior_helps_early_radius():

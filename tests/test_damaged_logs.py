@@ -7,6 +7,7 @@ import logfactory as lf
 import numpy as np
 import pandas as pd
 import pytest
+from mcap.reader import make_reader
 
 from doorlog.io import msgs
 from doorlog.io.writer import TYPESTORE
@@ -47,7 +48,8 @@ def corpus(sim_log, tmp_path_factory):
         return [(t, bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/Image")))]
 
     rewrite(src, d / "nan_depth.mcap", nan_depth)
-    t_mid = 1_700_000_000_000_000_000 + 6_000_000_000
+    with src.open("rb") as f:
+        t_mid = make_reader(f).get_summary().statistics.message_start_time + 6_000_000_000
     rewrite(
         src,
         d / "tf_gap.mcap",

@@ -125,7 +125,8 @@ def test_kiss_icp_camera_motion_while_the_robot_drives(sim_log):
     log = sim_log("drawer", 1, duration=12.0, fps=5.0, width=320, height=240)
     with open_log(log) as r:
         tf = load_tf(r, LogConfig())
-        frames = [f for f in iter_rgbd_frames(r) if f.stamp_ns - 1_700_000_000_000_000_000 < 5.0e9]
+        frames = list(iter_rgbd_frames(r))
+        frames = [f for f in frames if f.stamp_ns - frames[0].stamp_ns < 5.0e9]
     cam = frames[0].frame_id
     t0 = tf.lookup("odom", cam, frames[0].stamp_ns)
     em = camera_motion(frames, EgoMotionConfig(), t_odom_cam0=t0)

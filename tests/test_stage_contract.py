@@ -281,7 +281,9 @@ def test_configured_topics_are_honoured_by_every_stage(tmp_path):
     # `doorlog view` on that folder later reads the images from the configured topic too
     from doorlog.report.view import build_recording
 
-    assert build_recording(tmp_path / "b", tmp_path / "b.rrd").get("world/camera/image/rgb", 0) == 10
+    assert (
+        build_recording(tmp_path / "b", tmp_path / "b.rrd").get("world/camera/image/rgb", 0) == 10
+    )
     # the same through the top-level `log` section
     top = run_pipeline(
         load_pipeline("default", {"log": cfg["ingest"]["log"]}), moved, tmp_path / "c"

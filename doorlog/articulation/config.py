@@ -17,6 +17,19 @@ DEFAULT_CONFIG_PATH = configs_dir() / "articulation.yaml"
 
 
 @dataclass(frozen=True)
+class MatchTolerance:
+    """Largest differences two observations of one door show (``configs/articulation.yaml``,
+    ``map_*``)."""
+
+    position: float = 0.03  # handle, m
+    hinge: float = 0.04  # hinge line, horizontal distance, m
+    radius: float = 0.025  # m
+    angle_deg: float = 10.0  # normal and opening direction
+    width: float = 0.05  # door front, m
+    handle_length: float = 0.03  # m
+
+
+@dataclass(frozen=True)
 class ArticulationConfig:
     """Parameters of MLESAC, BIC selection, the prior store and the semantic map."""
 
@@ -60,6 +73,12 @@ class ArticulationConfig:
     merge_max_radius_ratio: float = 2.0
     merge_max_center_dist: float = 0.5
     map_match_radius: float = 0.15
+    map_tol_position: float = 0.03
+    map_tol_hinge: float = 0.04
+    map_tol_radius: float = 0.025
+    map_tol_angle_deg: float = 10.0
+    map_tol_width: float = 0.05
+    map_tol_handle_length: float = 0.03
     plan_steps: int = 20
 
     def __post_init__(self) -> None:
@@ -69,6 +88,12 @@ class ArticulationConfig:
             "e_max",
             "max_radius",
             "map_match_radius",
+            "map_tol_position",
+            "map_tol_hinge",
+            "map_tol_radius",
+            "map_tol_angle_deg",
+            "map_tol_width",
+            "map_tol_handle_length",
             "sigma_floor",
             "direction_prior_deg",
             "radius_prior_width",
@@ -106,6 +131,17 @@ class ArticulationConfig:
         ):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"articulation config: {name} must be >= 1")
+
+    def match_tolerance(self) -> MatchTolerance:
+        """The semantic map's association tolerances (``map_tol_*``)."""
+        return MatchTolerance(
+            self.map_tol_position,
+            self.map_tol_hinge,
+            self.map_tol_radius,
+            self.map_tol_angle_deg,
+            self.map_tol_width,
+            self.map_tol_handle_length,
+        )
 
     def replace(self, **changes: Any) -> ArticulationConfig:
         """A copy with ``changes`` applied (``None`` values are ignored)."""

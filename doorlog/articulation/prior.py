@@ -9,9 +9,10 @@ trajectory with the largest gain ``BIC(M_new) + BIC(M_s) - BIC(M_joint)`` (the l
 the posterior) is replaced by ``D_new u D_s``; if none gains, ``D_new`` becomes a new entry.
 
 Pruning before any joint refit (so a store of 1000 trajectories merges in well under a second):
-only the same class is compared; stored models of the same type as ``M_new`` whose axis or
-direction, radius or centre differ too much are dropped; the rest are ranked by a cheap lower
-bound of the joint likelihood, ``L(D_s | M_s) + L(D_new | M_s)`` (the stored model evaluated on the
+only the same kind is compared; when there are more than ``merge_top_k`` entries, stored models
+of the same type as ``M_new`` whose axis or direction, radius or centre differ too much are
+dropped (a short prefix's own fit is too uncertain to prune a handful by); the rest are ranked
+by a cheap lower bound of the joint likelihood, ``L(D_s | M_s) + L(D_new | M_s)`` (the stored model evaluated on the
 new data for all stored models at once), and only the ``merge_top_k`` best are refitted.
 """
 
@@ -32,6 +33,7 @@ from doorlog.articulation import models as m
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.mlesac import em_loglik
 from doorlog.articulation.select import Selection, bic, clean_points, fit_all, prefix_fits
+from doorlog.articulation.signature import DOOR_KINDS, door_kind
 from doorlog.detect.classes import DOOR_CLASSES
 from doorlog.errors import DoorlogError
 from doorlog.schemas import PRIORS, SchemaError, read_table, write_table
@@ -47,6 +49,13 @@ def to_handle_frame(
     if handle_quat is not None:
         local = Rotation.from_quat(handle_quat).inv().apply(local)
     return local
+
+
+def check_kind(kind: str) -> str:
+    """A prior store's kind (a door class, or ``drawer``), or ``DoorlogError``."""
+    if kind not in DOOR_KINDS:
+        raise DoorlogError(f"unknown door kind {kind!r} (expected one of {', '.join(DOOR_KINDS)})")
+    return kind
 
 
 def check_class(door_class: str) -> str:
@@ -71,6 +80,10 @@ class PriorEntry:
     row: np.ndarray
     params: dict[str, Any]
     sources: list[str] = field(default_factory=list)
+    kind: str = ""  # the store it is kept in: the class, or `drawer` for a prismatic cabinet door
+
+    def __post_init__(self) -> None:
+        self.kind = self.kind or self.door_class
 
     @property
     def n(self) -> int:
@@ -79,7 +92,13 @@ class PriorEntry:
 
     @classmethod
     def from_selection(
-        cls, entry_id: int, door_class: str, points: np.ndarray, sel: Selection, sources: list[str]
+        cls,
+        entry_id: int,
+        door_class: str,
+        points: np.ndarray,
+        sel: Selection,
+        sources: list[str],
+        kind: str = "",
     ) -> PriorEntry:
         """An entry from a fitted trajectory."""
         fit = sel.fits[sel.best]
@@ -94,6 +113,7 @@ class PriorEntry:
             np.asarray(fit.row, float),
             sel.model.params(),
             list(sources),
+            kind or door_class,
         )
 
 
@@ -126,11 +146,15 @@ def merge_config(cfg: ArticulationConfig) -> ArticulationConfig:
 
 
 class PriorStore:
-    """Trajectories per door class, merged by Algorithm 6.2 (on :func:`merge_config` fits)."""
+    """Trajectories per door kind, merged by Algorithm 6.2 (on :func:`merge_config` fits).
+
+    The kinds are the door classes and ``drawer``: a cabinet door whose fitted model is
+    prismatic is kept with the drawers, so drawers and hinged cabinet doors never share a prior.
+    """
 
     def __init__(self, cfg: ArticulationConfig | None = None) -> None:
         self.cfg = merge_config(cfg or ArticulationConfig())
-        self.entries: dict[str, list[PriorEntry]] = {c: [] for c in DOOR_CLASSES}
+        self.entries: dict[str, list[PriorEntry]] = {c: [] for c in DOOR_KINDS}
         self._next_id = 0
 
     def __len__(self) -> int:
@@ -143,8 +167,10 @@ class PriorStore:
         door_class: str,
         own: Selection | None = None,
         rng: np.random.Generator | None = None,
+        kind: str | None = None,
     ) -> MergeResult:
-        """Algorithm 6.2 without changing the store: the best merge for ``points``, if any.
+        """Algorithm 6.2 without changing the store: the best merge for ``points``, if any,
+        among the entries of ``kind`` (default: the class).
 
         ``points`` must already be in the handle frame (see ``to_handle_frame``).
         """
@@ -153,7 +179,7 @@ class PriorStore:
         rng = rng if rng is not None else np.random.default_rng(cfg.seed)
         pts, _ = clean_points(points)
         own = own if own is not None else fit_all(pts, cfg, rng=rng)
-        stored = self.entries[door_class]
+        stored = self.entries[check_kind(kind or door_class)]
         if not stored:
             return MergeResult(False, None, own, own, -math.inf, 0, 0)
         candidates = self._prune(pts, own, stored)
@@ -186,12 +212,20 @@ class PriorStore:
         door_class: str,
         source: str = "",
         rng: np.random.Generator | None = None,
+        kind: str | None = None,
     ) -> MergeResult:
-        """Algorithm 6.2: merge ``points`` (handle frame) into the store or add a new entry."""
+        """Algorithm 6.2: merge ``points`` (handle frame) into the store or add a new entry.
+
+        The entry's kind is ``kind``, else the class, ``drawer`` for a cabinet door whose own
+        fit is prismatic."""
         check_class(door_class)
+        cfg = self.cfg
+        rng = rng if rng is not None else np.random.default_rng(cfg.seed)
         pts, _ = clean_points(points)
-        res = self.evaluate(pts, door_class, rng=rng)
-        stored = self.entries[door_class]
+        own = fit_all(pts, cfg, rng=rng)
+        kind = check_kind(kind or door_kind(door_class, own.best))
+        res = self.evaluate(pts, door_class, own=own, rng=rng, kind=kind)
+        stored = self.entries[kind]
         if res.merged:
             i = next(j for j, e in enumerate(stored) if e.entry_id == res.entry_id)
             old = stored[i]
@@ -201,9 +235,12 @@ class PriorStore:
                 np.vstack([old.points, pts]),
                 res.selection,
                 [*old.sources, source],
+                kind,
             )
         else:
-            entry = PriorEntry.from_selection(self._next_id, door_class, pts, res.own, [source])
+            entry = PriorEntry.from_selection(
+                self._next_id, door_class, pts, res.own, [source], kind
+            )
             self._next_id += 1
             stored.append(entry)
             res.entry_id = entry.entry_id
@@ -223,10 +260,11 @@ class PriorStore:
         by_type: dict[str, list[int]] = {}
         for i, e in enumerate(stored):
             by_type.setdefault(e.model, []).append(i)
+        few = len(stored) <= cfg.merge_top_k  # all are refitted: no geometric pruning needed
         for name, idx in by_type.items():
             rows = np.vstack([stored[i].row for i in idx])
             keep = np.ones(len(idx), bool)
-            if name == own.best and name != "rigid":
+            if name == own.best and name != "rigid" and not few:
                 if name == "prismatic" and isinstance(new_model, m.PrismaticModel):
                     keep &= np.abs(rows[:, 3:6] @ new_model.direction) >= max_cos
                 elif name == "revolute" and isinstance(new_model, m.RevoluteModel):
@@ -261,6 +299,7 @@ class PriorStore:
                     {
                         "entry_id": e.entry_id,
                         "door_class": e.door_class,
+                        "kind": e.kind,
                         "n": e.n,
                         "model": e.model,
                         "bic": e.bic,
@@ -304,8 +343,9 @@ class PriorStore:
                 np.asarray(r.row, float),
                 json.loads(r.params),
                 [str(s) for s in r.sources],
+                check_kind(str(r.kind)),
             )
-            store.entries[entry.door_class].append(entry)
+            store.entries[entry.kind].append(entry)
             store._next_id = max(store._next_id, entry.entry_id + 1)
         return store
 
@@ -329,23 +369,37 @@ def incremental_with_prior(
     ns: list[int],
     cfg: ArticulationConfig | None = None,
     rng: np.random.Generator | None = None,
+    kind: str | None = None,
+    report_cfg: ArticulationConfig | None = None,
 ) -> PriorSeries:
     """For each prefix length, Algorithm 6.2 against ``store`` (unchanged); no store: no prior.
 
-    The selection used is the joint one when the prefix merges with a stored trajectory (the
-    prior), else the prefix's own.
+    The selection used is the joint one when the prefix merges with a stored trajectory of
+    ``kind`` (the prior), else the prefix's own. The merge rule always compares
+    :func:`merge_config` fits; with ``report_cfg`` (e.g. the articulation stage's settings)
+    the selections reported are fitted with it instead (the joint data refitted when merged).
     """
     cfg = merge_config(cfg or (store.cfg if store is not None else ArticulationConfig()))
     rng = rng if rng is not None else np.random.default_rng(cfg.seed)
     pts = np.asarray(points, float)
     post = {k: [] for k in m.MODEL_NAMES}
     best, merged, radius, axis = [], [], [], []
-    for n, own in zip(ns, prefix_fits(pts, ns, cfg, rng), strict=True):
+    reported = None
+    if report_cfg is not None:
+        reported = prefix_fits(pts, ns, report_cfg, np.random.default_rng(report_cfg.seed))
+    rule = prefix_fits(pts, ns, cfg, rng) if store is not None or reported is None else None
+    for n in ns:
+        own = next(rule) if rule is not None else None
+        mine = next(reported) if reported is not None else own
+        assert mine is not None
+        sel, was_merged = mine, False
         if store is not None:
-            res = store.evaluate(pts[:n], door_class, own=own, rng=rng)
-            sel, was_merged = res.selection, res.merged
-        else:
-            sel, was_merged = own, False
+            res = store.evaluate(pts[:n], door_class, own=own, rng=rng, kind=kind)
+            was_merged = res.merged
+            if was_merged:
+                sel = res.selection
+                if report_cfg is not None:
+                    sel = _refit_joint(store, res, pts[:n], kind or door_class, report_cfg)
         for k in m.MODEL_NAMES:
             post[k].append(sel.posterior[k])
         best.append(sel.best)
@@ -366,6 +420,23 @@ def incremental_with_prior(
         np.asarray(merged),
         np.asarray(radius),
         np.asarray(axis),
+    )
+
+
+def _refit_joint(
+    store: PriorStore, res: MergeResult, pts: np.ndarray, kind: str, cfg: ArticulationConfig
+) -> Selection:
+    """The merged data (stored entry + ``pts``) fitted with ``cfg``, warm-started from the
+    merge rule's joint fits."""
+    entry = next(e for e in store.entries[kind] if e.entry_id == res.entry_id)
+    init = {k: f.row for k, f in res.selection.fits.items() if f.row is not None}
+    return fit_all(
+        np.vstack([entry.points, clean_points(pts)[0]]),
+        cfg,
+        rng=np.random.default_rng(cfg.seed),
+        init=init,
+        iterations=cfg.incremental_iterations,
+        trim=False,
     )
 
 

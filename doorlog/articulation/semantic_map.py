@@ -1,8 +1,11 @@
 """Semantic map: a Parquet store of doors with their learned articulation models.
 
-One row per door (:data:`doorlog.schemas.SEMANTIC_MAP`, documented in ``docs/articulation.md``). Doors are
-looked up by the handle pose nearest to a query; the stored model gives an open-loop trajectory
-for the next opening, shifted to the query handle position.
+One row per door (:data:`doorlog.schemas.SEMANTIC_MAP`, documented in ``docs/articulation.md``).
+An opening is associated with a stored door by its :class:`~doorlog.articulation.signature.
+DoorSignature` (class, kind, model, hinge side, hinge line or opening direction, handle position,
+orientation and length, door width: :func:`~doorlog.articulation.signature.compare`); a position
+query finds the nearest handle; the stored model gives an open-loop trajectory for the next
+opening, shifted to the query handle position.
 """
 
 from __future__ import annotations
@@ -22,6 +25,14 @@ from doorlog.articulation import models as m
 from doorlog.articulation.config import ArticulationConfig
 from doorlog.articulation.prior import DOOR_CLASSES, check_class
 from doorlog.articulation.select import fit_all
+from doorlog.articulation.signature import (
+    DOOR_KINDS,
+    DoorSignature,
+    MatchTolerance,
+    SignatureTable,
+    compare,
+    model_fields,
+)
 from doorlog.errors import DoorlogError
 from doorlog.schemas import SEMANTIC_MAP, SchemaError, read_table, write_table
 
@@ -40,6 +51,12 @@ class DoorRecord:
     trajectory: np.ndarray
     visits: int = 1
     updated_ns: int = 0
+    signature: DoorSignature | None = None
+
+    @property
+    def kind(self) -> str:
+        """``drawer`` for a prismatic cabinet door, else the class."""
+        return self.signature.kind if self.signature is not None else self.door_class
 
     def articulation(self) -> m.Model:
         """The stored model object."""
@@ -64,6 +81,8 @@ class SemanticMap:
     def __init__(self, cfg: ArticulationConfig | None = None) -> None:
         self.cfg = cfg or ArticulationConfig()
         self.doors: dict[str, DoorRecord] = {}
+        self._table: SignatureTable | None = None  # the doors' signatures, for associate
+        self._ids: list[str] = []
 
     def __len__(self) -> int:
         return len(self.doors)
@@ -76,20 +95,26 @@ class SemanticMap:
         door_id: str | None = None,
         handle_position: np.ndarray | None = None,
         handle_orientation: np.ndarray | None = None,
+        signature: DoorSignature | None = None,
     ) -> DoorRecord:
         """Record an opening: fit the trajectory and add or update the door.
 
-        Without ``door_id`` a stored door of the same class whose handle is within
-        ``map_match_radius`` is a revisit; otherwise a new id ``<class>_<k>`` is made. A revisit
-        increments ``visits`` and replaces the model by the fit of the latest trajectory.
-        The handle position defaults to the first observation.
+        Without ``door_id`` the stored door that :meth:`associate` matches with the opening's
+        signature is a revisit (``signature``, else one made from the fit, the handle position,
+        default the first observation, and the orientation's z axis as the door normal);
+        otherwise a new id ``<class>_<k>`` is made. A revisit increments ``visits`` and replaces
+        the model and signature by the latest opening's.
         """
         check_class(door_class)
         traj = np.asarray(trajectory, float)
         sel = fit_all(traj, self.cfg)
         handle = traj[0] if handle_position is None else np.asarray(handle_position, float)
+        if signature is None:
+            signature = fitted_signature(
+                door_class, sel.best, sel.model, handle, handle_orientation
+            )
         if door_id is None:
-            near = self.lookup(handle, door_class, max_distance=self.cfg.map_match_radius)
+            near, _, _ = self.associate(signature)
             door_id = near.door_id if near is not None else self._new_id(door_class)
         previous = self.doors.get(door_id)
         if previous is not None and previous.door_class != door_class:
@@ -105,9 +130,34 @@ class SemanticMap:
             traj,
             (previous.visits + 1) if previous is not None else 1,
             time.time_ns(),
+            signature,
         )
         self.doors[door_id] = rec
+        self._table = None
         return rec
+
+    def associate(
+        self, signature: DoorSignature, tol: MatchTolerance | None = None
+    ) -> tuple[DoorRecord | None, float, str]:
+        """The stored door ``signature`` matches best (:func:`compare`), its distance and, when
+        none matches, why the nearest stored door of the class did not (``""`` if none)."""
+        tol = tol or self.cfg.match_tolerance()
+        if self._table is None:
+            self._ids = [k for k, d in self.doors.items() if d.signature is not None]
+            self._table = SignatureTable([self.doors[k].signature for k in self._ids])
+        if not self._ids:
+            return None, math.inf, ""
+        dist = self._table.distances(signature, tol)
+        i = int(np.argmin(dist))
+        if math.isfinite(dist[i]):
+            return self.doors[self._ids[i]], float(dist[i]), ""
+        same = np.flatnonzero(self._table.text["door_class"] == signature.door_class)
+        if not same.size:
+            return None, math.inf, ""
+        gaps = np.linalg.norm(self._table.vec["handle"][same] - signature.handle, axis=1)
+        near = self.doors[self._ids[int(same[int(np.argmin(gaps))])]]
+        assert near.signature is not None
+        return None, math.inf, f"{near.door_id}: {compare(signature, near.signature, tol)[1]}"
 
     def _new_id(self, door_class: str) -> str:
         k = 0
@@ -179,6 +229,16 @@ class SemanticMap:
                     "handle_qy": float(q[1]),
                     "handle_qz": float(q[2]),
                     "handle_qw": float(q[3]),
+                    **signature_columns(
+                        d.signature
+                        or fitted_signature(
+                            d.door_class,
+                            d.model,
+                            d.articulation(),
+                            d.handle_position,
+                            d.handle_orientation,
+                        )
+                    ),
                     "model": d.model,
                     "posterior": d.posterior,
                     "params": json.dumps(d.params),
@@ -224,8 +284,69 @@ class SemanticMap:
                 np.column_stack([r.trajectory_x, r.trajectory_y, r.trajectory_z]).astype(float),
                 int(r.visits),
                 int(r.updated_ns),
+                signature_from_row(r),
             )
         return smap
+
+
+def fitted_signature(
+    door_class: str,
+    model_name: str,
+    model: m.Model,
+    handle: np.ndarray,
+    handle_orientation: np.ndarray | None = None,
+) -> DoorSignature:
+    """A signature from a fit alone: the class, the model, the handle and (from the handle
+    orientation's z axis, when given) the door normal."""
+    normal = np.full(3, np.nan)
+    if handle_orientation is not None:
+        from scipy.spatial.transform import Rotation
+
+        z = Rotation.from_quat(handle_orientation).apply([0.0, 0.0, 1.0])
+        z[2] = 0.0
+        if np.linalg.norm(z) > 1e-6:
+            normal = z / np.linalg.norm(z)
+    handle = np.asarray(handle, float)
+    return DoorSignature(
+        door_class, model_name, handle, normal, **model_fields(model, handle, normal)
+    )
+
+
+def signature_columns(sig: DoorSignature) -> dict[str, Any]:
+    """The map's signature columns of one door."""
+    row: dict[str, Any] = {"kind": sig.kind, "frame": sig.frame, "hinge_side": sig.hinge_side}
+    for name in ("normal", "hinge", "direction"):
+        for c, v in zip("xyz", getattr(sig, name), strict=True):
+            row[f"{name}_{c}"] = float(v)
+    for name in ("radius", "width", "height", "handle_length"):
+        row[name] = float(getattr(sig, name))
+    row["handle_orientation"] = sig.handle_orientation
+    return row
+
+
+def signature_from_row(r) -> DoorSignature:
+    """The signature of a map row (``itertuples``)."""
+    if r.kind not in DOOR_KINDS:
+        raise DoorlogError(f"door {r.door_id!r} has unknown kind {r.kind!r}")
+
+    def vec(name: str) -> np.ndarray:
+        return np.array([getattr(r, f"{name}_{c}") for c in "xyz"], float)
+
+    return DoorSignature(
+        str(r.door_class),
+        str(r.model),
+        np.array([r.handle_x, r.handle_y, r.handle_z], float),
+        vec("normal"),
+        str(r.hinge_side),
+        vec("hinge"),
+        float(r.radius),
+        vec("direction"),
+        float(r.width),
+        float(r.height),
+        str(r.handle_orientation),
+        float(r.handle_length),
+        str(r.frame),
+    )
 
 
 def parse_pose(text: str) -> tuple[np.ndarray, np.ndarray | None]:

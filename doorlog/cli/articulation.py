@@ -260,7 +260,9 @@ def _door_dict(d) -> dict[str, Any]:
     return {
         "door_id": d.door_id,
         "door_class": d.door_class,
+        "kind": d.kind,
         "handle": d.handle_position.tolist(),
+        "hinge_side": d.signature.hinge_side if d.signature is not None else "",
         "model": d.model,
         "posterior": d.posterior,
         "params": d.params,
@@ -275,7 +277,7 @@ def map_add(
     map_path: MapOpt,
     door_class: ClassOpt = "door",
     door_id: Annotated[
-        str | None, typer.Option("--id", help="Door id (default: match by handle).")
+        str | None, typer.Option("--id", help="Door id (default: the stored door it matches).")
     ] = None,
     handle: Annotated[
         str | None,
@@ -285,7 +287,11 @@ def map_add(
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Fit an opening and add it to the map (a handle near a stored one is a revisit)."""
+    """Fit an opening and add it to the map.
+
+    It is a revisit of the stored door whose class, kind, model, hinge side, hinge line or
+    direction and handle position all agree (docs/articulation.md, Revisits); else a new door.
+    """
     from doorlog.articulation.semantic_map import SemanticMap, parse_pose
     from doorlog.articulation.trajectory_io import read_trajectory
 
@@ -320,7 +326,7 @@ def map_show(map_path: MapOpt, as_json: JsonOpt = False) -> None:
     for d in doors:
         radius = d["params"].get("radius")
         typer.echo(
-            f"{d['door_id']:20s} {d['door_class']:18s} {d['model']:10s} "
+            f"{d['door_id']:20s} {d['kind']:18s} {d['model']:10s} {d['hinge_side'] or '-':5s} "
             f"p={d['posterior']:.3f} r={_fmt(radius)} visits={d['visits']} "
             f"handle={np.round(d['handle'], 3).tolist()}"
         )

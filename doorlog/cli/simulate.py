@@ -13,6 +13,29 @@ from doorlog.errors import ConfigError
 log = logging.getLogger(__name__)
 
 
+def parse_start(text: str) -> int:
+    """``--start``: an integer (ns since the epoch) or an ISO 8601 time (UTC without a zone)."""
+    import datetime as dt
+
+    value = text.strip()
+    if value.lstrip("-").isdigit():
+        ns = int(value)
+    else:
+        try:
+            when = dt.datetime.fromisoformat(value.replace("Z", "+00:00"))
+        except ValueError:
+            raise ConfigError(
+                f"--start {text!r}: expected ns since the epoch or an ISO 8601 time"
+            ) from None
+        if when.tzinfo is None:
+            when = when.replace(tzinfo=dt.UTC)
+        delta = when - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
+        ns = (delta.days * 86_400 + delta.seconds) * 10**9 + delta.microseconds * 1000
+    if not 0 <= ns < (2**31 - 600) * 10**9:  # ROS time: int32 seconds, and a 10 min session
+        raise ConfigError(f"--start {text!r}: must be between 1970 and 2038-01-19")
+    return ns
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``simulate`` command to ``app``."""
 
@@ -52,6 +75,14 @@ def register(app: typer.Typer) -> None:
         no_tf: bool = typer.Option(
             False, "--no-tf", help=("Leave out /tf and /tf_static (a hand-held-like recording).")
         ),
+        start: str | None = typer.Option(
+            None,
+            "--start",
+            help=(
+                "First stamp: ns since the epoch or an ISO 8601 time (UTC without a zone); "
+                "default: `session.start_stamp_ns` + `--seed` days + `--scene-seed` seconds."
+            ),
+        ),
         as_json: JsonOpt = False,
     ) -> None:
         """Simulate an HSR session (or a human demonstration) and write an MCAP log.
@@ -80,6 +111,7 @@ def register(app: typer.Typer) -> None:
             compressed=compressed,
             pointcloud=pointcloud,
             tf=not no_tf,
+            start_ns=None if start is None else parse_start(start),
         )
         import signal
 

@@ -91,12 +91,34 @@ def depth_validity_warning(
         )
 
 
+MAP_SAMPLE_NS = 1_000_000_000
+
+
+def map_from_odom(tf: TFBuffer, cfg: LogConfig, stamps: list[int]) -> list[list[float]]:
+    """``[stamp_ns, x, y, z, qx, qy, qz, qw]`` of odom in the map frame, once a second over
+    ``stamps`` where TF connects them; empty without a map frame."""
+    mp, od = cfg.frames.map_frame, cfg.frames.odom_frame
+    if not mp or mp not in tf.frames or not stamps:
+        return []
+    out = []
+    for t in range(int(stamps[0]), int(stamps[-1]) + 1, MAP_SAMPLE_NS):
+        try:
+            m = tf.lookup(mp, od, t)
+        except TFLookupError:
+            continue
+        out.append([float(t), *m[:3, 3].tolist(), *matrix_to_quat(m[:3, :3]).tolist()])
+    return out
+
+
 def frame_table(
     reader: LogReader,
     cfg: LogConfig,
     on_frame: Callable[[], None] | None = None,
     stats: dict[str, int] | None = None,
+    map_samples: list[list[float]] | None = None,
 ) -> pd.DataFrame:
+    """One row per assembled RGB-D frame (:data:`doorlog.schemas.FRAMES`); ``map_samples``
+    receives :func:`map_from_odom`."""
     tf = load_tf(reader, cfg)
     rows, cams = [], []
     for fr in iter_rgbd_frames(reader, cfg.topics, cfg.frames, stats):
@@ -131,6 +153,8 @@ def frame_table(
         poses, status = np.full((len(rows), 7), np.nan), ["no tf"] * len(rows)
     df[FRAMES.names[13:20]] = poses
     df["tf_status"] = status
+    if tf is not None and map_samples is not None:
+        map_samples.extend(map_from_odom(tf, cfg, [r["stamp_ns"] for r in rows]))
     return df.astype(
         {"stamp_ns": "int64", "depth_stamp_ns": "int64", "width": "int64", "height": "int64"}
     )

@@ -22,6 +22,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from doorlog.errors import DoorlogError
@@ -322,6 +323,33 @@ def _run_batch_locked(
     return summary
 
 
+KNOWLEDGE_COLUMNS = ["log_id", "start", "door_id", "kind", "revisit", "prior", "prior_kind",
+                     "model", "model_with", "n_observations", "n_needed_without", "n_needed_with",
+                     "status"]  # fmt: skip
+
+
+def knowledge_lines(knowledge: pd.DataFrame) -> list[str]:
+    """The report's knowledge section: medians per prior, then one row per log."""
+    from doorlog.report.report import markdown_table
+
+    if not len(knowledge):
+        return ["(no opened doors)", ""]
+    lines = []
+    for prior, what in (("map", "revisits"), ("class", "with class priors")):
+        sub = knowledge[knowledge.prior == prior]
+        if len(sub):  # never settled counts as every observation
+            wo = np.where(sub.n_needed_without > 0, sub.n_needed_without, sub.n_observations)
+            wi = np.where(sub.n_needed_with > 0, sub.n_needed_with, sub.n_observations)
+            lines.append(f"- {len(sub)} {what}: median {np.median(wo):.0f} observations needed "
+                         f"without, {np.median(wi):.0f} with")  # fmt: skip
+    table = knowledge.assign(
+        start=pd.to_datetime(knowledge.start_ns, unit="ns", utc=True).dt.strftime(
+            "%Y-%m-%d %H:%M:%S"
+        )
+    )
+    return [*lines, "", markdown_table(table[KNOWLEDGE_COLUMNS]), ""]
+
+
 def write_batch_report(out: Path, summary: pd.DataFrame, knowledge: pd.DataFrame) -> Path:
     """``DIR/report.md``: per log status and time, and what earlier logs taught later ones."""
     from doorlog.report.report import markdown_table
@@ -341,11 +369,11 @@ def write_batch_report(out: Path, summary: pd.DataFrame, knowledge: pd.DataFrame
         "",
         "## Knowledge across logs (in time order)",
         "",
-        "Observations the model selection needed (final model kept with posterior >= 0.9; -1: never) "
-        "without and with the semantic map (revisits) or the class priors:",
+        "Observations the model selection needed (the final model kept with posterior >= 0.9; "
+        "-1: never) without and with a prior: the semantic map's door (a revisit) or the class "
+        "priors of the kind the door's front suggests.",
         "",
-        markdown_table(knowledge) if len(knowledge) else "(no opened doors)",
-        "",
+        *knowledge_lines(knowledge),
     ]
     with atomic_path(out / "report.md") as tmp:
         tmp.write_text("\n".join(lines))

@@ -127,7 +127,8 @@ def ingest(ctx: StageContext) -> None:
     with open_log(ctx.log) as reader:
         summary = reader.summary()
         stats: dict[str, int] = {}
-        df = frame_table(reader, cfg, stats=stats)
+        map_samples: list[list[float]] = []
+        df = frame_table(reader, cfg, stats=stats, map_samples=map_samples)
         ctx.warnings.extend(reader.warnings)  # already logged by the reader
     if not len(df):
         raise DoorlogError(
@@ -137,6 +138,7 @@ def ingest(ctx: StageContext) -> None:
     info = LogInfo.from_json(summary.to_json())
     info.path = str(Path(ctx.log).resolve())  # absolute: the folder is usable from anywhere
     info.log_config = asdict(cfg)  # the topics and frame settings every stage used
+    info.map_from_odom = map_samples
     write_output(ctx.out, info)
     write_table(df, ctx.path(FRAMES.file), FRAMES)
 

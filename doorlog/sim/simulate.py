@@ -67,6 +67,7 @@ class SimOptions:
     pointcloud: bool = False
     tf: bool = True
     workers: int | None = None  # render processes (None: 2 when there are many frames)
+    start_ns: int | None = None  # first stamp (None: :func:`session_start_ns`)
 
 
 @dataclass
@@ -116,6 +117,22 @@ def resolve_config(cfg: SimConfig, opts: SimOptions) -> SimConfig:
             raise ConfigError(f"--duration must be in [0.5, 600] s, got {opts.duration}")
         sess = replace(sess, duration=float(opts.duration))
     return replace(cfg, camera=cam, session=sess)
+
+
+SECONDS_PER_DAY = 86_400
+SEED_DAYS = 5_000  # session seeds wrap after 5000 days (from 2023: before ROS time's 2038 limit)
+MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000  # ROS messages carry int32 seconds
+
+
+def session_start_ns(epoch_ns: int, seed: int, scene_seed: int, scenario: str = "") -> int:
+    """The first stamp of a session: ``epoch_ns`` plus ``seed`` days (modulo 5000) plus the
+    scenario's index in :data:`SCENARIOS` hours plus ``scene_seed`` seconds (modulo one hour).
+    Sessions are in session-seed order in time, and two sessions share a start only when seed,
+    scenario and scene seed coincide (modulo those periods)."""
+    days = int(seed) % SEED_DAYS
+    hours = SCENARIOS.index(scenario) if scenario in SCENARIOS else 0
+    secs = hours * 3600 + int(scene_seed) % 3600
+    return int(epoch_ns) + (days * SECONDS_PER_DAY + secs) * 1_000_000_000
 
 
 def _tf_msg(parent: str, child: str, m: np.ndarray, stamp: int, q: np.ndarray | None = None):
@@ -259,7 +276,13 @@ def simulate(
     scene, door, tl, model = ses.scene, ses.door, ses.tl, ses.model
     n = len(tl.t)
     rate = cfg.session.control_rate
-    t0 = int(cfg.session.start_stamp_ns)
+    t0 = opts.start_ns
+    if t0 is None:
+        t0 = session_start_ns(cfg.session.start_stamp_ns, opts.seed, ses.scene.seed, opts.scenario)
+    if not 0 <= t0 <= MAX_STAMP_NS - int(tl.t[-1] * 1e9) - 1:
+        raise ConfigError(
+            f"session start {t0} ns: the session must end before 2038-01-19 (ROS time is int32 s)"
+        )
     stamps = t0 + np.round(tl.t * 1e9).astype(np.int64)
     sens = _sensor_streams(ses, cfg)
     poses = sens.poses
