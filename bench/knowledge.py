@@ -159,8 +159,11 @@ def score(visits: list[dict[str, Any]], work: Path) -> tuple[pd.DataFrame, dict[
         "split_pairs_of_one_door": splits,
         "wrong_final_model": int((rows.model != rows.true_joint).sum()),
     }
-    if "model_with" in rows:
-        figures["wrong_model_with_prior"] = int((rows.model_with != rows.true_joint).sum())
+    figures["wrong_model_with_prior"] = int((rows.model_with != rows.true_joint).sum())
+    figures["model_changed_by_prior"] = int((rows.model_with != rows.model_without).sum())
+    figures["made_wrong_by_prior"] = int(
+        ((rows.model_without == rows.true_joint) & (rows.model_with != rows.true_joint)).sum()
+    )
     for prior in ("map", "class"):
         sub = rows[rows.prior == prior]
         figures[f"{prior}_logs"] = len(sub)
@@ -271,7 +274,7 @@ def main() -> None:
         timing["batch_s"] = run_batch(args.work, args.workers, args.config)
     table, figures = score(visits, args.work)
     cols = ["name", "scene_seed", "door", "true_revisit", "revisit", "door_id", "prior"]
-    cols += [c for c in ("kind", "model", "model_with", "true_joint") if c in table]
+    cols += ["kind", "model", "model_without", "model_with", "true_joint"]
     cols += ["n_observations", "n_needed_without", "n_needed_with"]
     with pd.option_context("display.width", 250, "display.max_columns", 30):
         print(table[cols].to_string(index=False))

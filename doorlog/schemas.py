@@ -541,7 +541,8 @@ match_distance | float64 | revisits: the worst key's difference over its toleran
 prior | string | `map` (the door's stored opening), `class` (the prior store of the kind the front suggests) or `none`
 prior_kind | string | the store the prior came from (`drawer` for a cabinet door front wider than tall); empty without a prior
 model | string | the articulation stage's model
-model_with | string | the model selected with the prior after all observations (empty when not learned)
+model_without | string | the model the observation counts select after all observations without a prior (empty when not learned)
+model_with | string | the same with the prior: differs from `model_without` when the prior changed the model
 n_observations | int64 | observations of the opening (one per 5 mm of motion)
 n_needed_without | int64 | observations after which `model` keeps a posterior >= 0.9 without a prior (the articulation stage's settings; -1 never)
 n_needed_with | int64 | the same with the prior (-1 never)

@@ -297,7 +297,8 @@ def test_a_copied_log_is_learned_once(sim_log, tmp_path):
     know = pd.read_parquet(tmp_path / "batch" / "knowledge.parquet")
     assert len(know) == 2 and know.start_ns.nunique() == 1
     first, copy = know.iloc[0], know.iloc[1]
-    assert first.door_id and not first.revisit
+    assert first.door_id and not first.revisit and first.prior == "none"
+    assert first.model_without == first.model_with != ""  # no prior: the same series
     assert copy.door_id == "" and copy.status == f"same start stamp as {first.log_id}: not learned"
     assert len(pd.read_parquet(tmp_path / "batch" / "map.parquet")) == 1
     assert len(pd.read_parquet(tmp_path / "batch" / "priors.parquet")) == 1

@@ -324,7 +324,7 @@ def _run_batch_locked(
 
 
 KNOWLEDGE_COLUMNS = ["log_id", "start", "door_id", "kind", "revisit", "prior", "prior_kind",
-                     "model", "model_with", "n_observations", "n_needed_without", "n_needed_with",
+                     "model", "model_without", "model_with", "n_observations", "n_needed_without", "n_needed_with",
                      "status"]  # fmt: skip
 
 

@@ -1,12 +1,15 @@
 """Knowledge across the logs of a batch: the semantic map and the priors, updated in time order.
 
-Logs are taken by their start time. For each opened door: its class (from the grasp stage's
-track nearest the handle's first position), the map's stored door near that handle (a revisit)
-or else the class's prior store; the number of observations the model selection needed without
-and with that knowledge (the first prefix after which the final model keeps a posterior of at
-least 0.9); then the map and the store are updated with the new trajectory (Algorithm 6.2).
+Logs are taken by their start stamps (a log with the start stamp of an earlier one is a
+duplicate, not learned). For each opened door: its signature (``observed_door``: class, kind,
+model, hinge, handle and front, in the log's map frame when it has one), the map's stored door
+it matches (a revisit, whose stored opening is the prior) or else the prior store of the kind
+its front suggests; the number of observations the model selection needed without and with
+that prior (the first prefix after which the final model keeps a posterior of at least 0.9);
+then the map and the store are updated with the new opening (Algorithm 6.2).
 
-Writes ``DIR/map.parquet``, ``DIR/priors.parquet`` and ``DIR/knowledge.parquet``.
+Writes ``DIR/map.parquet``, ``DIR/priors.parquet`` and ``DIR/knowledge.parquet``
+(``docs/articulation.md``, Priors in a batch).
 """
 
 from __future__ import annotations
@@ -138,7 +141,8 @@ def _learn(g: _Log, smap, store, cfg) -> dict:
     cls = sig.door_class
     row = {"log_id": g.log_id, "start_ns": int(g.start_ns), "door_class": cls, "kind": sig.kind,
            "model": g.model, "n_observations": len(pts), "match_distance": np.nan}  # fmt: skip
-    skip = {"door_id": "", "revisit": False, "prior": "none", "prior_kind": "", "model_with": "",
+    skip = {"door_id": "", "revisit": False, "prior": "none", "prior_kind": "",
+            "model_without": "", "model_with": "",
             "n_needed_without": -1, "n_needed_with": -1}  # fmt: skip
     if g.duplicate_of:
         return {**row, **skip, "status": f"same start stamp as {g.duplicate_of}: not learned"}
@@ -167,6 +171,7 @@ def _learn(g: _Log, smap, store, cfg) -> dict:
     store.add(to_handle_frame(pts, quat), cls, source=g.log_id, kind=sig.kind)
     return {**row, "door_id": rec.door_id, "revisit": stored is not None, "prior": prior,
             "prior_kind": stored.kind if stored is not None else guess if prior == "class" else "",
-            "model_with": helped.best[-1], "n_needed_without": needed(alone, g.model),
+            "model_without": alone.best[-1], "model_with": helped.best[-1],
+            "n_needed_without": needed(alone, g.model),
             "n_needed_with": needed(helped, g.model),
             "status": "ok" if stored is not None else f"new door ({why})" if why else "new door"}  # fmt: skip

@@ -1,8 +1,8 @@
 """The door a processed log opened, as a :class:`~doorlog.articulation.signature.DoorSignature`.
 
 From the run folder's tables: the handle track nearest the opening's first observation
-(``grasps.parquet``, the rows before the door moved, or all of the track's rows when none came
-before), its door boxes (``features.parquet``) back-projected onto their door plane for the
+(``grasps.parquet``, the rows before the door moved, or the track's first half second when none
+came before), its door boxes (``features.parquet``) back-projected onto their door plane for the
 front's width and height (a side cut by the image border is left out), and the articulation
 stage's model (``articulation.json``) for the hinge or the opening direction.
 """
@@ -24,6 +24,7 @@ from doorlog.schemas import FEATURES, FRAMES, GRASPS, read_table
 TRACK_RADIUS = 0.2  # m: the opened handle's track starts this close to the opening
 BORDER_PX = 2.0  # a box side this close to the image border is cut
 SIZE_PERCENTILE = 90.0
+EARLY_NS = 500_000_000  # without rows before the opening: the track's first half second
 
 
 def _mode(values: pd.Series) -> str:
@@ -43,7 +44,10 @@ def _track_rows(grasps: pd.DataFrame, start: np.ndarray, start_ns: int) -> pd.Da
         return ok.iloc[:0]
     rows = ok[ok.handle_id == med.index[int(np.argmin(d))]]
     before = rows[rows.stamp_ns < start_ns]
-    return before if len(before) else rows
+    if len(before):
+        return before
+    # the track starts with the motion (a person's demonstration): its first half second
+    return rows[rows.stamp_ns <= rows.stamp_ns.min() + EARLY_NS]
 
 
 def front_size(doors: pd.DataFrame, frames: pd.DataFrame) -> tuple[float, float]:
