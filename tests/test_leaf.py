@@ -1,0 +1,74 @@
+"""The hinge from a turning leaf's planes, among static distractors (``doorlog.manip.leaf``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from doorlog.manip.leaf import leaf_hinge
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rows(stamps, normals, centroids) -> pd.DataFrame:
+    n, c = np.asarray(normals), np.asarray(centroids)
+    return pd.DataFrame(
+        {
+            "stamp_ns": stamps,
+            "normal_odom_x": n[:, 0],
+            "normal_odom_y": n[:, 1],
+            "normal_odom_z": n[:, 2],
+            "centroid_odom_x": c[:, 0],
+            "centroid_odom_y": c[:, 1],
+            "centroid_odom_z": c[:, 2],
+        }  # fmt: skip
+    )
+
+
+def _scene(sign: float, rng: np.random.Generator, with_leaf: bool = True) -> pd.DataFrame:
+    """A leaf (front at x = 2, inward normal +x, hinge at y = 0.9) turning 0..70 deg with
+    noisy planes, a wall facing +y seen in every frame and the closed neighbour door."""
+    n0, hinge = np.array([1.0, 0.0, 0.0]), np.array([2.0, 0.9, 1.0])
+    leaf_centre = np.array([2.0, 0.65, 1.0])
+    stamps, normals, centroids = [], [], []
+    for k, q in enumerate(np.linspace(0.0, math.radians(70), 120)):
+        r = _rz(sign * q)
+        frame = [(np.array([0.0, 1.0, 0.0]), np.array([1.4, 2.0, 1.1]))]  # wall
+        frame.append((n0, np.array([2.0, 0.2, 0.9])))  # the closed neighbour
+        if with_leaf:
+            frame.append((r @ n0, hinge + r @ (leaf_centre - hinge)))
+        for n, c in frame:
+            tilt = _rz(math.radians(rng.normal(0, 0.5)))
+            stamps.append(k * 66_000_000)
+            normals.append(tilt @ n)
+            centroids.append(c + rng.normal(0, 0.005, 3))
+    return _rows(stamps, normals, centroids)
+
+
+def test_the_hinge_and_angles_of_a_turning_leaf():
+    rng = np.random.default_rng(0)
+    handle = np.array([1.95, 0.5, 1.0])  # 5 cm in front of the face, 0.4 m from the hinge
+    for sign in (1.0, -1.0):
+        fit = leaf_hinge(_scene(sign, rng), handle, np.array([1.0, 0.0, 0.0]), standoff=0.05)
+        assert fit.status == "ok"
+        assert np.linalg.norm(fit.hinge[:2] - [2.0, 0.9]) < 0.01
+        assert abs(fit.radius - math.hypot(0.4, 0.05)) < 0.01
+        assert fit.axis[2] == sign  # the opening turns positively about the axis
+        assert fit.angle.max() > math.radians(65) and fit.angle.min() > -math.radians(2)
+        # the angles follow the leaf (the frames between 8 and 70 deg)
+        truth = np.linspace(0.0, math.radians(70), 120)[(fit.stamp_ns // 66_000_000)]
+        assert np.median(np.abs(fit.angle - truth)) < math.radians(1.0)
+
+
+def test_static_planes_alone_give_no_hinge():
+    rng = np.random.default_rng(1)
+    fit = leaf_hinge(
+        _scene(1.0, rng, with_leaf=False), [1.95, 0.5, 1.0], [1.0, 0.0, 0.0], standoff=0.05
+    )
+    assert fit.status != "ok" and "agree" in fit.status
+    assert leaf_hinge(_scene(1.0, rng).iloc[:0], [0, 0, 1], [1, 0, 0]).status.startswith("no ")
