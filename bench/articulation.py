@@ -1,12 +1,12 @@
 """Articulation benchmark: ms per fit (all three models) and the 1000-trajectory merge.
 
 Run: ``.venv/bin/python bench/articulation.py [--repeats 20] [--json]``. Single-threaded numpy
-is recommended for stable figures (``OMP_NUM_THREADS=1``, set below when unset). Targets
-(issue 6): under 20 ms per fit at 500 observations; under 2 s to merge a new trajectory against
-1000 stored ones. Issue 18: the semantic map's association of a batch of 1000 logs under 1 s;
-the prior store built from 1000 trajectories by Algorithm 6.2 (``PriorStore.add``). Also timed: the hinged door's refinement on the hand's orientations
-(``hand_turn.refine_selection``, the pipeline's robot sessions only), against ``fit_all`` on the
-same arcs.
+is recommended for stable figures (``OMP_NUM_THREADS=1``, set below when unset). Targets (issue
+6): under 20 ms per fit at 500 observations; under 2 s to merge a new trajectory against 1000
+stored ones. Issue 18: the semantic map's association of a batch of 1000 logs under 1 s; the
+prior store built from 1000 trajectories by Algorithm 6.2 (``PriorStore.add``). Also timed: the
+hinged door's refinement on the hand's orientations (``hand_turn.refine_selection``, the
+pipeline's robot sessions only), against ``fit_all`` on the same arcs.
 """
 
 from __future__ import annotations
@@ -193,11 +193,14 @@ def bench_store_build(size: int, cfg: ArticulationConfig, n_obs: int = 60) -> di
     trajs = []
     for i in range(size):
         if i % 3 == 2:
-            trajs.append(sim.drawer_in_handle_frame(n_obs, rng.uniform(0.2, 0.6), 0.004, rng,
-                                                    tilt_deg=rng.uniform(-60, 60)).positions)  # fmt: skip
+            tilt = rng.uniform(-60, 60)
+            pts = sim.drawer_in_handle_frame(
+                n_obs, rng.uniform(0.2, 0.6), 0.004, rng, tilt_deg=tilt
+            )
         else:
-            trajs.append(sim.door_in_handle_frame(n_obs, rng.uniform(0.3, 1.2), rng.uniform(0.8, 1.6),
-                                                  0.004, bool(i % 2), rng).positions)  # fmt: skip
+            radius, angle = rng.uniform(0.3, 1.2), rng.uniform(0.8, 1.6)
+            pts = sim.door_in_handle_frame(n_obs, radius, angle, 0.004, bool(i % 2), rng)
+        trajs.append(pts.positions)
     store = PriorStore(cfg)
     t0 = time.perf_counter()
     merged = sum(store.add(p, "door", source=f"t{i}").merged for i, p in enumerate(trajs))

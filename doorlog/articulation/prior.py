@@ -1,19 +1,20 @@
 """Priors from experience: the thesis's Algorithm 6.2 (``../shared/METHOD.md``).
 
-Per door class a store of trajectories ``D_c = {D_s}``, each expressed in the frame of its
-initial handle pose (translated to start at the origin; rotated too when a handle orientation is
-given). For a new trajectory, ``M_new = fit(D_new)``; for each stored ``D_s``,
-``M_joint = fit(D_new u D_s)``; merging is better when
-``BIC(M_joint) < BIC(M_new) + BIC(M_s)`` (n = n_new + n_s for the joint term). The stored
-trajectory with the largest gain ``BIC(M_new) + BIC(M_s) - BIC(M_joint)`` (the largest increase of
-the posterior) is replaced by ``D_new u D_s``; if none gains, ``D_new`` becomes a new entry.
+Per door kind (the class, or ``drawer``) a store of trajectories ``D_c = {D_s}``, each expressed
+in the frame of its initial handle pose (translated to start at the origin; rotated too when a
+handle orientation is given). For a new trajectory, ``M_new = fit(D_new)``; for each stored
+``D_s``, ``M_joint = fit(D_new u D_s)``; merging is better when ``BIC(M_joint) < BIC(M_new) +
+BIC(M_s)`` (n = n_new + n_s for the joint term). The stored trajectory with the largest gain
+``BIC(M_new) + BIC(M_s) - BIC(M_joint)`` (the largest increase of the posterior) is replaced by
+``D_new u D_s``; if none gains, ``D_new`` becomes a new entry.
 
 Pruning before any joint refit (so a store of 1000 trajectories merges in well under a second):
 only the same kind is compared; when there are more than ``merge_top_k`` entries, stored models
 of the same type as ``M_new`` whose axis or direction, radius or centre differ too much are
 dropped (a short prefix's own fit is too uncertain to prune a handful by); the rest are ranked
-by a cheap lower bound of the joint likelihood, ``L(D_s | M_s) + L(D_new | M_s)`` (the stored model evaluated on the
-new data for all stored models at once), and only the ``merge_top_k`` best are refitted.
+by a cheap lower bound of the joint likelihood, ``L(D_s | M_s) + L(D_new | M_s)`` (the stored
+model evaluated on the new data for all stored models at once), and only the ``merge_top_k``
+best are refitted.
 """
 
 from __future__ import annotations

@@ -324,8 +324,8 @@ def _run_batch_locked(
 
 
 KNOWLEDGE_COLUMNS = ["log_id", "start", "door_id", "kind", "revisit", "prior", "prior_kind",
-                     "model", "model_without", "model_with", "n_observations", "n_needed_without", "n_needed_with",
-                     "status"]  # fmt: skip
+                     "model", "model_without", "model_with", "n_observations",
+                     "n_needed_without", "n_needed_with", "status"]  # fmt: skip
 
 
 def knowledge_lines(knowledge: pd.DataFrame) -> list[str]:

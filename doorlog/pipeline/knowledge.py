@@ -174,4 +174,5 @@ def _learn(g: _Log, smap, store, cfg) -> dict:
             "model_without": alone.best[-1], "model_with": helped.best[-1],
             "n_needed_without": needed(alone, g.model),
             "n_needed_with": needed(helped, g.model),
-            "status": "ok" if stored is not None else f"new door ({why})" if why else "new door"}  # fmt: skip
+            "status": "ok" if stored is not None else f"new door ({why})" if why else "new door",
+            }  # fmt: skip

@@ -51,11 +51,13 @@ def _track_rows(grasps: pd.DataFrame, start: np.ndarray, start_ns: int) -> pd.Da
 
 
 def front_size(doors: pd.DataFrame, frames: pd.DataFrame) -> tuple[float, float]:
-    """Width and height (m, the ``SIZE_PERCENTILE`` of the frames) of door boxes back-projected onto their plane (optical frame
-    normal and centroid); a side within ``BORDER_PX`` of the image border is not measured."""
+    """Width and height (m, the ``SIZE_PERCENTILE`` over frames) of door boxes back-projected
+    onto their plane (optical frame normal and centroid); a side within ``BORDER_PX`` of the
+    image border is not measured."""
     if not len(doors):
         return math.nan, math.nan
-    f = frames.set_index("stamp_ns").reindex(doors.stamp_ns.to_numpy())
+    f = frames.drop_duplicates("stamp_ns").set_index("stamp_ns")
+    f = f.reindex(doors.stamp_ns.to_numpy())
     fx, fy, cx, cy = (f[c].to_numpy(float) for c in ("fx", "fy", "cx", "cy"))
     w, h = f.width.to_numpy(float), f.height.to_numpy(float)
     n = doors[["normal_cam_x", "normal_cam_y", "normal_cam_z"]].to_numpy(float)
