@@ -42,6 +42,8 @@ turn_seed_min_deg: 5.0    # ... when the orientations turn at least this much [d
 # Slides: the direction from the track and the perceived front (doorlog.articulation.front_normal)
 front_normal_refine: true # combine a selected prismatic direction with the front's normal (grasps.parquet)
 front_normal_deg: 1.0     # accuracy of the perceived front normal [deg]
+leaf_hinge: true          # human demonstrations: a hinge the door leaf's turning planes agree on decides the model (docs/articulation.md)
+leaf_agree_m: 0.03        # ... unless the handle track's own revolute fit has its hinge this close to the leaf's [m]
 seed: 0                   # numpy Generator seed (reproducible fits)
 
 # Incremental fitting

@@ -185,7 +185,7 @@ class ArticulationResult(_Output):
     params: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     terms: dict[str, dict[str, Any]] = field(default_factory=dict)  # per model: score terms
-    decided_by: str | None = None  # fit, prior, complexity or hand_turn (Selection.decided_by)
+    decided_by: str | None = None  # fit, prior, complexity, hand_turn (Selection) or leaf
     trimmed: list[int] = field(default_factory=lambda: [0, 0])  # dropped at start and end
     refined: dict[str, Any] = field(default_factory=dict)  # hand_orientation/front_normal, or {}
 

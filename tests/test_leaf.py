@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from doorlog.manip.leaf import leaf_hinge
+from doorlog.manip.leaf import leaf_hinge, leaf_result
 
 
 def _rz(a: float) -> np.ndarray:
@@ -72,3 +72,27 @@ def test_static_planes_alone_give_no_hinge():
     )
     assert fit.status != "ok" and "agree" in fit.status
     assert leaf_hinge(_scene(1.0, rng).iloc[:0], [0, 0, 1], [1, 0, 0]).status.startswith("no ")
+
+
+def test_the_leaf_decides_a_hidden_handles_door():
+    """``leaf_result`` turns the leaf's hinge into the revolute ``articulation.json`` holds, and
+    a handle-track fit with its hinge near the leaf's is left as it is (``agrees``)."""
+    from doorlog.articulation import models as m
+    from doorlog.outputs import ArticulationResult
+
+    rng = np.random.default_rng(2)
+    handle = np.array([1.95, 0.5, 1.0])
+    fit = leaf_hinge(_scene(1.0, rng), handle, np.array([1.0, 0.0, 0.0]), standoff=0.05)
+    track = {"status": "ok", "model": "prismatic", "n": 12, "posterior": {"prismatic": 1.0},
+             "bic": {}, "params": {}, "warnings": []}  # fmt: skip
+    assert not fit.agrees(track, 0.03)
+    res = ArticulationResult.from_json(leaf_result(fit, handle, track))
+    assert (res.model, res.decided_by) == ("revolute", "leaf") and "track alone" in res.warnings[0]
+    model = m.model_from_params("revolute", res.params)
+    assert np.allclose(model.center[:2], fit.hinge[:2]) and model.center[2] == handle[2]
+    # the model reproduces the closed handle at angle 0 and turns it by the leaf's angles
+    assert np.allclose(model.predict(np.array([0.0]))[0], handle, atol=1e-9)
+    moved = model.predict(np.array([math.radians(60)]))[0]
+    assert np.isclose(np.linalg.norm((moved - fit.hinge)[:2]), fit.radius)
+    near = {"model": "revolute", "params": {"center": (fit.hinge + [0.02, 0.0, 0.0]).tolist()}}
+    assert fit.agrees(near, 0.03) and not fit.agrees(near, 0.01)

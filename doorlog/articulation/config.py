@@ -65,6 +65,8 @@ class ArticulationConfig:
     turn_seed_min_deg: float = 5.0
     front_normal_refine: bool = True
     front_normal_deg: float = 1.0
+    leaf_hinge: bool = True
+    leaf_agree_m: float = 0.03
     seed: int = 0
     incremental_min_n: int = 5
     incremental_iterations: int = 30
@@ -100,6 +102,7 @@ class ArticulationConfig:
             "turn_sigma_floor_deg",
             "turn_seed_min_deg",
             "front_normal_deg",
+            "leaf_agree_m",
         )
         for name in positive:
             if not float(getattr(self, name)) > 0:

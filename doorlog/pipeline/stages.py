@@ -309,7 +309,7 @@ def held_front(out: Path, pts: np.ndarray, traj: pd.DataFrame) -> tuple[np.ndarr
 @stage(
     "articulation",
     inputs=("trajectory.parquet", "unlatch.parquet"),
-    optional=("grasps.parquet",),
+    optional=("grasps.parquet", "features.parquet"),
     outputs=("articulation.json", "articulation_series.parquet"),
     params=ArticulationParams,
 )
@@ -338,10 +338,14 @@ def articulation(ctx: StageContext) -> None:
     sel = use_hand(fit_all(pts, cfg), pts, hand_orientations(traj), cfg, since_turn=human)
     normal, frames = held_front(ctx.out, pts, traj)
     sel = refine_slide(sel, pts, normal, cfg, frames)
-    write_output(
-        ctx.out,
-        ArticulationResult.from_json({"status": "ok", **sel.to_dict(), "warnings": sel.warnings}),
-    )
+    result = {"status": "ok", **sel.to_dict(), "warnings": sel.warnings}
+    if human and cfg.leaf_hinge:  # a hand hides the handle, not the leaf
+        from doorlog.manip.leaf import door_leaf, leaf_result
+
+        leaf = door_leaf(ctx.out, pts, int(traj.stamp_ns.iloc[0]), normal)
+        if leaf.status == "ok" and not leaf.agrees(result, cfg.leaf_agree_m):
+            result = leaf_result(leaf, pts[0], result)
+    write_output(ctx.out, ArticulationResult.from_json(result))
     inc = incremental(pts, default_steps(len(pts), cfg.incremental_min_n), cfg)
     series = pd.DataFrame(
         {
