@@ -145,6 +145,16 @@ def test_view_streams_to_a_running_viewer(processed, cli, tmp_path):
         url = f"rerun+http://127.0.0.1:{port}/proxy"
         code, _, err = cli("view", out, "--save", tmp_path / "x.rrd", "--connect", url)
         assert code == 0, err
+        # the server writes what it received after the sender has gone: wait until its file
+        # stops growing (on a loaded machine it lagged by seconds, and Ctrl-C cut the tail)
+        size, still = -1, 0
+        for _ in range(300):
+            now = received.stat().st_size if received.exists() else -1
+            still = still + 1 if now == size and now > 0 else 0
+            if still >= 10:
+                break
+            size = now
+            time.sleep(0.1)
     finally:
         os.killpg(proc.pid, signal.SIGINT)  # the server finishes the file on Ctrl-C
         proc.wait(timeout=30)
