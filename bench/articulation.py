@@ -134,24 +134,14 @@ def make_signatures(size: int, rng: np.random.Generator) -> list:
     """``size`` door signatures of simulated scenes' doors (truth), with observation noise."""
     from dataclasses import replace
 
-    from doorlog.articulation.signature import DoorSignature
     from doorlog.sim.scene import build_scene
-    from doorlog.sim.truth import door_table
+    from doorlog.sim.truth import door_signature, door_table
 
     sigs = []
     seed = 700_000
     while len(sigs) < size:
         for d in door_table(build_scene(seed), "", False).itertuples():
-            rev = d.joint == "revolute"
-            nan3 = np.full(3, np.nan)
-            sig = DoorSignature(
-                d.cls, d.joint, np.array([d.handle_x, d.handle_y, d.handle_z]),
-                np.array([d.normal_x, d.normal_y, 0.0]), d.hinge_side,
-                np.array([d.origin_x, d.origin_y, d.origin_z]) if rev else nan3,
-                d.radius if rev else float("nan"),
-                nan3 if rev else np.array([d.axis_x, d.axis_y, d.axis_z]),
-                d.width, d.height, d.handle_orientation,
-            )  # fmt: skip
+            sig = door_signature(d)
             sigs.append(replace(sig, handle=sig.handle + rng.normal(0, 0.005, 3)))
         seed += 1
     return sigs[:size]

@@ -34,10 +34,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from doorlog.articulation.signature import DoorSignature, MatchTolerance, compare
+from doorlog.articulation.signature import MatchTolerance, compare
 from doorlog.sim.scene import TARGETS, pick_target
 from doorlog.sim.simulate import SimOptions, simulate
-from doorlog.sim.truth import truth_paths
+from doorlog.sim.truth import door_signature, truth_paths
 
 ROBOT_SCENARIOS = ("drawer", "cabinet-left", "cabinet-right", "refrigerator", "room-door")
 STAGES = ("ingest", "detect", "grasp", "unlatch", "trajectories", "articulation")
@@ -180,30 +180,6 @@ def score(visits: list[dict[str, Any]], work: Path) -> tuple[pd.DataFrame, dict[
     return t, figures
 
 
-def truth_signature(door) -> DoorSignature:
-    """A door of the truth doors table as the signature perfect perception would give (no
-    handle length: the truth has the handle's type, not its visible length)."""
-    handle = np.array([door.handle_x, door.handle_y, door.handle_z], float)
-    normal = np.array([door.normal_x, door.normal_y, 0.0], float)
-    axis = np.array([door.axis_x, door.axis_y, door.axis_z], float)
-    rev = door.joint == "revolute"
-    return DoorSignature(
-        str(door.cls),
-        str(door.joint),
-        handle,
-        normal / np.linalg.norm(normal),
-        str(door.hinge_side),
-        np.array([door.origin_x, door.origin_y, door.origin_z], float)
-        if rev
-        else np.full(3, np.nan),
-        float(door.radius) if rev else float("nan"),
-        np.full(3, np.nan) if rev else axis,
-        float(door.width),
-        float(door.height),
-        str(door.handle_orientation),
-    )
-
-
 def coincidences(n_scenes: int, first: int, tol: MatchTolerance) -> dict[str, Any]:
     """Pairs of different doors (scenes ``first``.. ``first + n_scenes - 1``, every door) whose
     true signatures match within ``tol``: how often the scene distribution itself would make a
@@ -214,7 +190,7 @@ def coincidences(n_scenes: int, first: int, tol: MatchTolerance) -> dict[str, An
     sigs = []
     for seed in range(first, first + n_scenes):
         table = door_table(build_scene(seed), "", False)
-        sigs += [(seed, str(r.door_id), truth_signature(r)) for r in table.itertuples()]
+        sigs += [(seed, str(r.door_id), door_signature(r)) for r in table.itertuples()]
     same_scene = other_scene = pairs = 0
     for i, (sa, _da, a) in enumerate(sigs):
         for sb, _db, b in sigs[i + 1 :]:

@@ -22,7 +22,7 @@ from doorlog.pipeline.knowledge import handle_quat, needed, series_config
 from doorlog.pipeline.observed_door import front_size
 from doorlog.sim.scene import build_scene
 from doorlog.sim.simulate import session_start_ns
-from doorlog.sim.truth import door_table
+from doorlog.sim.truth import door_signature, door_table
 
 CFG = ArticulationConfig()
 TOL = CFG.match_tolerance()
@@ -30,24 +30,8 @@ TOL = CFG.match_tolerance()
 
 def _truth_signatures(scene_seed: int) -> dict[str, DoorSignature]:
     """Every door of a simulated scene as perfect perception would see it."""
-    out = {}
-    for d in door_table(build_scene(scene_seed), "", False).itertuples():
-        rev = d.joint == "revolute"
-        nan3 = np.full(3, np.nan)
-        out[d.door_id] = DoorSignature(
-            d.cls,
-            d.joint,
-            np.array([d.handle_x, d.handle_y, d.handle_z]),
-            np.array([d.normal_x, d.normal_y, 0.0]),
-            d.hinge_side,
-            np.array([d.origin_x, d.origin_y, d.origin_z]) if rev else nan3,
-            d.radius if rev else math.nan,
-            nan3 if rev else np.array([d.axis_x, d.axis_y, d.axis_z]),
-            d.width,
-            d.height,
-            d.handle_orientation,
-        )
-    return out
+    table = door_table(build_scene(scene_seed), "", False)
+    return {d.door_id: door_signature(d) for d in table.itertuples()}
 
 
 def _noisy(sig: DoorSignature, rng: np.random.Generator, scale: float = 1.0) -> DoorSignature:

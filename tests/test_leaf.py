@@ -7,12 +7,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from doorlog.geometry.grasp import rot_z
 from doorlog.manip.leaf import leaf_hinge, leaf_result
-
-
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _rows(stamps, normals, centroids) -> pd.DataFrame:
@@ -37,13 +33,13 @@ def _scene(sign: float, rng: np.random.Generator, with_leaf: bool = True) -> pd.
     leaf_centre = np.array([2.0, 0.65, 1.0])
     stamps, normals, centroids = [], [], []
     for k, q in enumerate(np.linspace(0.0, math.radians(70), 120)):
-        r = _rz(sign * q)
+        r = rot_z(sign * q)
         frame = [(np.array([0.0, 1.0, 0.0]), np.array([1.4, 2.0, 1.1]))]  # wall
         frame.append((n0, np.array([2.0, 0.2, 0.9])))  # the closed neighbour
         if with_leaf:
             frame.append((r @ n0, hinge + r @ (leaf_centre - hinge)))
         for n, c in frame:
-            tilt = _rz(math.radians(rng.normal(0, 0.5)))
+            tilt = rot_z(math.radians(rng.normal(0, 0.5)))
             stamps.append(k * 66_000_000)
             normals.append(tilt @ n)
             centroids.append(c + rng.normal(0, 0.005, 3))

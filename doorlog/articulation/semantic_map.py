@@ -300,9 +300,10 @@ def fitted_signature(
     orientation's z axis, when given) the door normal."""
     normal = np.full(3, np.nan)
     if handle_orientation is not None:
-        from scipy.spatial.transform import Rotation
+        from doorlog.util.geometry import quat_to_matrix
 
-        z = Rotation.from_quat(handle_orientation).apply([0.0, 0.0, 1.0])
+        q = np.asarray(handle_orientation, float)
+        z = quat_to_matrix(q / np.linalg.norm(q))[:, 2].copy()
         z[2] = 0.0
         if np.linalg.norm(z) > 1e-6:
             normal = z / np.linalg.norm(z)

@@ -47,29 +47,25 @@ def series_config(cfg):
 
 
 def handle_quat(normal: np.ndarray) -> np.ndarray | None:
-    """METHOD's handle frame of a door with inward normal ``normal`` (z into the door, x up)
-    as a quaternion; None when the normal is unknown."""
-    from scipy.spatial.transform import Rotation
+    """METHOD's handle frame of a door with inward normal ``normal`` (z into the door, x up,
+    ``geometry.grasp.handle_rotation``) as a quaternion; None when the normal is unknown."""
+    from doorlog.geometry.grasp import handle_rotation
+    from doorlog.util.geometry import matrix_to_quat
 
     if not np.all(np.isfinite(normal)):
         return None
-    z = np.array([normal[0], normal[1], 0.0]) / np.linalg.norm(normal[:2])
-    x = np.array([0.0, 0.0, 1.0])
-    return Rotation.from_matrix(np.column_stack([x, np.cross(z, x), z])).as_quat()
+    return matrix_to_quat(handle_rotation(normal))
 
 
 def to_map_frame(info: LogInfo, stamp_ns: int) -> np.ndarray | None:
     """odom -> map at ``stamp_ns`` (the nearest of ``info.map_from_odom``), None without one."""
-    from scipy.spatial.transform import Rotation
+    from doorlog.util.geometry import matrix_from_pose
 
     if not info.map_from_odom:
         return None
     samples = np.asarray(info.map_from_odom, float)
     r = samples[int(np.argmin(np.abs(samples[:, 0] - stamp_ns)))]
-    t = np.eye(4)
-    t[:3, :3] = Rotation.from_quat(r[4:8]).as_matrix()
-    t[:3, 3] = r[1:4]
-    return t
+    return matrix_from_pose(r[1:4], r[4:8])
 
 
 @dataclass

@@ -9,12 +9,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from doorlog.articulation.signature import DoorSignature
 from doorlog.schemas import TRUTH_BOXES, read_table
 from doorlog.sim.render import Box2D
 from doorlog.sim.scene import Scene
@@ -113,3 +115,25 @@ def read_truth_boxes(path: str | Path) -> pd.DataFrame:
         df = df[TRUTH_BOXES.names]
     df.attrs["had"] = tuple(names)
     return df
+
+
+def door_signature(door) -> DoorSignature:
+    """A door of the truth doors table (a row: :data:`doorlog.schemas.TRUTH_DOORS`) as the
+    semantic map's signature perfect perception would give; no handle length (the truth has
+    the handle's type, not its visible length). For scoring and tests only."""
+    rev = door.joint == "revolute"
+    nan3 = np.full(3, np.nan)
+    normal = np.array([door.normal_x, door.normal_y, 0.0], float)
+    return DoorSignature(
+        str(door.cls),
+        str(door.joint),
+        np.array([door.handle_x, door.handle_y, door.handle_z], float),
+        normal / np.linalg.norm(normal),
+        str(door.hinge_side),
+        np.array([door.origin_x, door.origin_y, door.origin_z], float) if rev else nan3,
+        float(door.radius) if rev else math.nan,
+        nan3 if rev else np.array([door.axis_x, door.axis_y, door.axis_z], float),
+        float(door.width),
+        float(door.height),
+        str(door.handle_orientation),
+    )
