@@ -340,7 +340,7 @@ tx ty tz | float64 | torque, Nm
 
 _TRAJECTORY = f"""
 stamp_ns | int64 | sample stamp (ns)
-x y z | float64 | handle position in odom, m
+x y z | float64 | handle position in odom, m (a human demo whose door leaf turned about a hinge: the closed handle turned with the leaf, `trajectory_summary.json` `positions` and `leaf`)
 palm_x palm_y palm_z | float64 | robot: `hand_palm_link` position by FK of the logged joints, odom, m
 palm_qx palm_qy palm_qz palm_qw | float64 | robot: palm orientation by FK, quaternion (x, y, z, w)
 force_x force_y force_z | float64 | robot: contact force on the hand in odom, N
@@ -357,7 +357,9 @@ ROBOT_TRAJECTORY = _table(
 TRAJECTORY = _table(
     "trajectory",
     "the handle trajectory: the robot's FK or a human demonstration (no rows when nothing moved)",
-    _TRAJECTORY,
+    _TRAJECTORY
+    + """observed_x observed_y observed_z | float64 | human demo: the perceived handle centroid in this frame, odom, m (a hand over the handle pulls it off; null where only the leaf was seen); robot: null
+""",
 )
 
 # --- articulation -------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 
 from doorlog.geometry.grasp import rot_z
-from doorlog.manip.leaf import leaf_hinge, leaf_result
+from doorlog.manip.leaf import leaf_agrees, leaf_hinge, leaf_result
 
 
 def _rows(stamps, normals, centroids) -> pd.DataFrame:
@@ -70,19 +70,34 @@ def test_static_planes_alone_give_no_hinge():
     assert leaf_hinge(_scene(1.0, rng).iloc[:0], [0, 0, 1], [1, 0, 0]).status.startswith("no ")
 
 
+def test_a_plane_agreeing_before_the_leaf_got_there_is_not_the_leaf():
+    """A wall at right angles that happens to meet the hinge line, seen in four frames before
+    the door moved, agrees at 88 deg; a leaf opens, so those frames are dropped."""
+    rng = np.random.default_rng(3)
+    planes = _scene(1.0, rng)
+    hinge = np.array([2.0, 0.9, 1.0])
+    wall = _rows([k * 66_000_000 for k in (2, 6, 9, 14)], [rot_z(math.radians(88)) @ [1, 0, 0]] * 4,
+                 [hinge + [0.3, 0.0, 0.0]] * 4)  # fmt: skip
+    fit = leaf_hinge(pd.concat([planes, wall]), [1.95, 0.5, 1.0], [1.0, 0.0, 0.0], standoff=0.05)
+    assert fit.status == "ok" and np.linalg.norm(fit.hinge[:2] - hinge[:2]) < 0.01
+    early = fit.angle[fit.stamp_ns <= 14 * 66_000_000]
+    assert early.size and early.max() < math.radians(12)  # none of the wall's frames
+
+
 def test_the_leaf_decides_a_hidden_handles_door():
     """``leaf_result`` turns the leaf's hinge into the revolute ``articulation.json`` holds, and
-    a handle-track fit with its hinge near the leaf's is left as it is (``agrees``)."""
+    a handle-track fit with its hinge near the leaf's is left as it is (``leaf_agrees``)."""
     from doorlog.articulation import models as m
     from doorlog.outputs import ArticulationResult
 
     rng = np.random.default_rng(2)
     handle = np.array([1.95, 0.5, 1.0])
     fit = leaf_hinge(_scene(1.0, rng), handle, np.array([1.0, 0.0, 0.0]), standoff=0.05)
+    leaf = fit.summary(handle)
     track = {"status": "ok", "model": "prismatic", "n": 12, "posterior": {"prismatic": 1.0},
              "bic": {}, "params": {}, "warnings": []}  # fmt: skip
-    assert not fit.agrees(track, 0.03)
-    res = ArticulationResult.from_json(leaf_result(fit, handle, track))
+    assert not leaf_agrees(leaf, track, 0.03)
+    res = ArticulationResult.from_json(leaf_result(leaf, handle, track))
     assert (res.model, res.decided_by) == ("revolute", "leaf") and "track alone" in res.warnings[0]
     model = m.model_from_params("revolute", res.params)
     assert np.allclose(model.center[:2], fit.hinge[:2]) and model.center[2] == handle[2]
@@ -91,4 +106,4 @@ def test_the_leaf_decides_a_hidden_handles_door():
     moved = model.predict(np.array([math.radians(60)]))[0]
     assert np.isclose(np.linalg.norm((moved - fit.hinge)[:2]), fit.radius)
     near = {"model": "revolute", "params": {"center": (fit.hinge + [0.02, 0.0, 0.0]).tolist()}}
-    assert fit.agrees(near, 0.03) and not fit.agrees(near, 0.01)
+    assert leaf_agrees(leaf, near, 0.03) and not leaf_agrees(leaf, near, 0.01)

@@ -70,6 +70,20 @@ class HumanDemoConfig:
     # rows of the fitted span off its running median by more than noise_factor x the track's
     # noise and this (a jump onto the hand or a neighbour for a frame or two) are dropped (0: none)
     spike_m: float = bounded(0.03, ge=0.0)
+    # where the moving handle was closed (doorlog.manip.human.closed_handle): the median of the
+    # first ``closed_frames`` frames, before its span, of the track seen earliest within
+    # ``closed_gate_m`` of the moving track's start (a hand that arrived first started its own
+    # track there) and no longer seen there after the motion (a neighbour that stayed)
+    closed_gate_m: float = bounded(0.15, gt=0.0)
+    closed_frames: int = bounded(5, ge=1)
+    # the trajectory from the door leaf's planes (doorlog.manip.leaf) where they turn about a
+    # hinge: the hand covers the handle for most of an opening, not the leaf. The moving handle
+    # is then, of the ``leaf_candidates`` tracks that moved farthest, the one whose rows stay
+    # nearest (median, at most ``leaf_follow_m``: a hand on the handle pulls its centroid up to
+    # ~10 cm) the closed handle turned with the leaf
+    leaf: bool = True
+    leaf_candidates: int = bounded(8, ge=1)
+    leaf_follow_m: float = bounded(0.15, gt=0.0)
 
 
 @dataclass(frozen=True)

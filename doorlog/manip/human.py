@@ -19,6 +19,8 @@ track nothing moved: a robot session that never grasped, not a human demonstrati
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pandas as pd
 
@@ -176,6 +178,72 @@ def motion_span(
     return int(max(start, frames[0])), int(min(end, frames[-1]))
 
 
+STAYED_M = 0.03  # a track seen this near its closed position after the motion did not move
+XYZ = ["x", "y", "z"]
+OWN = ("track", "covered", "height")  # observation columns the trajectory does not keep
+FLICKER = 3  # steady_position: frames looked at per frame used
+HEIGHT_TOL_M = 0.01  # ... rows this far below the whole handle's height are a part of it
+
+
+def steady_position(rows: pd.DataFrame, frames: int, first: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The median position of a still handle over its first (or last) ``frames`` frames of
+    ``rows`` (``stamp_ns, x, y, z``, optionally ``height``), and those frames' stamps.
+
+    A handle seen whole stands furthest from its door; a view of part of it (a lever's rose, a
+    bar cut by the box) sits closer and centimetres off. With ``height`` (the grasp stage's
+    ``handle_height_m``), of the ``FLICKER`` x ``frames`` first (last) frames only the rows
+    within ``HEIGHT_TOL_M`` of their 90th percentile height count."""
+    stamps = np.unique(rows.stamp_ns.to_numpy())
+    pick = stamps[: FLICKER * frames] if first else stamps[-FLICKER * frames :]
+    sel = rows[rows.stamp_ns.isin(pick)]
+    h = sel["height"].to_numpy(float) if "height" in sel else np.full(len(sel), np.nan)
+    if np.isfinite(h).any():
+        sel = sel[h >= np.nanpercentile(h, 90) - HEIGHT_TOL_M]
+    stamps = np.unique(sel.stamp_ns.to_numpy())
+    used = stamps[:frames] if first else stamps[-frames:]
+    return np.median(sel[sel.stamp_ns.isin(used)][XYZ].to_numpy(float), axis=0), used
+
+
+def closed_handle(
+    obs: pd.DataFrame, moving: pd.DataFrame, span: tuple[int, int], cfg: HumanDemoConfig
+) -> dict:
+    """Where the moving handle was before it moved: ``x, y, z``, the ``stamp_ns`` and
+    ``until_ns`` of the frames used, their ``track`` and number (``frames``), and ``reason``.
+
+    The hand that reaches for a handle covers it before the door moves, and its points shift
+    the handle's centroid (centimetres, mostly along the grip) or start a track of their own
+    beside it. So the closed handle is the track seen earliest before the span within
+    ``closed_gate_m`` of the moving track's first positions, leaving out tracks still seen at
+    their position (within ``STAYED_M`` in ``closed_frames`` frames) after the span: neighbours
+    that did not move. Its first ``closed_frames`` frames (:func:`steady_position`) give the
+    position. Without one, the moving track's own first frames."""
+    seen = obs[~obs.covered] if "covered" in obs else obs
+    mov = moving[~moving.covered] if "covered" in moving else moving
+    mov = (mov if len(mov) else moving).sort_values("stamp_ns", kind="stable")
+    start = np.median(mov[XYZ].to_numpy(float)[:3], axis=0)
+    near = np.linalg.norm(seen[XYZ].to_numpy(float) - start, axis=1) <= cfg.closed_gate_m
+    before = seen[near & (seen.stamp_ns.to_numpy() < span[0])]
+    after = seen[seen.stamp_ns.to_numpy() > span[1]]
+    found = []
+    for t, rows in before.groupby("track"):
+        pos, frames = steady_position(rows, cfg.closed_frames, first=True)
+        stayed = np.linalg.norm(after[XYZ].to_numpy(float) - pos, axis=1) < STAYED_M
+        if np.unique(after.stamp_ns.to_numpy()[stayed]).size < cfg.closed_frames:
+            found.append((int(frames[0]), int(t), pos, frames))
+    if found:
+        first, t, pos, frames = min(found, key=lambda f: f[0])
+        reason = (f"track {t}, seen first within {cfg.closed_gate_m:g} m of the moving track's "
+                  f"start before it moved, not there after")  # fmt: skip
+    else:
+        pos, frames = steady_position(mov, cfg.closed_frames, first=True)
+        t, reason = int(mov.track.iloc[0]), "the moving track's first frames (none seen before)"
+    return {
+        "x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2]),
+        "stamp_ns": int(frames[0]), "until_ns": int(frames[-1]), "track": t,
+        "frames": int(len(frames)), "reason": reason,
+    }  # fmt: skip
+
+
 def _tracks(obs: pd.DataFrame, cfg: HumanDemoConfig) -> pd.DataFrame:
     """The observations in tracks (``track``): the grasp stage's ids, else by association; each
     cleaned (:func:`clean_track`), then fragments of one handle linked."""
@@ -196,11 +264,54 @@ def _tracks(obs: pd.DataFrame, cfg: HumanDemoConfig) -> pd.DataFrame:
     return obs.assign(track=ids)
 
 
+def _motions(obs: pd.DataFrame, cfg: HumanDemoConfig) -> list[tuple]:
+    """Per track, farthest first: (id, frames, displacement, noise, moving, rows)."""
+    rows = []
+    for t, g in obs.groupby("track"):
+        n = int(g.stamp_ns.nunique())
+        moved, noise = track_motion(
+            g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), cfg.median_frames
+        )
+        need = max(cfg.min_displacement_m, cfg.noise_factor * noise)
+        rows.append((int(t), n, moved, noise, n >= cfg.min_track_frames and moved >= need, g))
+    return sorted(rows, key=lambda r: -r[2])
+
+
+Follows = Callable[[pd.DataFrame, tuple[int, int], dict], "tuple[float, int] | None"]
+
+
+def _by_leaf(moving: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows) -> tuple:
+    """(index into ``moving``, reason, {track: (median distance, frames)}) of the moving track
+    that ``follows`` says stays nearest the closed handle turned with the door leaf, within
+    ``leaf_follow_m`` over 2 frames or more; (0, None, ...) when none does."""
+    best, seen = None, {}
+    for i, r in enumerate(moving[: cfg.leaf_candidates]):
+        g = r[5].sort_values("stamp_ns")
+        span = motion_span(g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), r[3], cfg)
+        got = follows(g, span, closed_handle(obs, g, span, cfg))
+        if got is None:
+            continue
+        seen[r[0]] = got
+        if got[1] >= 2 and got[0] <= cfg.leaf_follow_m and (best is None or got[0] < best[1]):
+            best = (i, got[0], got[1])
+    if best is None:
+        return 0, None, seen
+    i, med, k = best
+    return i, (f"track {moving[i][0]} moved with the door leaf (median {med:.3f} m from the "
+               f"closed handle turned with it over {k} frames) of the {len(moving)} track(s) "
+               "seen moving"), seen  # fmt: skip
+
+
 def moving_handle(
-    obs: pd.DataFrame, cfg: HumanDemoConfig | None = None
+    obs: pd.DataFrame, cfg: HumanDemoConfig | None = None, follows: Follows | None = None
 ) -> tuple[pd.DataFrame, dict]:
     """The moving handle's observations (rows of ``obs`` with ``stamp_ns, x, y, z`` and
     optionally ``track``) in time order, over the span it moved (:func:`motion_span`).
+
+    With ``follows`` (track rows, span, closed handle -> (median distance of the rows from
+    where the door leaf puts the closed handle, frames), or None without a leaf; e.g.
+    :func:`doorlog.manip.leaf.follows_leaf`), the moving track that follows its leaf best
+    (:func:`_by_leaf`) is chosen, else the one that moved farthest.
 
     Returns (trajectory, summary): ``moved`` (a handle was seen moving: a human demonstration),
     ``n_tracks``, ``n_moving_tracks``, ``candidates`` (the tracks that moved farthest: id,
@@ -224,15 +335,7 @@ def moving_handle(
             **base,
         }
     obs = _tracks(obs, cfg)
-    rows = []
-    for t, g in obs.groupby("track"):
-        n = int(g.stamp_ns.nunique())
-        moved, noise = track_motion(
-            g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), cfg.median_frames
-        )
-        need = max(cfg.min_displacement_m, cfg.noise_factor * noise)
-        rows.append((int(t), n, moved, noise, n >= cfg.min_track_frames and moved >= need, g))
-    rows.sort(key=lambda r: -r[2])
+    rows = _motions(obs, cfg)
     moving = [r for r in rows if r[4]]
     summary = {
         "status": "ok",
@@ -262,14 +365,18 @@ def moving_handle(
             displacement_m=float(moved_m),
             noise_m=float(noise_m),
         )
-        return obs.iloc[0:0].drop(columns=[c for c in ("track", "covered") if c in obs]), summary
-    t, n, moved_m, noise_m, _, g = moving[0]
+        return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
+    pick, why, seen = _by_leaf(moving, obs, cfg, follows) if follows else (0, None, {})
+    for c in summary["candidates"]:
+        if c["track"] in seen:
+            c["leaf_follow_m"], c["leaf_follow_frames"] = seen[c["track"]]
+    t, n, moved_m, noise_m, _, g = moving[pick]
     g = g.sort_values("stamp_ns")
     s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
     inside = (g.stamp_ns >= s0) & (g.stamp_ns <= s1)
     covered = g.covered if "covered" in g else pd.Series(False, index=g.index)
     # the hand's points moved with the handle, but are not its trajectory
-    traj = g[inside & ~covered].drop(columns=[c for c in ("track", "covered") if c in g])
+    traj = g[inside & ~covered].drop(columns=[c for c in OWN if c in g])
     limit = max(cfg.noise_factor * noise_m, cfg.spike_m) if cfg.spike_m > 0 else 0.0
     spikes = off_path(
         traj.stamp_ns.to_numpy(), traj[["x", "y", "z"]].to_numpy(float), cfg.median_frames, limit
@@ -288,7 +395,9 @@ def moving_handle(
         trimmed=int((~inside).sum()),
         covered=int((inside & covered).sum()),
         spikes=int(spikes.sum()),
-        reason=f"track {t} moved farthest ({moved_m:.3f} m over {n} frames) of the "
+        closed=closed_handle(obs, g, (s0, s1), cfg),
+        reason=why
+        or f"track {t} moved farthest ({moved_m:.3f} m over {n} frames) of the "
         f"{len(moving)} track(s) seen moving",
     )
     return traj, summary

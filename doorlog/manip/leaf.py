@@ -22,23 +22,27 @@ short, hand-covered) handle track alone suggested. ``bench/leaf.py`` measures it
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from pathlib import Path
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
 from doorlog.detect.classes import HANDLE
-from doorlog.schemas import FEATURES, GRASPS, read_table
+from doorlog.geometry.grasp import rot_z
+from doorlog.manip.opening import CENTROID, MIN_MONOTONIC, MONOTONE_DEG, NORMAL, monotone
 
 ANGLE_BIN_DEG = 2.0
-MIN_MONOTONIC = 0.5  # rank correlation of the leaf's angle with time
-EARLY_NS = 500_000_000  # the handle track's first half second: the closed front
-LEAD_NS = 2_000_000_000  # leaf planes from this long before the opening's first point
 NEAR_M = 0.05  # grasp rows this close to the closed handle are its own
-NORMAL = ["normal_odom_x", "normal_odom_y", "normal_odom_z"]
-CENTROID = ["centroid_odom_x", "centroid_odom_y", "centroid_odom_z"]
+EARLIER_MIN_DEG = 5.0  # earlier_leaf: a handle first seen this far open was not seen closed
+EARLIER_RANGE_DEG = 120.0  # ... and planes up to this much less open can be the leaf
+EARLIER_GATE_M = 0.1  # ... holding the hinge line this nearly
+CHORD_GATE_M = 0.06  # the opened handle: ok grasp rows this near the leaf's prediction
+CHORD_AGREE_M = 0.05  # ... whose hinge lies this near the planes' one
+# ... turned at least this far: the chord's hinge is off by about the handles' error (~5 mm) over
+# sin(angle / 2), under the planes' 1-2 cm from about 30 deg on
+MIN_CHORD_DEG = 30.0
 
 
 @dataclass
@@ -53,13 +57,20 @@ class LeafFit:
     angle: np.ndarray = field(default_factory=lambda: np.zeros(0))  # rad, opening positive
     rms_m: float = math.nan  # distance of the hinge line from the agreeing planes
 
-    def agrees(self, fitted: dict, within: float) -> bool:
-        """Whether a fit (``articulation.json`` fields) is revolute with its hinge (horizontal)
-        within ``within`` of this one's."""
-        if fitted.get("model") != "revolute" or self.status != "ok":
-            return False
-        centre = np.asarray(fitted["params"]["center"], float)
-        return bool(np.linalg.norm(centre[:2] - self.hinge[:2]) <= within)
+    def summary(self, closed: np.ndarray) -> dict:
+        """``trajectory_summary.json``'s ``leaf`` (an ok fit, ``closed`` its closed handle)."""
+        return {
+            "status": self.status,
+            "hinge": self.hinge.tolist(),
+            "axis": self.axis.tolist(),
+            "radius_m": float(self.radius),
+            "rms_m": float(self.rms_m),
+            "leaf_frames": int(len(self.angle)),
+            "span_deg": float(np.degrees(self.angle.max() - self.angle.min())),
+            "max_angle_deg": float(np.degrees(self.angle.max())),
+            "closed": np.asarray(closed, float).tolist(),
+            "kind": "hinge",
+        }
 
 
 def leaf_hinge(
@@ -105,6 +116,7 @@ def leaf_hinge(
     s0 = float(np.sum(a[support] * b[support]) / np.sum(b[support] ** 2))
     stamps = doors.stamp_ns.to_numpy()[turned]
     support = _one_per_frame(stamps, np.abs(a - s0 * b), support)
+    support = monotone(stamps, np.abs(theta), support)
     if support.sum() < min_rows:
         return LeafFit(f"no hinge line that {min_rows} turned leaf planes agree on")
     rho = float(spearmanr(stamps[support], np.abs(theta[support])).statistic)
@@ -167,13 +179,14 @@ def _one_per_frame(stamps: np.ndarray, dist: np.ndarray, keep: np.ndarray) -> np
 
 
 def closed_front(
-    grasps: pd.DataFrame, handle0: np.ndarray, start_ns: int, held: np.ndarray | None
+    grasps: pd.DataFrame, handle0: np.ndarray, window: tuple[int, int], held: np.ndarray | None
 ) -> tuple[np.ndarray, float]:
-    """The opened handle's front (inward normal) and its height in front of it, from the ok
-    grasp rows within ``NEAR_M`` of the closed handle in the opening's first half second; the
-    normal is ``held`` (the grasp stage's before the motion) when given. ``(NaN, 0)`` when
-    unknown."""
-    ok = grasps[(grasps.status == "ok") & (grasps.stamp_ns <= start_ns + EARLY_NS)]
+    """The closed handle's front (inward normal) and its height in front of it, from the ok
+    grasp rows within ``NEAR_M`` of ``handle0`` in the frames ``window`` (first, last stamp)
+    it was found in; the normal is ``held`` (the grasp stage's before the motion) when given.
+    ``(NaN, 0)`` when unknown."""
+    stamp = grasps.stamp_ns.to_numpy()
+    ok = grasps[(grasps.status == "ok") & (stamp >= window[0]) & (stamp <= window[1])]
     pos = ok[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
     early = ok[np.linalg.norm(pos - np.asarray(handle0, float), axis=1) < NEAR_M]
     height = early.handle_height_m.to_numpy(float)
@@ -188,37 +201,97 @@ def closed_front(
 
 
 def door_leaf(
-    folder: Path, pts: np.ndarray, start_ns: int, held: np.ndarray | None = None
+    grasps: pd.DataFrame,
+    features: pd.DataFrame,
+    closed: dict,
+    from_ns: int,
+    held: np.ndarray | None = None,
 ) -> LeafFit:
-    """:func:`leaf_hinge` on a run folder: the closed handle is the opening's first point (at
-    ``start_ns``) on :func:`closed_front`, the leaf's planes the ok door rows of
-    ``features.parquet`` from ``LEAD_NS`` before the opening on."""
-    path, gpath = folder / FEATURES.file, folder / GRASPS.file
-    if not len(pts) or not path.is_file() or not gpath.is_file():
-        return LeafFit("no door planes or grasps (features.parquet, grasps.parquet)")
-    normal, standoff = closed_front(read_table(gpath, GRASPS), pts[0], start_ns, held)
-    feats = read_table(path, FEATURES)
-    start = int(start_ns)
-    planes = feats[(feats["class"] != HANDLE) & (feats.status == "ok")]
-    planes = planes[planes.stamp_ns >= start - LEAD_NS]
-    return leaf_hinge(planes, pts[0], normal, standoff=standoff)
+    """:func:`leaf_hinge` for a demonstration: the closed handle ``closed`` (``x, y, z`` and
+    the ``stamp_ns``/``until_ns`` of its frames, :func:`doorlog.manip.human.closed_handle`) on
+    :func:`closed_front`, the leaf's planes the ok door rows of ``features`` (the grasp
+    stage's ``features.parquet``) from ``from_ns`` on."""
+    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    window = (int(closed["stamp_ns"]), int(closed["until_ns"]))
+    normal, standoff = closed_front(grasps, h0, window, held)
+    planes = features[(features["class"] != HANDLE) & (features.status == "ok")]
+    planes = planes[planes.stamp_ns >= int(from_ns)]
+    return leaf_hinge(planes, h0, normal, standoff=standoff)
 
 
-def leaf_result(fit: LeafFit, handle0: np.ndarray, base: dict) -> dict:
-    """``articulation.json``'s fields for the revolute model the leaf gives: ``base`` (the
+def leaf_positions(fit: LeafFit, handle0: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(N, 3) handle positions with the leaf turned by ``angle`` (rad, opening positive) about
+    the fitted hinge from the closed handle ``handle0``: the handle keeps its height."""
+    h0 = np.asarray(handle0, float)
+    th = np.asarray(angle, float) * fit.axis[2]
+    v = h0[:2] - fit.hinge[:2]
+    c, s = np.cos(th), np.sin(th)
+    return np.column_stack(
+        [fit.hinge[0] + c * v[0] - s * v[1], fit.hinge[1] + s * v[0] + c * v[1],
+         np.full(len(th), h0[2])]
+    )  # fmt: skip
+
+
+def chord_hinge(h0: np.ndarray, h1: np.ndarray, angle: float) -> np.ndarray:
+    """The vertical axis (x, y) about which a turn by ``angle`` (rad, about +z) takes the
+    point ``h0`` to ``h1`` (horizontal parts): on the chord's bisector, ``cot(angle/2)/2``
+    chords from its middle."""
+    a, b = np.asarray(h0, float)[:2], np.asarray(h1, float)[:2]
+    c = b - a
+    return (a + b) / 2 + np.array([-c[1], c[0]]) / (2 * math.tan(angle / 2))
+
+
+def opened_handle(
+    grasps: pd.DataFrame, fit: LeafFit, h0: np.ndarray, frames: int, gate: float
+) -> tuple[np.ndarray, float] | None:
+    """The handle where the leaf came to rest, and the leaf's angle there: the last ``frames``
+    frames (:func:`doorlog.manip.human.steady_position`) of ok grasp rows within ``gate`` of
+    the closed handle turned to the leaf's final angle, after the leaf got within
+    ``MONOTONE_DEG`` / 5 of it (the person lets go and leaves; a hand on the handle covers it).
+    None with fewer frames."""
+    final = float(np.median(fit.angle[-frames:]))
+    rest = fit.stamp_ns[np.abs(fit.angle - final) <= math.radians(MONOTONE_DEG / 5)]
+    at = leaf_positions(fit, h0, np.array([final]))[0]
+    from doorlog.manip.human import steady_position
+
+    ok = grasps[(grasps.status == "ok") & (grasps.stamp_ns.to_numpy() >= rest.min())]
+    rows = pd.DataFrame({
+        "stamp_ns": ok.stamp_ns.to_numpy(), "x": ok.handle_x.to_numpy(float),
+        "y": ok.handle_y.to_numpy(float), "z": ok.handle_z.to_numpy(float),
+        "height": ok.handle_height_m.to_numpy(float),
+    })  # fmt: skip
+    rows = rows[np.linalg.norm(rows[["x", "y", "z"]].to_numpy() - at, axis=1) <= gate]
+    if rows.stamp_ns.nunique() < frames:
+        return None
+    return steady_position(rows, frames, first=False)[0], final
+
+
+def leaf_agrees(leaf: dict, fitted: dict, within: float) -> bool:
+    """Whether a fit (``articulation.json`` fields) is revolute with its hinge (horizontal)
+    within ``within`` of the leaf's (``trajectory_summary.json`` ``leaf``)."""
+    if fitted.get("model") != "revolute" or leaf.get("status") != "ok":
+        return False
+    centre = np.asarray(fitted["params"]["center"], float)
+    return bool(np.linalg.norm(centre[:2] - np.asarray(leaf["hinge"], float)[:2]) <= within)
+
+
+def leaf_result(leaf: dict, handle0: np.ndarray, base: dict) -> dict:
+    """``articulation.json``'s fields for the revolute model the leaf gives (``leaf``, as
+    :func:`leaf_trajectory` summarises it; ``handle0`` the closed handle): ``base`` (the
     handle track's fit, ``Selection.to_dict``) with the model, its parameters and the decision
     replaced; the BIC terms stay the track's."""
     from doorlog.articulation.models import RevoluteModel
 
-    centre = np.array([fit.hinge[0], fit.hinge[1], float(handle0[2])])
+    hinge = np.asarray(leaf["hinge"], float)
+    centre = np.array([hinge[0], hinge[1], float(handle0[2])])
     ref = np.array([handle0[0] - centre[0], handle0[1] - centre[1], 0.0])
     model = RevoluteModel(
-        centre, fit.axis.copy(), fit.radius, ref / np.linalg.norm(ref),
-        (0.0, float(fit.angle.max())),
+        centre, np.asarray(leaf["axis"], float), float(leaf["radius_m"]),
+        ref / np.linalg.norm(ref), (0.0, math.radians(float(leaf["max_angle_deg"]))),
     )  # fmt: skip
-    span = float(np.degrees(fit.angle.max() - fit.angle.min()))
-    note = (f"model from the door leaf's planes: {len(fit.angle)} frames over {span:.0f} deg agree "
-            f"on a hinge {fit.radius:.2f} m from the handle (the track alone chose "
+    frames, span = int(leaf["leaf_frames"]), float(leaf["span_deg"])
+    note = (f"model from the door leaf's planes: {frames} frames over {span:.0f} deg agree "
+            f"on a hinge {float(leaf['radius_m']):.2f} m from the handle (the track alone chose "
             f"{base['model']})")  # fmt: skip
     return {
         **base,
@@ -226,6 +299,212 @@ def leaf_result(fit: LeafFit, handle0: np.ndarray, base: dict) -> dict:
         "posterior": {"rigid": 0.0, "prismatic": 0.0, "revolute": 1.0},
         "params": model.params(),
         "decided_by": "leaf",
-        "refined": {"leaf": {"frames": len(fit.angle), "span_deg": span, "rms_m": fit.rms_m}},
+        "refined": {"leaf": {"frames": frames, "span_deg": span, "rms_m": leaf["rms_m"]}},
         "warnings": [*base.get("warnings", []), note],
+    }
+
+
+def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, summary: dict) -> tuple:
+    """``fit`` with the hinge that turns the closed handle onto the opened one (where both were
+    seen, and within ``CHORD_AGREE_M`` of the planes' hinge), and where the hinge came from.
+
+    The planes alone place the hinge on the closed front's line, but a leaf turns about an axis
+    inside it, so the turned front meets that line beside the hinge (half the thickness times
+    ``tan(angle/2)``: 1-2 cm too far from the handle); the handle seen at rest after the person
+    let go, with the leaf's angle there, pins the axis."""
+    closed = summary["closed"]
+    opened = opened_handle(grasps, fit, h0, int(closed["frames"]), CHORD_GATE_M)
+    if opened is None or abs(opened[1]) < math.radians(MIN_CHORD_DEG):
+        return fit, "leaf planes (the handle was not seen at rest, opened)"
+    hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
+    if np.linalg.norm(hinge - fit.hinge[:2]) > CHORD_AGREE_M:
+        return fit, (f"leaf planes (the opened handle's hinge is "
+                     f"{np.linalg.norm(hinge - fit.hinge[:2]):.3f} m from theirs)")  # fmt: skip
+    centre = np.array([hinge[0], hinge[1], fit.hinge[2]])
+    radius = float(np.linalg.norm(h0[:2] - hinge))
+    return replace(fit, hinge=centre, radius=radius), "the closed and the opened handle"
+
+
+def earlier_leaf(
+    fit: LeafFit, features: pd.DataFrame, normal: np.ndarray, frames: int, tol: float = 0.03
+) -> tuple[LeafFit, float]:
+    """``fit`` reaching back to the closed leaf when the handle was first seen with the door
+    already open (a person in front of the closed handle), and the angle it was first seen at.
+
+    The door planes from before the fit's first frame that hold its hinge line (within
+    ``EARLIER_GATE_M``: a hinge from a short span of angles is centimetres off) give the leaf's
+    angle from the first-seen front ``normal`` (negative: less open); per frame the most open
+    one (a wall in the closed leaf's plane holds the line too, at the closed angle), then those
+    that keep the angles non-decreasing with the fit's. When the median of the first ``frames``
+    of them is ``EARLIER_MIN_DEG`` or more below zero, that is the closed leaf: the hinge becomes
+    the least-squares meeting point of all those planes and the fit's (now over the whole
+    opening), and the angles are returned from the closed leaf, with the first-seen angle;
+    otherwise ``fit`` and 0."""
+    rows = features[(features["class"] != HANDLE) & (features.status == "ok")]
+    rows = rows[rows.stamp_ns.to_numpy() < fit.stamp_ns[0]]
+    n = rows[NORMAL].to_numpy(float)[:, :2].copy()
+    length = np.linalg.norm(n, axis=1)
+    ok = length > 0.5
+    n, rows = n[ok] / length[ok, None], rows[ok]
+    c = rows[CENTROID].to_numpy(float)[:, :2]
+    n0 = np.asarray(normal, float)[:2] / np.linalg.norm(np.asarray(normal, float)[:2])
+    phi = fit.axis[2] * np.arctan2(n0[0] * n[:, 1] - n0[1] * n[:, 0], n @ n0)
+    keep = np.abs(np.einsum("ij,ij->i", n, c - fit.hinge[:2])) < EARLIER_GATE_M
+    keep &= (phi >= -math.radians(EARLIER_RANGE_DEG)) & (phi <= fit.angle[0])
+    if keep.sum() < frames:
+        return fit, 0.0
+    early = pd.DataFrame({"stamp_ns": rows.stamp_ns.to_numpy()[keep], "angle": phi[keep],
+                          "nx": n[keep, 0], "ny": n[keep, 1], "cx": c[keep, 0], "cy": c[keep, 1]})  # fmt: skip
+    early = early.sort_values("angle").groupby("stamp_ns", as_index=False).last()
+    stamps = np.concatenate([early.stamp_ns.to_numpy(), fit.stamp_ns])
+    angles = np.concatenate([early.angle.to_numpy(), fit.angle])
+    kept = monotone(stamps, np.degrees(angles), np.ones(len(stamps), bool))
+    ek = kept[: len(early)]
+    first = early.angle.to_numpy()[ek][:frames]
+    if len(first) < frames or np.median(first) > -math.radians(EARLIER_MIN_DEG):
+        return fit, 0.0
+    closed = float(np.median(first))
+    # the hinge over the whole opening: where the earlier planes and the fit's turned ones meet
+    th = fit.angle * fit.axis[2]
+    fit_n = np.column_stack([np.cos(th) * n0[0] - np.sin(th) * n0[1],
+                             np.sin(th) * n0[0] + np.cos(th) * n0[1]])  # fmt: skip
+    fit_c = fit.hinge[:2] + 0.0 * fit_n  # the fit's planes hold its hinge
+    nn = np.vstack([early[["nx", "ny"]].to_numpy()[ek], fit_n[kept[len(early) :]]])
+    cc = np.vstack([early[["cx", "cy"]].to_numpy()[ek], fit_c[kept[len(early) :]]])
+    hinge = np.linalg.lstsq(nn, np.einsum("ij,ij->i", nn, cc), rcond=None)[0]
+    order = np.argsort(stamps[kept], kind="stable")
+    return replace(
+        fit,
+        hinge=np.array([hinge[0], hinge[1], fit.hinge[2]]),
+        stamp_ns=stamps[kept][order],
+        angle=angles[kept][order] - closed,
+    ), -closed
+
+
+def _closed_leaf(
+    grasps: pd.DataFrame, features: pd.DataFrame, closed: dict, from_ns: int
+) -> tuple[LeafFit, np.ndarray | None]:
+    """:func:`door_leaf` for the closed handle ``closed``, with the grasp stage's normal of its
+    front before ``closed["until_ns"]`` (returned too; None without one)."""
+    from doorlog.articulation.front_normal import front_normal
+
+    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    held = front_normal(grasps, h0, int(closed["until_ns"]) + 1)
+    normal = None if held is None else held[0]
+    return door_leaf(grasps, features, closed, from_ns, normal), normal
+
+
+def follows_leaf(
+    grasps: pd.DataFrame, features: pd.DataFrame
+) -> Callable[[pd.DataFrame, tuple[int, int], dict], tuple[float, int] | None]:
+    """For :func:`doorlog.manip.human.moving_handle`: how closely a track's rows (not covered
+    by a hand) follow the closed handle turned with the door leaf its closed front finds
+    (:func:`door_leaf` from the span's start): the median distance, m, and the frames, over
+    the leaf's frames; None without a leaf or rows then."""
+
+    def follows(rows: pd.DataFrame, span: tuple[int, int], closed: dict):
+        fit, _ = _closed_leaf(grasps, features, closed, span[0])
+        if fit.status != "ok":
+            return None
+        seen = rows[~rows.covered] if "covered" in rows else rows
+        stamp = seen.stamp_ns.to_numpy()
+        seen = seen[(stamp >= fit.stamp_ns[0]) & (stamp <= fit.stamp_ns[-1])]
+        if not len(seen):
+            return None
+        h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+        at = leaf_positions(fit, h0, np.interp(seen.stamp_ns, fit.stamp_ns, fit.angle))
+        off = np.linalg.norm(seen[["x", "y", "z"]].to_numpy(float) - at, axis=1)
+        return float(np.median(off)), int(seen.stamp_ns.nunique())
+
+    return follows
+
+
+def _slid(
+    traj: pd.DataFrame,
+    closed: dict,
+    features: pd.DataFrame,
+    held: np.ndarray | None,
+    from_ns: int,
+    no_leaf: str,
+) -> tuple[pd.DataFrame, dict]:
+    """:func:`leaf_trajectory` for a drawer: the closed handle moved with its front's slide
+    (:func:`doorlog.manip.slide.front_slide`); ``traj`` and ``{"status": no_leaf and why no
+    slide}`` without one."""
+    from doorlog.manip.slide import front_slide
+
+    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    if held is None:
+        return traj, {"status": no_leaf}
+    window = (int(closed["stamp_ns"]), int(closed["until_ns"]))
+    fit = front_slide(features, h0, held, window, from_ns)
+    if fit.status != "ok":
+        return traj, {"status": f"{no_leaf}; {fit.status}"}
+    slide = np.concatenate([[0.0], fit.slide])
+    out = pd.DataFrame({"stamp_ns": np.concatenate([[window[1]], fit.stamp_ns]).astype(np.int64)})
+    out[["x", "y", "z"]] = h0 + slide[:, None] * fit.direction
+    q = _handle_quats(np.repeat(np.asarray(held, float)[None], len(out), 0))
+    out[["handle_qx", "handle_qy", "handle_qz", "handle_qw"]] = q
+    obs = traj.drop_duplicates("stamp_ns").set_index("stamp_ns")[["x", "y", "z"]]
+    out[["observed_x", "observed_y", "observed_z"]] = obs.reindex(
+        out.stamp_ns.to_numpy()
+    ).to_numpy()
+    return out.sort_values("stamp_ns", kind="stable").reset_index(drop=True), fit.summary(h0)
+
+
+def _handle_quats(normals: np.ndarray) -> np.ndarray:
+    """Handle frame quaternions (METHOD.md: z the inward normal on the floor, x up)."""
+    from doorlog.geometry.grasp import handle_rotation
+    from doorlog.util.geometry import matrix_to_quat
+
+    return matrix_to_quat(np.stack([handle_rotation(n) for n in normals]))
+
+
+def leaf_trajectory(
+    traj: pd.DataFrame, summary: dict, grasps: pd.DataFrame, features: pd.DataFrame
+) -> tuple[pd.DataFrame, dict]:
+    """A demonstration's trajectory from its door leaf: the moving handle's rows (``traj``,
+    :func:`doorlog.manip.human.moving_handle`) and its ``summary`` (span, closed handle), the
+    grasp stage's ``grasps`` and ``features``.
+
+    When the leaf's planes agree on a hinge (:func:`door_leaf`), the trajectory is the closed
+    handle (at its last closed frame), then the closed handle turned with the leaf at every
+    frame the leaf was seen turned (by its angle there). The perceived positions, which the
+    hand's points pull off the handle, stay in ``observed_*`` (null where only the leaf was
+    seen). Returns
+    the trajectory (``traj`` unchanged when the leaf gives none) and ``{"status", ...}``: the
+    hinge, axis, radius, frames and span of angles the positions came from."""
+    closed = summary.get("closed")
+    if not closed or not len(traj):
+        return traj, {"status": "no closed handle"}
+    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    s0, s1 = int(summary["span_start_ns"]), int(summary["span_end_ns"])
+    fit, held = _closed_leaf(grasps, features, closed, s0)
+    if fit.status != "ok":
+        return _slid(traj, closed, features, held, s0, fit.status)
+    fit, hinge_from = _refined(fit, grasps, h0, summary)
+    seen_at = 0.0  # the leaf's angle where the handle was first seen
+    if held is not None:
+        fit, seen_at = earlier_leaf(fit, features, held, int(closed["frames"]))
+        h0 = leaf_positions(fit, h0, np.array([-seen_at]))[0]  # the closed handle
+        held = rot_z(-seen_at * fit.axis[2]) @ np.asarray(held, float)
+    stamp = np.concatenate([[int(closed["until_ns"])], fit.stamp_ns])
+    angle = np.concatenate([[seen_at], fit.angle])
+    out = pd.DataFrame({"stamp_ns": stamp.astype(np.int64)})
+    out[["x", "y", "z"]] = leaf_positions(fit, h0, angle)
+    n0 = np.array([held[0], held[1], 0.0]) if held is not None else None
+    if n0 is not None and np.linalg.norm(n0) > 1e-6:
+        th = angle * fit.axis[2]
+        normals = np.column_stack([np.cos(th) * n0[0] - np.sin(th) * n0[1],
+                                   np.sin(th) * n0[0] + np.cos(th) * n0[1], np.zeros(len(th))])  # fmt: skip
+        out[["handle_qx", "handle_qy", "handle_qz", "handle_qw"]] = _handle_quats(normals)
+    obs = traj.drop_duplicates("stamp_ns").set_index("stamp_ns")[["x", "y", "z"]]
+    out[["observed_x", "observed_y", "observed_z"]] = obs.reindex(
+        out.stamp_ns.to_numpy()
+    ).to_numpy()
+    out = out.sort_values("stamp_ns", kind="stable").reset_index(drop=True)
+    return out, {
+        **fit.summary(h0),
+        "hinge_from": hinge_from,
+        "first_seen_deg": float(np.degrees(seen_at)),
+        "end_ns": int(max(s1, fit.stamp_ns[-1])),
     }

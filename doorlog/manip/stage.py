@@ -99,6 +99,7 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
             "track": g.handle_id.fillna(-1).to_numpy(np.int64),
             **{c: g[c].to_numpy(float) for c in HANDLE_Q},
             "covered": g.status.eq(COVERED).to_numpy(bool),
+            "height": g.handle_height_m.to_numpy(float),
         }
     )
 
@@ -167,7 +168,15 @@ def trajectory_from(
             warnings.append(
                 f"no TF: handle positions in the first camera frame by KISS-ICP on {n} depth frames"
             )
-    traj, summary = moving_handle(obs, cfg.human)
+    leaf = source == "human_demo" and cfg.human.leaf and features is not None
+    leaf = leaf and features.is_file() and grasps.is_file()
+    tables = (read_table(grasps, GRASPS), read_table(features, FEATURES)) if leaf else None
+    follows = None
+    if tables is not None:
+        from doorlog.manip.leaf import follows_leaf, leaf_trajectory
+
+        follows = follows_leaf(*tables)
+    traj, summary = moving_handle(obs, cfg.human, follows)
     if not summary["moved"]:
         summary = {
             "source": "none",
@@ -182,6 +191,11 @@ def trajectory_from(
         )
         return empty_trajectory(), summary, warnings
     summary.update(source=source, frame=frame)
+    if tables is not None:
+        traj, found = leaf_trajectory(traj, summary, *tables)
+        summary.update(leaf=found, n_points=int(len(traj)))
+        positions = {"hinge": "leaf", "slide": "front"}.get(found.get("kind", ""), "track")
+        summary["positions"] = positions if found["status"] == "ok" else "track"
     return traj.assign(source=source), summary, warnings
 
 

@@ -21,7 +21,7 @@ from doorlog.config import LogConfig, bounded
 from doorlog.errors import ConfigError, DoorlogError
 from doorlog.geometry.config import GraspConfig
 from doorlog.manip.config import ManipConfig
-from doorlog.outputs import ArticulationResult, LogInfo, write_output
+from doorlog.outputs import ArticulationResult, LogInfo, TrajectorySummary, write_output
 from doorlog.pipeline.registry import LOG, StageContext, stage
 from doorlog.schemas import (
     ARTICULATION_SERIES,
@@ -306,10 +306,19 @@ def held_front(out: Path, pts: np.ndarray, traj: pd.DataFrame) -> tuple[np.ndarr
     return (None, 0) if found is None else found
 
 
+def _leaf(out: Path) -> dict:
+    """The door leaf's hinge a human demonstration's trajectory came from
+    (``trajectory_summary.json`` ``leaf``, :func:`doorlog.manip.leaf.leaf_trajectory`)."""
+    path = out / TrajectorySummary.FILE
+    if not path.is_file():
+        return {}
+    return dict(TrajectorySummary.load(out).extra.get("leaf") or {})
+
+
 @stage(
     "articulation",
     inputs=("trajectory.parquet", "unlatch.parquet"),
-    optional=("grasps.parquet", "features.parquet"),
+    optional=("grasps.parquet", "trajectory_summary.json"),
     outputs=("articulation.json", "articulation_series.parquet"),
     params=ArticulationParams,
 )
@@ -339,12 +348,13 @@ def articulation(ctx: StageContext) -> None:
     normal, frames = held_front(ctx.out, pts, traj)
     sel = refine_slide(sel, pts, normal, cfg, frames)
     result = {"status": "ok", **sel.to_dict(), "warnings": sel.warnings}
-    if human and cfg.leaf_hinge:  # a hand hides the handle, not the leaf
-        from doorlog.manip.leaf import door_leaf, leaf_result
+    leaf = _leaf(ctx.out) if human and cfg.leaf_hinge else {}
+    if leaf.get("status") == "ok" and leaf.get("kind", "hinge") == "hinge":  # a hand hides
+        # the handle, not the leaf (a drawer's trajectory from its front is the track's fit)
+        from doorlog.manip.leaf import leaf_agrees, leaf_result
 
-        leaf = door_leaf(ctx.out, pts, int(traj.stamp_ns.iloc[0]), normal)
-        if leaf.status == "ok" and not leaf.agrees(result, cfg.leaf_agree_m):
-            result = leaf_result(leaf, pts[0], result)
+        if not leaf_agrees(leaf, result, cfg.leaf_agree_m):
+            result = leaf_result(leaf, np.asarray(leaf["closed"], float), result)
     write_output(ctx.out, ArticulationResult.from_json(result))
     inc = incremental(pts, default_steps(len(pts), cfg.incremental_min_n), cfg)
     series = pd.DataFrame(

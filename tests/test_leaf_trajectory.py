@@ -1,0 +1,229 @@
+"""A demonstration's trajectory from its door leaf (``doorlog.manip.leaf.leaf_trajectory``) on a
+hand-made session: a hand over the handle pulls the perceived handle 8 cm up while the door
+opens, a neighbour handle sits 12 cm away, a far track moves further than the handle, and the
+leaf turns about an axis 2 cm behind its face. Everything is checked against the session's own
+geometry."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from doorlog.geometry.grasp import rot_z
+from doorlog.manip.config import HumanDemoConfig
+from doorlog.manip.human import closed_handle, moving_handle, steady_position
+from doorlog.manip.leaf import chord_hinge, follows_leaf, leaf_trajectory
+from doorlog.schemas import TRAJECTORY
+
+FRAME_NS = 100_000_000  # 10 Hz
+AXIS = np.array([2.02, 0.9, 1.0])  # the hinge: 2 cm behind the front (x = 2), at y = 0.9
+N0 = np.array([1.0, 0.0, 0.0])  # the front's inward normal
+H0 = np.array([1.95, 0.5, 1.0])  # the closed handle, 5 cm in front of the front
+FACE = np.array([2.0, 0.65, 1.0])  # a point of the front the camera sees
+NEIGHBOUR = np.array([1.95, 0.38, 1.0])  # a still handle 12 cm from the moving one
+OPEN = math.radians(70)
+N_FRAMES = 200
+
+
+def angle_at(k: np.ndarray | int) -> np.ndarray:
+    """The pulled door's opening (rad, turning about -z): closed to frame 50, 70 deg by 120."""
+    u = np.clip((np.asarray(k, float) - 50) / 70, 0.0, 1.0)
+    return OPEN * (3 * u**2 - 2 * u**3)
+
+
+def turned(p: np.ndarray, k) -> np.ndarray:
+    """Point ``p`` of the closed leaf at frame(s) ``k``."""
+    a = np.atleast_1d(angle_at(k))
+    return np.stack([AXIS + rot_z(-q) @ (np.asarray(p) - AXIS) for q in a])
+
+
+def features(rng: np.random.Generator) -> pd.DataFrame:
+    """The leaf's front, a wall facing +y and the closed neighbour door in every frame."""
+    rows = []
+    for k in range(N_FRAMES):
+        r = rot_z(-float(angle_at(k)))
+        planes = [
+            (r @ N0, AXIS + r @ (FACE - AXIS)),
+            (np.array([0.0, 1.0, 0.0]), np.array([1.4, 2.0, 1.1])),
+            (N0, np.array([2.0, 0.1, 0.9])),
+        ]
+        for n, c in planes:
+            n = rot_z(math.radians(rng.normal(0, 0.5))) @ n
+            c = c + rng.normal(0, 0.005, 3)
+            rows.append({"stamp_ns": k * FRAME_NS, "class": "door", "status": "ok",
+                         **dict(zip(["normal_odom_x", "normal_odom_y", "normal_odom_z"], n, strict=True)),
+                         **dict(zip(["centroid_odom_x", "centroid_odom_y", "centroid_odom_z"], c, strict=True))})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def observations(rng: np.random.Generator, far: bool = False) -> pd.DataFrame:
+    """Handle tracks as the grasp stage leaves them: the closed handle (track 0) to frame 55;
+    from frame 30 the hand's points, 8 cm up, in a track of their own (track 1) that turns with
+    the door to frame 140; the handle seen again at rest (track 2) once the person left; the
+    neighbour (track 3) all along; with ``far`` a false track 1 m away that moves 0.8 m
+    (track 4)."""
+    parts = []
+
+    def add(track: int, frames: np.ndarray, xyz: np.ndarray, height: float) -> None:
+        xyz = xyz + rng.normal(0, 0.003, xyz.shape)
+        parts.append(pd.DataFrame({"stamp_ns": frames * FRAME_NS, "x": xyz[:, 0],
+                                   "y": xyz[:, 1], "z": xyz[:, 2], "track": track,
+                                   "covered": False, "height": height}))  # fmt: skip
+
+    k0, k1, k2 = np.arange(0, 55), np.arange(30, 140), np.arange(150, N_FRAMES)
+    add(0, k0, turned(H0, k0), 0.05)
+    add(1, k1, turned(H0, k1) + [0.0, 0.0, 0.08], 0.09)
+    add(2, k2, turned(H0, k2), 0.05)
+    k = np.arange(N_FRAMES)
+    add(3, k, np.repeat(NEIGHBOUR[None], N_FRAMES, 0), 0.05)
+    if far:
+        kf = np.arange(60, 90)
+        add(4, kf, np.array([3.0, -0.5, 1.2]) + np.outer((kf - 60) / 30, [0.0, 0.8, 0.0]), 0.05)
+    return pd.concat(parts, ignore_index=True)
+
+
+def grasps(obs: pd.DataFrame) -> pd.DataFrame:
+    """``grasps.parquet``'s columns the leaf reads, from the observations (ok rows): the
+    inward normal of the leaf the handle is on (turned for tracks 0-2)."""
+    k = (obs.stamp_ns // FRAME_NS).to_numpy()
+    on_leaf = obs.track.le(2).to_numpy()
+    normal = np.stack(
+        [rot_z(-float(angle_at(i)) if m else 0.0) @ N0 for i, m in zip(k, on_leaf, strict=True)]
+    )
+    return pd.DataFrame({
+        "stamp_ns": obs.stamp_ns, "status": "ok", "handle_x": obs.x, "handle_y": obs.y,
+        "handle_z": obs.z, "handle_height_m": obs.height,
+        "normal_x": normal[:, 0], "normal_y": normal[:, 1], "normal_z": normal[:, 2],
+    })  # fmt: skip
+
+
+def truth_at(stamps: np.ndarray) -> np.ndarray:
+    return turned(H0, np.asarray(stamps) // FRAME_NS)
+
+
+def test_the_trajectory_follows_the_leaf_not_the_hand():
+    rng = np.random.default_rng(0)
+    obs, feats = observations(rng), features(rng)
+    g = grasps(obs)
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    assert summary["track"] == 1  # the hand's points moved with the handle
+    # the closed handle: track 0's first frames, not the hand's start nor the neighbour
+    closed = summary["closed"]
+    assert closed["track"] == 0
+    assert np.linalg.norm([closed["x"], closed["y"], closed["z"]] - H0) < 0.005
+    # the perceived track is 8 cm off; the leaf's trajectory is not
+    seen = traj[["x", "y", "z"]].to_numpy()
+    assert np.median(np.linalg.norm(seen - truth_at(traj.stamp_ns), axis=1)) > 0.07
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok" and leaf["hinge_from"] == "the closed and the opened handle"
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.01 and len(out) > 100
+    assert np.linalg.norm(np.asarray(leaf["hinge"])[:2] - AXIS[:2]) < 0.01
+    assert leaf["axis"] == [0.0, 0.0, -1.0] and abs(leaf["max_angle_deg"] - 70) < 2
+    # the perceived positions are kept where the handle was seen, null where only the leaf was
+    hand = out.stamp_ns.between(31 * FRAME_NS, 139 * FRAME_NS)
+    assert out.observed_z[hand].notna().all() and out.observed_z[hand].gt(1.07).all()
+    assert out.observed_z[~out.stamp_ns.isin(obs.stamp_ns[obs.track <= 2])].isna().all()
+    # the handle frame turns with the leaf: its z (into the door) is the turned normal
+    q = out[["handle_qx", "handle_qy", "handle_qz", "handle_qw"]].to_numpy()
+    from scipy.spatial.transform import Rotation
+
+    z = Rotation.from_quat(q).as_matrix()[:, :, 2]
+    want = np.stack([rot_z(-a) @ N0 for a in angle_at(out.stamp_ns // FRAME_NS)])
+    assert np.degrees(np.arccos(np.clip(np.sum(z * want, axis=1), -1, 1))).max() < 2.5
+
+
+def test_the_planes_alone_put_a_thick_leafs_hinge_beside_its_axis():
+    """Without the handle seen at rest the hinge is the planes': on the front's line, so 1-2 cm
+    off an axis 2 cm behind it (what the opened handle corrects above)."""
+    rng = np.random.default_rng(1)
+    obs, feats = observations(rng), features(rng)
+    obs = obs[obs.track != 2]  # never seen at rest
+    g = grasps(obs)
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok" and leaf["hinge_from"].startswith("leaf planes")
+    off = np.linalg.norm(np.asarray(leaf["hinge"])[:2] - AXIS[:2])
+    assert 0.005 < off < 0.04
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.04
+
+
+def test_the_leaf_picks_the_handle_that_moved_with_it():
+    """A false track that moves further than the hand-covered handle wins by distance moved,
+    but not when tracks must follow the door leaf."""
+    rng = np.random.default_rng(2)
+    obs, feats = observations(rng, far=True), features(rng)
+    _, plain = moving_handle(obs, HumanDemoConfig())
+    assert plain["track"] == 4
+    _, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(grasps(obs), feats))
+    assert summary["track"] == 1 and "moved with the door leaf" in summary["reason"]
+    follow = {c["track"]: c.get("leaf_follow_m") for c in summary["candidates"]}
+    assert follow[1] < 0.1 and (follow[4] is None or follow[4] > 0.5)
+
+
+def test_no_leaf_leaves_the_track_as_it_is():
+    rng = np.random.default_rng(3)
+    obs = observations(rng)
+    feats = features(rng)
+    feats = feats[feats.normal_odom_y.abs() > 0.9]  # only the wall: no leaf turns
+    g = grasps(obs)
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] != "ok" and out is traj
+    for t in (out, leaf_trajectory(*moving_handle(observations(rng)), g, features(rng))[0]):
+        TRAJECTORY.to_arrow(TRAJECTORY.complete(t.assign(source="human_demo")))  # writable
+
+
+def test_the_closed_handle_skips_partial_views_and_neighbours():
+    rng = np.random.default_rng(4)
+    obs = observations(rng)
+    # every other early frame sees only part of the handle: 4 cm aside, 3 cm nearer the door
+    part = (obs.track == 0) & (obs.stamp_ns // FRAME_NS % 2 == 1)
+    obs.loc[part, "y"] += 0.04
+    obs.loc[part, "height"] = 0.02
+    pos, used = steady_position(obs[obs.track == 0], 5, first=True)
+    assert np.linalg.norm(pos - H0) < 0.005 and len(used) == 5
+    moving = obs[obs.track == 1]
+    span = (int(45 * FRAME_NS), int(125 * FRAME_NS))
+    closed = closed_handle(obs, moving, span, HumanDemoConfig())
+    assert closed["track"] == 0
+    assert np.linalg.norm([closed["x"], closed["y"], closed["z"]] - H0) < 0.005
+    # with the handle never seen before the hand, the neighbour (seen there after the motion
+    # too) is not taken: the moving track's own first frames are, the hand's 8 cm up
+    closed = closed_handle(obs[obs.track != 0], moving, span, HumanDemoConfig())
+    assert closed["track"] == 1 and abs(closed["z"] - H0[2] - 0.08) < 0.005
+    closed = closed_handle(obs[obs.track == 3], moving, span, HumanDemoConfig())
+    assert closed["track"] == 1 and "none seen before" in closed["reason"]
+
+
+def test_chord_hinge_is_the_rotation_centre():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        centre, p = rng.uniform(-2, 2, 2), rng.uniform(-2, 2, 2)
+        a = rng.uniform(0.2, 2.5) * rng.choice([-1, 1])
+        q = centre + rot_z(a)[:2, :2] @ (p - centre)
+        assert np.allclose(chord_hinge(p, q, a), centre, atol=1e-9)
+
+
+def test_a_handle_first_seen_with_the_door_open():
+    """A person stood in front of the closed handle: the handle is first seen with the leaf at
+    ~35 deg. The planes that held the hinge line before then reach back to the closed leaf, so
+    the closed handle and the whole opening are recovered."""
+    rng = np.random.default_rng(6)
+    obs, feats = observations(rng), features(rng)
+    obs = obs[(obs.track == 3) | (obs.stamp_ns >= 85 * FRAME_NS)].copy()
+    obs.loc[obs.track == 1, "z"] -= 0.08  # the hand holds it from the far side
+    g = grasps(obs)
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok"
+    closed = summary["closed"]  # the first frames the handle was seen in
+    first = math.degrees(float(angle_at((closed["stamp_ns"] + closed["until_ns"]) / 2 / FRAME_NS)))
+    assert first > 25 and abs(leaf["first_seen_deg"] - first) < 3
+    assert np.linalg.norm(np.asarray(leaf["closed"]) - H0) < 0.02
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.02
+    assert out.stamp_ns.min() < 50 * FRAME_NS  # from before the door moved
