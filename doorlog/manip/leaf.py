@@ -14,9 +14,13 @@ agreed on at, not rows. :func:`leaf_hinge` refines that ``s`` by least squares o
 and returns the hinge, the radius (closed handle to axis), the axis (oriented so that the
 opening turns positively) and the leaf's angle at each agreeing frame.
 
-The articulation stage uses it for human demonstrations (:func:`door_leaf`, :func:`leaf_result`):
-when the leaf's planes agree on a hinge, the door is revolute about it, whatever the (often
-short, hand-covered) handle track alone suggested. ``bench/leaf.py`` measures it.
+The trajectories stage uses it for human demonstrations (:func:`leaf_trajectory`): the closed
+handle (:func:`doorlog.manip.human.closed_handle`) turned with the leaf is the trajectory, the
+hinge refined by the handle seen at rest once the person let go (:func:`chord_hinge`), reaching
+back to the closed leaf when the handle was first seen with the door open
+(:func:`earlier_leaf`), a drawer's front instead when no leaf turns
+(:mod:`doorlog.manip.slide`); :func:`follows_leaf` tells the moving handle. The articulation
+stage turns the leaf into the model (:func:`leaf_result`). ``bench/leaf.py`` measures it.
 """
 
 from __future__ import annotations
@@ -368,7 +372,7 @@ def earlier_leaf(
     th = fit.angle * fit.axis[2]
     fit_n = np.column_stack([np.cos(th) * n0[0] - np.sin(th) * n0[1],
                              np.sin(th) * n0[0] + np.cos(th) * n0[1]])  # fmt: skip
-    fit_c = fit.hinge[:2] + 0.0 * fit_n  # the fit's planes hold its hinge
+    fit_c = np.repeat(fit.hinge[None, :2], len(fit_n), 0)  # the fit's planes hold its hinge
     nn = np.vstack([early[["nx", "ny"]].to_numpy()[ek], fit_n[kept[len(early) :]]])
     cc = np.vstack([early[["cx", "cy"]].to_numpy()[ek], fit_c[kept[len(early) :]]])
     hinge = np.linalg.lstsq(nn, np.einsum("ij,ij->i", nn, cc), rcond=None)[0]

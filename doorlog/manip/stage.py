@@ -168,9 +168,9 @@ def trajectory_from(
             warnings.append(
                 f"no TF: handle positions in the first camera frame by KISS-ICP on {n} depth frames"
             )
-    leaf = source == "human_demo" and cfg.human.leaf and features is not None
-    leaf = leaf and features.is_file() and grasps.is_file()
-    tables = (read_table(grasps, GRASPS), read_table(features, FEATURES)) if leaf else None
+    use_leaf = source == "human_demo" and cfg.human.leaf and features is not None
+    use_leaf = use_leaf and features.is_file() and grasps.is_file()
+    tables = (read_table(grasps, GRASPS), read_table(features, FEATURES)) if use_leaf else None
     follows = None
     if tables is not None:
         from doorlog.manip.leaf import follows_leaf, leaf_trajectory
