@@ -215,7 +215,7 @@ def door_leaf(
     the ``stamp_ns``/``until_ns`` of its frames, :func:`doorlog.manip.human.closed_handle`) on
     :func:`closed_front`, the leaf's planes the ok door rows of ``features`` (the grasp
     stage's ``features.parquet``) from ``from_ns`` on."""
-    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    h0 = _xyz(closed)
     window = (int(closed["stamp_ns"]), int(closed["until_ns"]))
     normal, standoff = closed_front(grasps, h0, window, held)
     planes = features[(features["class"] != HANDLE) & (features.status == "ok")]
@@ -308,7 +308,7 @@ def leaf_result(leaf: dict, handle0: np.ndarray, base: dict) -> dict:
     }
 
 
-def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, summary: dict) -> tuple:
+def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) -> tuple:
     """``fit`` with the hinge that turns the closed handle onto the opened one (where both were
     seen, and within ``CHORD_AGREE_M`` of the planes' hinge), and where the hinge came from.
 
@@ -316,8 +316,7 @@ def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, summary: dict) 
     inside it, so the turned front meets that line beside the hinge (half the thickness times
     ``tan(angle/2)``: 1-2 cm too far from the handle); the handle seen at rest after the person
     let go, with the leaf's angle there, pins the axis."""
-    closed = summary["closed"]
-    opened = opened_handle(grasps, fit, h0, int(closed["frames"]), CHORD_GATE_M)
+    opened = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M)
     if opened is None or abs(opened[1]) < math.radians(MIN_CHORD_DEG):
         return fit, "leaf planes (the handle was not seen at rest, opened)"
     hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
@@ -330,7 +329,7 @@ def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, summary: dict) 
 
 
 def earlier_leaf(
-    fit: LeafFit, features: pd.DataFrame, normal: np.ndarray, frames: int, tol: float = 0.03
+    fit: LeafFit, features: pd.DataFrame, normal: np.ndarray, frames: int
 ) -> tuple[LeafFit, float]:
     """``fit`` reaching back to the closed leaf when the handle was first seen with the door
     already open (a person in front of the closed handle), and the angle it was first seen at.
@@ -369,9 +368,7 @@ def earlier_leaf(
         return fit, 0.0
     closed = float(np.median(first))
     # the hinge over the whole opening: where the earlier planes and the fit's turned ones meet
-    th = fit.angle * fit.axis[2]
-    fit_n = np.column_stack([np.cos(th) * n0[0] - np.sin(th) * n0[1],
-                             np.sin(th) * n0[0] + np.cos(th) * n0[1]])  # fmt: skip
+    fit_n = _turned(n0, fit.angle * fit.axis[2])
     fit_c = np.repeat(fit.hinge[None, :2], len(fit_n), 0)  # the fit's planes hold its hinge
     nn = np.vstack([early[["nx", "ny"]].to_numpy()[ek], fit_n[kept[len(early) :]]])
     cc = np.vstack([early[["cx", "cy"]].to_numpy()[ek], fit_c[kept[len(early) :]]])
@@ -392,7 +389,7 @@ def _closed_leaf(
     front before ``closed["until_ns"]`` (returned too; None without one)."""
     from doorlog.articulation.front_normal import front_normal
 
-    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    h0 = _xyz(closed)
     held = front_normal(grasps, h0, int(closed["until_ns"]) + 1)
     normal = None if held is None else held[0]
     return door_leaf(grasps, features, closed, from_ns, normal), normal
@@ -415,7 +412,7 @@ def follows_leaf(
         seen = seen[(stamp >= fit.stamp_ns[0]) & (stamp <= fit.stamp_ns[-1])]
         if not len(seen):
             return None
-        h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+        h0 = _xyz(closed)
         at = leaf_positions(fit, h0, np.interp(seen.stamp_ns, fit.stamp_ns, fit.angle))
         off = np.linalg.norm(seen[["x", "y", "z"]].to_numpy(float) - at, axis=1)
         return float(np.median(off)), int(seen.stamp_ns.nunique())
@@ -436,7 +433,7 @@ def _slid(
     slide}`` without one."""
     from doorlog.manip.slide import front_slide
 
-    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    h0 = _xyz(closed)
     if held is None:
         return traj, {"status": no_leaf}
     window = (int(closed["stamp_ns"]), int(closed["until_ns"]))
@@ -448,11 +445,27 @@ def _slid(
     out[["x", "y", "z"]] = h0 + slide[:, None] * fit.direction
     q = _handle_quats(np.repeat(np.asarray(held, float)[None], len(out), 0))
     out[["handle_qx", "handle_qy", "handle_qz", "handle_qw"]] = q
+    return _with_observed(out, traj), fit.summary(h0)
+
+
+def _xyz(closed: dict) -> np.ndarray:
+    """The position of a closed-handle dict (:func:`doorlog.manip.human.closed_handle`)."""
+    return np.array([closed["x"], closed["y"], closed["z"]], float)
+
+
+def _turned(n0: np.ndarray, th: np.ndarray) -> np.ndarray:
+    """(N, 2): the horizontal direction ``n0`` turned by ``th`` (rad, about +z)."""
+    c, s = np.cos(th), np.sin(th)
+    return np.column_stack([c * n0[0] - s * n0[1], s * n0[0] + c * n0[1]])
+
+
+def _with_observed(out: pd.DataFrame, traj: pd.DataFrame) -> pd.DataFrame:
+    """``out`` in time order with the track's perceived positions at its stamps
+    (``observed_*``, null where the track has none)."""
     obs = traj.drop_duplicates("stamp_ns").set_index("stamp_ns")[["x", "y", "z"]]
-    out[["observed_x", "observed_y", "observed_z"]] = obs.reindex(
-        out.stamp_ns.to_numpy()
-    ).to_numpy()
-    return out.sort_values("stamp_ns", kind="stable").reset_index(drop=True), fit.summary(h0)
+    seen = obs.reindex(out.stamp_ns.to_numpy()).to_numpy()
+    out[["observed_x", "observed_y", "observed_z"]] = seen
+    return out.sort_values("stamp_ns", kind="stable").reset_index(drop=True)
 
 
 def _handle_quats(normals: np.ndarray) -> np.ndarray:
@@ -480,12 +493,12 @@ def leaf_trajectory(
     closed = summary.get("closed")
     if not closed or not len(traj):
         return traj, {"status": "no closed handle"}
-    h0 = np.array([closed["x"], closed["y"], closed["z"]], float)
+    h0 = _xyz(closed)
     s0, s1 = int(summary["span_start_ns"]), int(summary["span_end_ns"])
     fit, held = _closed_leaf(grasps, features, closed, s0)
     if fit.status != "ok":
         return _slid(traj, closed, features, held, s0, fit.status)
-    fit, hinge_from = _refined(fit, grasps, h0, summary)
+    fit, hinge_from = _refined(fit, grasps, h0, int(closed["frames"]))
     seen_at = 0.0  # the leaf's angle where the handle was first seen
     if held is not None:
         fit, seen_at = earlier_leaf(fit, features, held, int(closed["frames"]))
@@ -497,16 +510,9 @@ def leaf_trajectory(
     out[["x", "y", "z"]] = leaf_positions(fit, h0, angle)
     n0 = np.array([held[0], held[1], 0.0]) if held is not None else None
     if n0 is not None and np.linalg.norm(n0) > 1e-6:
-        th = angle * fit.axis[2]
-        normals = np.column_stack([np.cos(th) * n0[0] - np.sin(th) * n0[1],
-                                   np.sin(th) * n0[0] + np.cos(th) * n0[1], np.zeros(len(th))])  # fmt: skip
+        normals = np.column_stack([_turned(n0, angle * fit.axis[2]), np.zeros(len(angle))])
         out[["handle_qx", "handle_qy", "handle_qz", "handle_qw"]] = _handle_quats(normals)
-    obs = traj.drop_duplicates("stamp_ns").set_index("stamp_ns")[["x", "y", "z"]]
-    out[["observed_x", "observed_y", "observed_z"]] = obs.reindex(
-        out.stamp_ns.to_numpy()
-    ).to_numpy()
-    out = out.sort_values("stamp_ns", kind="stable").reset_index(drop=True)
-    return out, {
+    return _with_observed(out, traj), {
         **fit.summary(h0),
         "hinge_from": hinge_from,
         "first_seen_deg": float(np.degrees(seen_at)),
