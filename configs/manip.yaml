@@ -31,7 +31,7 @@ human:
   span_margin_s: 1.0       # fitted span: this long before the handle moved to after it stopped
   spike_m: 0.03            # span rows off its running median by 3 x the noise and this: dropped
   closed_gate_m: 0.15      # the closed handle: the earliest track this near the moving one's start
-  closed_frames: 5         # ... its first frames' median (before the hand reached it)
+  closed_frames: 5         # ... first seen with the door open: its first frames; opened handle frames
   leaf: true               # positions from the door leaf's planes where they turn about a hinge
   leaf_candidates: 8       # ... and the moving handle: of this many tracks that moved farthest,
   leaf_follow_m: 0.15      # ... the one staying nearest (median, at most this) where the leaf puts it

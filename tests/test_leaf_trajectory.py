@@ -123,7 +123,7 @@ def test_the_trajectory_follows_the_leaf_not_the_hand():
     assert np.linalg.norm(np.asarray(leaf["hinge"])[:2] - AXIS[:2]) < 0.01
     assert leaf["axis"] == [0.0, 0.0, -1.0] and abs(leaf["max_angle_deg"] - 70) < 2
     # the perceived positions are kept where the handle was seen, null where only the leaf was
-    hand = out.stamp_ns.between(31 * FRAME_NS, 139 * FRAME_NS)
+    hand = out.stamp_ns.between(31 * FRAME_NS, 139 * FRAME_NS) & (out.index > 0)
     assert out.observed_z[hand].notna().all() and out.observed_z[hand].gt(1.07).all()
     assert out.observed_z[~out.stamp_ns.isin(obs.stamp_ns[obs.track <= 2])].isna().all()
     # the handle frame turns with the leaf: its z (into the door) is the turned normal
@@ -227,3 +227,59 @@ def test_a_handle_first_seen_with_the_door_open():
     err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
     assert np.sqrt(np.mean(err**2)) < 0.02
     assert out.stamp_ns.min() < 50 * FRAME_NS  # from before the door moved
+
+
+def test_a_neighbour_the_detector_flickers_to_is_not_the_closed_handle():
+    """A double door's other handle 12 cm away is detected in every other frame, first too, and
+    the log ends while the door is still open (nothing "after the span"): it is still seen at
+    its place once the moving handle left, so the closed handle is the moving track's own."""
+    rng = np.random.default_rng(7)
+    obs = observations(rng)
+    k = obs.stamp_ns // FRAME_NS
+    moving = (obs.track == 0) & (k % 2 == 1)  # the handle, seen from frame 1 on ...
+    moving |= (obs.track.isin([1])) & (k % 2 == 1) & (k >= 55)  # ... and on as it opens
+    flicker = (obs.track == 3) & (k % 2 == 0) & (k < 125)
+    obs = obs[moving | flicker].copy()
+    obs.loc[obs.track == 1, "z"] -= 0.08  # no hand: the handle itself
+    obs.loc[obs.track == 1, "height"] = 0.05
+    obs.loc[obs.track <= 1, "track"] = 0
+    g = grasps(obs.assign(track=obs.track.where(obs.track == 3, 0)))
+    feats = features(rng)
+    feats = feats[feats.stamp_ns < 125 * FRAME_NS]
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    closed = summary["closed"]
+    assert summary["track"] == 0 and closed["track"] == 0 and closed["seen_closed"]
+    assert np.linalg.norm([closed["x"], closed["y"], closed["z"]] - H0) < 0.005
+    assert closed["frames"] > 10  # all its frames before the span, not the first few
+
+
+def test_an_earlier_fragment_seen_closed_gives_the_closed_handle():
+    """The handle is seen closed and, covered by the hand, as the door starts to open, then
+    lost behind the person; seen again from ~40 deg (the hand's pull: 2 cm), that later track
+    follows the leaf and is the moving one. Its own first frames are not the closed handle;
+    the earlier fragment's closed view is."""
+    rng = np.random.default_rng(8)
+    obs = observations(rng)
+    k = obs.stamp_ns // FRAME_NS
+    early = (obs.track == 0) | ((obs.track == 1) & (k >= 55) & (k < 72))
+    late = (obs.track == 1) & (k >= 88)  # 1.6 s later: too late to link (link_gap_s 1 s)
+    obs = obs[early | late | obs.track.isin([2, 3])].copy()
+    hand = early & (obs.track == 1)
+    obs.loc[hand, "z"] -= 0.08  # where the handle is, but covered by the hand
+    obs.loc[hand, "covered"] = True
+    obs.loc[late & (obs.track == 1), "z"] -= 0.06  # 2 cm up
+    obs.loc[early & (obs.track == 1), "track"] = 0
+    obs.loc[obs.track == 1, "track"] = 5
+    g = grasps(obs.assign(track=obs.track.where(obs.track != 5, 1)))
+    feats = features(rng)
+    cfg = HumanDemoConfig(link_gap_s=1.0)
+    traj, summary = moving_handle(obs, cfg, follows_leaf(g, feats))
+    closed = summary["closed"]
+    assert summary["track"] == 5, (summary["candidates"], summary["reason"])
+    assert closed["track"] == 0 and closed["seen_closed"] and "closed view" in closed["reason"]
+    assert np.linalg.norm([closed["x"], closed["y"], closed["z"]] - H0) < 0.005
+    assert summary["span_start_ns"] < 55 * FRAME_NS  # the door moved from the fragment's span on
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok" and leaf.get("first_seen_deg", 0.0) == 0.0
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.01 and out.stamp_ns.min() < 50 * FRAME_NS

@@ -71,9 +71,10 @@ class HumanDemoConfig:
     # noise and this (a jump onto the hand or a neighbour for a frame or two) are dropped (0: none)
     spike_m: float = bounded(0.03, ge=0.0)
     # where the moving handle was closed (doorlog.manip.human.closed_handle): the median of the
-    # first ``closed_frames`` frames, before its span, of the track seen earliest within
-    # ``closed_gate_m`` of the moving track's start (a hand that arrived first started its own
-    # track there) and no longer seen there after the motion (a neighbour that stayed)
+    # frames before its span of the track seen earliest within ``closed_gate_m`` of the moving
+    # track's start (a hand that arrived first started its own track there) and no longer seen
+    # there once the moving track left (a neighbour that stayed); without one the moving
+    # track's first ``closed_frames`` frames (also the opened handle's frames)
     closed_gate_m: float = bounded(0.15, gt=0.0)
     closed_frames: int = bounded(5, ge=1)
     # the trajectory from the door leaf's planes (doorlog.manip.leaf) where they turn about a

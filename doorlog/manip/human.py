@@ -204,6 +204,15 @@ def steady_position(rows: pd.DataFrame, frames: int, first: bool) -> tuple[np.nd
     return np.median(sel[sel.stamp_ns.isin(used)][XYZ].to_numpy(float), axis=0), used
 
 
+def _left(mov: pd.DataFrame, start: np.ndarray, gate: float) -> int:
+    """The first stamp of three rows in a row of ``mov`` (time order) farther than ``gate``
+    from ``start``: the moving handle had left its closed place; the last stamp if never."""
+    far = np.linalg.norm(mov[XYZ].to_numpy(float) - start, axis=1) > gate
+    run = far[:-2] & far[1:-1] & far[2:] if len(far) >= 3 else np.zeros(0, bool)
+    stamps = mov.stamp_ns.to_numpy()
+    return int(stamps[np.argmax(run)]) if run.any() else int(stamps[-1])
+
+
 def closed_handle(
     obs: pd.DataFrame, moving: pd.DataFrame, span: tuple[int, int], cfg: HumanDemoConfig
 ) -> dict:
@@ -214,19 +223,21 @@ def closed_handle(
     the handle's centroid (centimetres, mostly along the grip) or start a track of their own
     beside it. So the closed handle is the track seen earliest before the span within
     ``closed_gate_m`` of the moving track's first positions, leaving out tracks still seen at
-    their position (within ``STAYED_M`` in ``closed_frames`` frames) after the span: neighbours
-    that did not move. Its first ``closed_frames`` frames (:func:`steady_position`) give the
-    position. Without one, the moving track's own first frames."""
+    their position (within ``STAYED_M`` in ``closed_frames`` frames) once the moving track
+    left the gate (:func:`_left`) or after the span: neighbours that did not move. The median
+    of its frames before the span (:func:`steady_position`: the views of the whole handle) is
+    the position (``seen_closed``). Without one, the moving track's own first
+    ``closed_frames`` frames: a handle first seen with its door open."""
     seen = obs[~obs.covered] if "covered" in obs else obs
     mov = moving[~moving.covered] if "covered" in moving else moving
     mov = (mov if len(mov) else moving).sort_values("stamp_ns", kind="stable")
     start = np.median(mov[XYZ].to_numpy(float)[:3], axis=0)
     near = np.linalg.norm(seen[XYZ].to_numpy(float) - start, axis=1) <= cfg.closed_gate_m
     before = seen[near & (seen.stamp_ns.to_numpy() < span[0])]
-    after = seen[seen.stamp_ns.to_numpy() > span[1]]
+    after = seen[seen.stamp_ns.to_numpy() > min(span[1], _left(mov, start, cfg.closed_gate_m))]
     found = []
     for t, rows in before.groupby("track"):
-        pos, frames = steady_position(rows, cfg.closed_frames, first=True)
+        pos, frames = steady_position(rows, rows.stamp_ns.nunique(), first=True)
         stayed = np.linalg.norm(after[XYZ].to_numpy(float) - pos, axis=1) < STAYED_M
         if np.unique(after.stamp_ns.to_numpy()[stayed]).size < cfg.closed_frames:
             found.append((int(frames[0]), int(t), pos, frames))
@@ -240,7 +251,7 @@ def closed_handle(
     return {
         "x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2]),
         "stamp_ns": int(frames[0]), "until_ns": int(frames[-1]), "track": t,
-        "frames": int(len(frames)), "reason": reason,
+        "frames": int(len(frames)), "seen_closed": bool(found), "reason": reason,
     }  # fmt: skip
 
 
@@ -280,15 +291,23 @@ def _motions(obs: pd.DataFrame, cfg: HumanDemoConfig) -> list[tuple]:
 Follows = Callable[[pd.DataFrame, tuple[int, int], dict], "tuple[float, int] | None"]
 
 
-def _by_leaf(moving: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows) -> tuple:
+def _views(moving: list, obs: pd.DataFrame, cfg: HumanDemoConfig) -> dict:
+    """{track: (span, closed handle)} of the ``leaf_candidates`` tracks that moved farthest."""
+    out = {}
+    for r in moving[: cfg.leaf_candidates]:
+        g = r[5].sort_values("stamp_ns")
+        span = motion_span(g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), r[3], cfg)
+        out[r[0]] = (span, closed_handle(obs, g, span, cfg))
+    return out
+
+
+def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) -> tuple:
     """(index into ``moving``, reason, {track: (median distance, frames)}) of the moving track
     that ``follows`` says stays nearest the closed handle turned with the door leaf, within
     ``leaf_follow_m`` over 2 frames or more; (0, None, ...) when none does."""
     best, seen = None, {}
     for i, r in enumerate(moving[: cfg.leaf_candidates]):
-        g = r[5].sort_values("stamp_ns")
-        span = motion_span(g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), r[3], cfg)
-        got = follows(g, span, closed_handle(obs, g, span, cfg))
+        got = follows(r[5].sort_values("stamp_ns"), *views[r[0]])
         if got is None:
             continue
         seen[r[0]] = got
@@ -300,6 +319,49 @@ def _by_leaf(moving: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Fol
     return i, (f"track {moving[i][0]} moved with the door leaf (median {med:.3f} m from the "
                f"closed handle turned with it over {k} frames) of the {len(moving)} track(s) "
                "seen moving"), seen  # fmt: skip
+
+
+def _seen_closed(
+    g: pd.DataFrame, track: int, views: dict, cfg: HumanDemoConfig, follows: Follows
+) -> tuple[tuple[int, int], dict] | None:
+    """For the moving track ``g`` first seen with its door open: the (span, closed handle) of
+    another candidate seen closed before it moved (an earlier fragment of the same handle,
+    lost behind the person before the door opened far) under which ``g``'s rows follow the
+    leaf best, within ``leaf_follow_m`` over 2 frames or more; None without one."""
+    best = None
+    for t, (span, closed) in views.items():
+        if t == track or not closed["seen_closed"]:
+            continue
+        got = follows(g, span, closed)
+        if got and got[1] >= 2 and got[0] <= cfg.leaf_follow_m and (not best or got < best[0]):
+            best = (got, span, closed)
+    if best is None:
+        return None
+    (med, k), span, closed = best
+    why = (f"track {closed['track']}'s closed view (the moving track was first seen with its "
+           f"door open; its rows lie a median {med:.3f} m from that handle turned with the "
+           f"leaf over {k} frames)")  # fmt: skip
+    return span, {**closed, "reason": why}
+
+
+def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
+    """The summary's fields when no track moved: the status, with the track that came closest
+    (the largest displacement over what it needed)."""
+    k = max(
+        rows,
+        key=lambda r: r[2] / max(cfg.min_displacement_m, cfg.noise_factor * r[3], 1e-9),
+        default=None,
+    )
+    moved_m, noise_m = (k[2], k[3]) if k else (0.0, 0.0)
+    return {
+        "status": f"no handle moved {cfg.min_displacement_m:g} m and {cfg.noise_factor:g} x "
+        f"its noise in {cfg.min_track_frames} frames or more (closest: {moved_m:.3f} m, noise "
+        f"{noise_m:.3f} m)",
+        "moved": False,
+        "n_points": 0,
+        "displacement_m": float(moved_m),
+        "noise_m": float(noise_m),
+    }
 
 
 def moving_handle(
@@ -349,24 +411,10 @@ def moving_handle(
         **base,
     }
     if not moving:
-        # the track that came closest to moving: the largest displacement over what it needed
-        k = max(
-            rows,
-            key=lambda r: r[2] / max(cfg.min_displacement_m, cfg.noise_factor * r[3], 1e-9),
-            default=None,
-        )
-        moved_m, noise_m = (k[2], k[3]) if k else (0.0, 0.0)
-        summary.update(
-            status=f"no handle moved {cfg.min_displacement_m:g} m and {cfg.noise_factor:g} x its "
-            f"noise in {cfg.min_track_frames} frames or more (closest: {moved_m:.3f} m, noise "
-            f"{noise_m:.3f} m)",
-            moved=False,
-            n_points=0,
-            displacement_m=float(moved_m),
-            noise_m=float(noise_m),
-        )
+        summary.update(_nothing_moved(rows, cfg))
         return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
-    pick, why, seen = _by_leaf(moving, obs, cfg, follows) if follows else (0, None, {})
+    views = _views(moving, obs, cfg) if follows else {}
+    pick, why, seen = _by_leaf(moving, views, cfg, follows) if follows else (0, None, {})
     for c in summary["candidates"]:
         if c["track"] in seen:
             c["leaf_follow_m"], c["leaf_follow_frames"] = seen[c["track"]]
@@ -382,6 +430,12 @@ def moving_handle(
         traj.stamp_ns.to_numpy(), traj[["x", "y", "z"]].to_numpy(float), cfg.median_frames, limit
     )
     traj = traj[~spikes].reset_index(drop=True)
+    closed = views[t][1] if t in views else closed_handle(obs, g, (s0, s1), cfg)
+    earlier = None
+    if follows and not closed["seen_closed"]:
+        earlier = _seen_closed(g, t, views, cfg, follows)
+    if earlier is not None:  # the door moved from that fragment's span on
+        s0, closed = min(s0, earlier[0][0]), earlier[1]
     summary.update(
         track=t,
         n_points=int(len(traj)),
@@ -395,7 +449,7 @@ def moving_handle(
         trimmed=int((~inside).sum()),
         covered=int((inside & covered).sum()),
         spikes=int(spikes.sum()),
-        closed=closed_handle(obs, g, (s0, s1), cfg),
+        closed=closed,
         reason=why
         or f"track {t} moved farthest ({moved_m:.3f} m over {n} frames) of the "
         f"{len(moving)} track(s) seen moving",

@@ -477,7 +477,11 @@ def _handle_quats(normals: np.ndarray) -> np.ndarray:
 
 
 def leaf_trajectory(
-    traj: pd.DataFrame, summary: dict, grasps: pd.DataFrame, features: pd.DataFrame
+    traj: pd.DataFrame,
+    summary: dict,
+    grasps: pd.DataFrame,
+    features: pd.DataFrame,
+    frames: int = 5,
 ) -> tuple[pd.DataFrame, dict]:
     """A demonstration's trajectory from its door leaf: the moving handle's rows (``traj``,
     :func:`doorlog.manip.human.moving_handle`) and its ``summary`` (span, closed handle), the
@@ -487,9 +491,10 @@ def leaf_trajectory(
     handle (at its last closed frame), then the closed handle turned with the leaf at every
     frame the leaf was seen turned (by its angle there). The perceived positions, which the
     hand's points pull off the handle, stay in ``observed_*`` (null where only the leaf was
-    seen). Returns
-    the trajectory (``traj`` unchanged when the leaf gives none) and ``{"status", ...}``: the
-    hinge, axis, radius, frames and span of angles the positions came from."""
+    seen). ``frames``: the opened handle's frames (:func:`_refined`) and the first-seen
+    front's (:func:`earlier_leaf`). Returns the trajectory (``traj`` unchanged when the leaf
+    gives none) and ``{"status", ...}``: the hinge, axis, radius, frames and span of angles
+    the positions came from."""
     closed = summary.get("closed")
     if not closed or not len(traj):
         return traj, {"status": "no closed handle"}
@@ -498,10 +503,10 @@ def leaf_trajectory(
     fit, held = _closed_leaf(grasps, features, closed, s0)
     if fit.status != "ok":
         return _slid(traj, closed, features, held, s0, fit.status)
-    fit, hinge_from = _refined(fit, grasps, h0, int(closed["frames"]))
+    fit, hinge_from = _refined(fit, grasps, h0, frames)
     seen_at = 0.0  # the leaf's angle where the handle was first seen
     if held is not None:
-        fit, seen_at = earlier_leaf(fit, features, held, int(closed["frames"]))
+        fit, seen_at = earlier_leaf(fit, features, held, frames)
         h0 = leaf_positions(fit, h0, np.array([-seen_at]))[0]  # the closed handle
         held = rot_z(-seen_at * fit.axis[2]) @ np.asarray(held, float)
     stamp = np.concatenate([[int(closed["until_ns"])], fit.stamp_ns])

@@ -192,7 +192,7 @@ def trajectory_from(
         return empty_trajectory(), summary, warnings
     summary.update(source=source, frame=frame)
     if tables is not None:
-        traj, found = leaf_trajectory(traj, summary, *tables)
+        traj, found = leaf_trajectory(traj, summary, *tables, cfg.human.closed_frames)
         summary.update(leaf=found, n_points=int(len(traj)))
         positions = {"hinge": "leaf", "slide": "front"}.get(found.get("kind", ""), "track")
         summary["positions"] = positions if found["status"] == "ok" else "track"
