@@ -237,13 +237,13 @@ def test_a_neighbour_the_detector_flickers_to_is_not_the_closed_handle():
     obs = observations(rng)
     k = obs.stamp_ns // FRAME_NS
     moving = (obs.track == 0) & (k % 2 == 1)  # the handle, seen from frame 1 on ...
-    moving |= (obs.track.isin([1])) & (k % 2 == 1) & (k >= 55)  # ... and on as it opens
+    moving |= (obs.track == 1) & (k % 2 == 1) & (k >= 55)  # ... and on as it opens
     flicker = (obs.track == 3) & (k % 2 == 0) & (k < 125)
     obs = obs[moving | flicker].copy()
     obs.loc[obs.track == 1, "z"] -= 0.08  # no hand: the handle itself
     obs.loc[obs.track == 1, "height"] = 0.05
     obs.loc[obs.track <= 1, "track"] = 0
-    g = grasps(obs.assign(track=obs.track.where(obs.track == 3, 0)))
+    g = grasps(obs)
     feats = features(rng)
     feats = feats[feats.stamp_ns < 125 * FRAME_NS]
     traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))

@@ -185,15 +185,19 @@ FLICKER = 3  # steady_position: frames looked at per frame used
 HEIGHT_TOL_M = 0.01  # ... rows this far below the whole handle's height are a part of it
 
 
-def steady_position(rows: pd.DataFrame, frames: int, first: bool) -> tuple[np.ndarray, np.ndarray]:
+def steady_position(
+    rows: pd.DataFrame, frames: int | None, first: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """The median position of a still handle over its first (or last) ``frames`` frames of
-    ``rows`` (``stamp_ns, x, y, z``, optionally ``height``), and those frames' stamps.
+    ``rows`` (``stamp_ns, x, y, z``, optionally ``height``; None: all of them), and those
+    frames' stamps.
 
     A handle seen whole stands furthest from its door; a view of part of it (a lever's rose, a
     bar cut by the box) sits closer and centimetres off. With ``height`` (the grasp stage's
     ``handle_height_m``), of the ``FLICKER`` x ``frames`` first (last) frames only the rows
     within ``HEIGHT_TOL_M`` of their 90th percentile height count."""
     stamps = np.unique(rows.stamp_ns.to_numpy())
+    frames = len(stamps) if frames is None else frames
     pick = stamps[: FLICKER * frames] if first else stamps[-FLICKER * frames :]
     sel = rows[rows.stamp_ns.isin(pick)]
     h = sel["height"].to_numpy(float) if "height" in sel else np.full(len(sel), np.nan)
@@ -237,7 +241,7 @@ def closed_handle(
     after = seen[seen.stamp_ns.to_numpy() > min(span[1], _left(mov, start, cfg.closed_gate_m))]
     found = []
     for t, rows in before.groupby("track"):
-        pos, frames = steady_position(rows, rows.stamp_ns.nunique(), first=True)
+        pos, frames = steady_position(rows, None, first=True)
         stayed = np.linalg.norm(after[XYZ].to_numpy(float) - pos, axis=1) < STAYED_M
         if np.unique(after.stamp_ns.to_numpy()[stayed]).size < cfg.closed_frames:
             found.append((int(frames[0]), int(t), pos, frames))
@@ -322,26 +326,36 @@ def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) 
 
 
 def _seen_closed(
-    g: pd.DataFrame, track: int, views: dict, cfg: HumanDemoConfig, follows: Follows
-) -> tuple[tuple[int, int], dict] | None:
-    """For the moving track ``g`` first seen with its door open: the (span, closed handle) of
-    another candidate seen closed before it moved (an earlier fragment of the same handle,
-    lost behind the person before the door opened far) under which ``g``'s rows follow the
-    leaf best, within ``leaf_follow_m`` over 2 frames or more; None without one."""
+    g: pd.DataFrame,
+    track: int,
+    s0: int,
+    closed: dict,
+    views: dict,
+    cfg: HumanDemoConfig,
+    follows: Follows,
+) -> tuple[int, dict]:
+    """(span start, closed handle) of the moving track ``g`` (its own ``s0`` and ``closed``):
+    when it was first seen with its door open, the closed handle of another candidate seen
+    closed before it moved (an earlier fragment of the same handle, lost behind the person
+    before the door opened far) under which ``g``'s rows follow the leaf best, within
+    ``leaf_follow_m`` over 2 frames or more, and the earlier of the two span starts (the door
+    moved from then on); else its own."""
+    if closed["seen_closed"]:
+        return s0, closed
     best = None
-    for t, (span, closed) in views.items():
-        if t == track or not closed["seen_closed"]:
+    for t, (span, view) in views.items():
+        if t == track or not view["seen_closed"]:
             continue
-        got = follows(g, span, closed)
+        got = follows(g, span, view)
         if got and got[1] >= 2 and got[0] <= cfg.leaf_follow_m and (not best or got < best[0]):
-            best = (got, span, closed)
+            best = (got, span, view)
     if best is None:
-        return None
-    (med, k), span, closed = best
-    why = (f"track {closed['track']}'s closed view (the moving track was first seen with its "
+        return s0, closed
+    (med, k), span, view = best
+    why = (f"track {view['track']}'s closed view (the moving track was first seen with its "
            f"door open; its rows lie a median {med:.3f} m from that handle turned with the "
            f"leaf over {k} frames)")  # fmt: skip
-    return span, {**closed, "reason": why}
+    return min(s0, span[0]), {**view, "reason": why}
 
 
 def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
@@ -431,11 +445,8 @@ def moving_handle(
     )
     traj = traj[~spikes].reset_index(drop=True)
     closed = views[t][1] if t in views else closed_handle(obs, g, (s0, s1), cfg)
-    earlier = None
-    if follows and not closed["seen_closed"]:
-        earlier = _seen_closed(g, t, views, cfg, follows)
-    if earlier is not None:  # the door moved from that fragment's span on
-        s0, closed = min(s0, earlier[0][0]), earlier[1]
+    if follows:
+        s0, closed = _seen_closed(g, t, s0, closed, views, cfg, follows)
     summary.update(
         track=t,
         n_points=int(len(traj)),
