@@ -8,7 +8,7 @@ import pandas as pd
 
 from doorlog.articulation.select import fit_all
 from doorlog.manip.config import HumanDemoConfig
-from doorlog.manip.human import moving_handle
+from doorlog.manip.human import MIN_RUN, clean_track, moving_handle
 
 FRAME_NS = 100_000_000  # 10 Hz
 HINGE = np.array([2.0, 0.6, 1.0])
@@ -137,3 +137,27 @@ def test_rows_a_hand_covers_count_for_the_motion_not_the_trajectory():
     # clustering (6 cm) keeps only its still start, and nothing moved
     _, summ = moving_handle(pd.concat([still_h, door[~door.covered]]))
     assert not summ["moved"]
+
+
+def test_a_track_that_reappears_farther_on_after_a_gap_is_kept_whole():
+    """The handle is out of view for 1.5 s while the door swings, and the same track (one id)
+    picks it up 15 cm on: the thesis' clustering alone splits it at the gap and would keep
+    only the bigger part; joined over the gap, both are the trajectory. A jump onto the hand
+    for two frames, 8 cm off, is still dropped, and so is the far part of a sparse track (a
+    false detection now and then) that jumps as far."""
+    path = arc(0.0, 1.2, 100, seed=12)
+    seen = np.r_[np.arange(45), np.arange(60, 100)]
+    track = rows(path, 1).iloc[seen].reset_index(drop=True)
+    step = np.linalg.norm(path[60] - path[44])
+    assert 0.1 < step < 0.06 + 0.1 * 1.6  # beyond the clustering distance, within the link
+    track.loc[[20, 21], "z"] += 0.08
+    xyz, stamps = track[["x", "y", "z"]].to_numpy(), track.stamp_ns.to_numpy()
+    keep = clean_track(xyz, 0.02, 0.06, stamps, 0.1, 3.0, MIN_RUN)
+    assert keep.sum() == len(track) - 2 and not keep[[20, 21]].any()
+    alone = clean_track(xyz, 0.02, 0.06)
+    assert alone.sum() <= 45  # the thesis' step keeps one side of the gap
+    traj, summ = moving_handle(track)
+    assert summ["moved"] and len(traj) == len(track) - 2
+    sparse = np.arange(0, len(xyz), 15)  # every 1.5 s
+    keep = clean_track(xyz[sparse], 0.02, 0.06, stamps[sparse], 0.1, 3.0, MIN_RUN)
+    assert keep.sum() < len(sparse)

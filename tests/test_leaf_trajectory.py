@@ -283,3 +283,50 @@ def test_an_earlier_fragment_seen_closed_gives_the_closed_handle():
     assert leaf["status"] == "ok" and leaf.get("first_seen_deg", 0.0) == 0.0
     err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
     assert np.sqrt(np.mean(err**2)) < 0.01 and out.stamp_ns.min() < 50 * FRAME_NS
+
+
+def test_a_handle_seen_closed_then_hidden_long_gives_the_closed_handle():
+    """The handle is seen closed (track 0, frames 0-40), then the person hides it for 4.5 s,
+    longer than fragments are linked over; the next track picks it up at ~35 deg, farther
+    than the closed gate from where it was. That still track, nothing at its place after the
+    door opened, is the closed handle (not the moving track's first, open frames), and the
+    trajectory reaches back to it."""
+    rng = np.random.default_rng(9)
+    obs, feats = observations(rng), features(rng)
+    k = obs.stamp_ns // FRAME_NS
+    obs = obs[(obs.track == 3) | ((obs.track == 0) & (k <= 40)) | (k >= 85)].copy()
+    obs.loc[obs.track == 1, "z"] -= 0.08  # the hand holds it from the far side
+    g = grasps(obs)
+    cfg = HumanDemoConfig()
+    first = np.median(obs[obs.track == 1].sort_values("stamp_ns")[["x", "y", "z"]][:3], axis=0)
+    assert np.linalg.norm(first - H0) > cfg.closed_gate_m
+    traj, summary = moving_handle(obs, cfg, follows_leaf(g, feats))
+    closed = summary["closed"]
+    assert closed["track"] == 0 and closed["seen_closed"], closed
+    assert np.linalg.norm([closed["x"], closed["y"], closed["z"]] - H0) < 0.005
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok" and leaf["first_seen_deg"] == 0.0
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.01 and out.stamp_ns.min() <= 41 * FRAME_NS
+    # the neighbour (track 3) is still seen at its place: never the closed handle
+    obs.loc[obs.track == 0, ["x", "y", "z"]] = NEIGHBOUR + rng.normal(0, 0.003, (41, 3))
+    _, summary = moving_handle(obs, cfg, follows_leaf(grasps(obs), feats))
+    assert summary["closed"]["track"] != 0
+
+
+def test_a_handle_first_seen_nearly_open_is_chosen_by_its_closed_view():
+    """As above, but the handle is picked up again only ~10 deg before the door stops, too
+    little turning for a leaf of its own, and a false track moves farther: under the still
+    track's closed view its rows follow the leaf, so it is the moving handle."""
+    rng = np.random.default_rng(10)
+    obs, feats = observations(rng, far=True), features(rng)
+    k = obs.stamp_ns // FRAME_NS
+    obs = obs[obs.track.isin([3, 4]) | ((obs.track == 0) & (k <= 40)) | (k >= 103)].copy()
+    obs.loc[obs.track == 1, "z"] -= 0.08
+    g = grasps(obs)
+    assert math.degrees(OPEN - float(angle_at(103))) < 12
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    assert summary["track"] in (1, 2) and summary["closed"]["track"] == 0, summary["reason"]
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert leaf["status"] == "ok" and np.sqrt(np.mean(err**2)) < 0.01

@@ -27,22 +27,22 @@ import pandas as pd
 from doorlog.manip.config import HumanDemoConfig
 
 
-def euclidean_clusters(points: np.ndarray, distance: float) -> np.ndarray:
-    """Cluster label of each point: connected components of the ``distance`` neighbour graph."""
+def euclidean_clusters(
+    points: np.ndarray, distance: float, extra: np.ndarray | None = None
+) -> np.ndarray:
+    """Cluster label of each point: connected components of the ``distance`` neighbour graph
+    (and of the ``extra`` (M, 2) index pairs, when given)."""
+    from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     if len(points) == 0:
         return np.zeros(0, int)
-    pairs = cKDTree(points).query_pairs(distance, output_type="ndarray")
-    from scipy.sparse import coo_matrix
-
+    pairs = cKDTree(points).query_pairs(distance, output_type="ndarray").reshape(-1, 2)
+    if extra is not None and len(extra):
+        pairs = np.vstack([pairs, np.asarray(extra, int).reshape(-1, 2)])
     n = len(points)
-    graph = (
-        coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-        if len(pairs)
-        else coo_matrix((n, n))
-    )
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     return connected_components(graph, directed=False)[1]
 
 
@@ -97,16 +97,47 @@ def off_path(stamp_ns: np.ndarray, xyz: np.ndarray, window: int, limit: float) -
     return inner & (np.linalg.norm(np.asarray(xyz, float) - smooth[inverse], axis=1) > limit)
 
 
-def clean_track(xyz: np.ndarray, voxel_m: float, cluster_m: float) -> np.ndarray:
+RUN_GAP_S = 0.5  # clean_track: observations this near in time are one run of a track ...
+MIN_RUN = 3  # ... and a run this long is the handle seen, not a detection that flickered
+
+
+def clean_track(
+    xyz: np.ndarray,
+    voxel_m: float,
+    cluster_m: float,
+    stamp_ns: np.ndarray | None = None,
+    speed_m_s: float = 0.0,
+    max_gap_s: float = 0.0,
+    min_run: int = 1,
+) -> np.ndarray:
     """Rows of one track's observations in its biggest cluster (voxel grid, then Euclidean
-    clustering of the occupied voxels, counted in observations): the thesis' step per track."""
+    clustering of the occupied voxels, counted in observations): the thesis' step per track.
+
+    With ``stamp_ns``, two observations one after the other (in time), at most ``max_gap_s``
+    apart, also join their voxels when they lie within ``cluster_m + speed_m_s`` x the time
+    between them, and both lie in runs of ``min_run`` observations or more (a run: observations
+    at most ``RUN_GAP_S`` apart): a handle moving while it was out of view for a while
+    reappears farther on, and is still the same handle (the gap would otherwise split the
+    track, and its smaller part be dropped), as :func:`link_fragments` joins two tracks; a
+    sparse track of false detections, jumping about, is cleaned as before."""
     keys = np.floor(xyz / voxel_m).astype(np.int64)
     uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     centres = np.zeros((len(uniq), 3))
     np.add.at(centres, inverse, xyz)
     centres /= np.bincount(inverse, minlength=len(uniq))[:, None]
-    labels = euclidean_clusters(centres, cluster_m)[inverse]
+    extra = None
+    if stamp_ns is not None and len(xyz) > 1 and speed_m_s > 0:
+        order = np.argsort(stamp_ns, kind="stable")
+        a, b = order[:-1], order[1:]
+        gap_s = (np.asarray(stamp_ns)[b] - np.asarray(stamp_ns)[a]) / 1e9
+        near = np.linalg.norm(xyz[b] - xyz[a], axis=1) <= cluster_m + speed_m_s * gap_s
+        near &= gap_s <= max_gap_s
+        run = np.concatenate([[0], np.cumsum(gap_s > RUN_GAP_S)])  # per row in time order
+        long_run = (np.bincount(run) >= min_run)[run]
+        near &= long_run[:-1] & long_run[1:]
+        extra = np.column_stack([inverse[a[near]], inverse[b[near]]])
+    labels = euclidean_clusters(centres, cluster_m, extra)[inverse]
     return labels == np.argmax(np.bincount(labels))
 
 
@@ -273,7 +304,15 @@ def _tracks(obs: pd.DataFrame, cfg: HumanDemoConfig) -> pd.DataFrame:
     keep = ids >= 0
     for t in np.unique(ids[keep]):
         k = np.flatnonzero(ids == t)
-        keep[k] = clean_track(xyz[k], cfg.voxel_m, cfg.cluster_m)
+        keep[k] = clean_track(
+            xyz[k],
+            cfg.voxel_m,
+            cfg.cluster_m,
+            stamps[k],
+            cfg.link_speed_m_s,
+            cfg.link_gap_s,
+            MIN_RUN,
+        )
     obs = obs[keep]
     ids = link_fragments(stamps[keep], xyz[keep], ids[keep], cfg)
     return obs.assign(track=ids)
@@ -295,13 +334,25 @@ def _motions(obs: pd.DataFrame, cfg: HumanDemoConfig) -> list[tuple]:
 Follows = Callable[[pd.DataFrame, tuple[int, int], dict], "tuple[float, int] | None"]
 
 
-def _views(moving: list, obs: pd.DataFrame, cfg: HumanDemoConfig) -> dict:
-    """{track: (span, closed handle)} of the ``leaf_candidates`` tracks that moved farthest."""
-    out = {}
+def _views(
+    moving: list, rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows
+) -> dict:
+    """{track: (span, closed handle)} of the ``leaf_candidates`` tracks that moved farthest;
+    one first seen with its door open takes the closed view it follows the leaf best under
+    (:func:`_seen_closed`), with the span from that view's start."""
+    own = {}
     for r in moving[: cfg.leaf_candidates]:
         g = r[5].sort_values("stamp_ns")
         span = motion_span(g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), r[3], cfg)
-        out[r[0]] = (span, closed_handle(obs, g, span, cfg))
+        own[r[0]] = (span, closed_handle(obs, g, span, cfg), g)
+    out = {}
+    for t, (span, closed, g) in own.items():
+        if not closed["seen_closed"]:
+            pool = {k: v[:2] for k, v in own.items() if k != t and v[1]["seen_closed"]}
+            pool.update(_still_views(rows, obs, span[0], cfg))
+            s0, closed = _seen_closed(g, span[0], closed, pool, cfg, follows)
+            span = (s0, span[1])
+        out[t] = (span, closed)
     return out
 
 
@@ -325,36 +376,56 @@ def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) 
                "seen moving"), seen  # fmt: skip
 
 
+def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -> dict:
+    """{track: (span, closed handle)} of the tracks that did not move but were seen before
+    ``s0`` (the span start of a moving track first seen with its door open) in
+    ``closed_frames`` frames or more, with nothing at their place (within ``STAYED_M`` in
+    ``closed_frames`` frames) from then on: where that handle may have been seen closed, before
+    the person hid it and the door took it out of the track gate (the span is the last frame
+    it was seen there)."""
+    seen = obs[~obs.covered] if "covered" in obs else obs
+    after = seen[seen.stamp_ns.to_numpy() >= s0][XYZ].to_numpy(float)
+    after_ns = seen.stamp_ns.to_numpy()[seen.stamp_ns.to_numpy() >= s0]
+    out = {}
+    for t, _, _, _, moved, g in rows:
+        g = g[~g.covered] if "covered" in g else g
+        before = g[g.stamp_ns.to_numpy() < s0]
+        if moved or before.stamp_ns.nunique() < cfg.closed_frames:
+            continue
+        pos, frames = steady_position(before, None, first=True)
+        stayed = np.linalg.norm(after - pos, axis=1) < STAYED_M
+        if np.unique(after_ns[stayed]).size >= cfg.closed_frames:
+            continue
+        out[t] = ((int(frames[-1]), int(frames[-1])), {
+            "x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2]),
+            "stamp_ns": int(frames[0]), "until_ns": int(frames[-1]), "track": int(t),
+            "frames": int(len(frames)), "seen_closed": True,
+            "reason": f"track {t}, which did not move, seen before the span, not there after",
+        })  # fmt: skip
+    return out
+
+
 def _seen_closed(
-    g: pd.DataFrame,
-    track: int,
-    s0: int,
-    closed: dict,
-    views: dict,
-    cfg: HumanDemoConfig,
-    follows: Follows,
+    g: pd.DataFrame, s0: int, closed: dict, views: dict, cfg: HumanDemoConfig, follows: Follows
 ) -> tuple[int, dict]:
-    """(span start, closed handle) of the moving track ``g`` (its own ``s0`` and ``closed``):
-    when it was first seen with its door open, the closed handle of another candidate seen
-    closed before it moved (an earlier fragment of the same handle, lost behind the person
-    before the door opened far) under which ``g``'s rows follow the leaf best, within
+    """(span start, closed handle) of the moving track ``g`` first seen with its door open
+    (its own span start ``s0`` and ``closed``): of the closed ``views`` of other tracks ({track:
+    (span, closed)}: candidates seen closed before they moved, e.g. an earlier fragment of the
+    same handle lost behind the person before the door opened far, and tracks that did not
+    move, :func:`_still_views`), the one under which ``g``'s rows follow the leaf best, within
     ``leaf_follow_m`` over 2 frames or more, and the earlier of the two span starts (the door
     moved from then on); else its own."""
-    if closed["seen_closed"]:
-        return s0, closed
     best = None
-    for t, (span, view) in views.items():
-        if t == track or not view["seen_closed"]:
-            continue
+    for span, view in views.values():
         got = follows(g, span, view)
         if got and got[1] >= 2 and got[0] <= cfg.leaf_follow_m and (not best or got < best[0]):
             best = (got, span, view)
     if best is None:
         return s0, closed
     (med, k), span, view = best
-    why = (f"track {view['track']}'s closed view (the moving track was first seen with its "
-           f"door open; its rows lie a median {med:.3f} m from that handle turned with the "
-           f"leaf over {k} frames)")  # fmt: skip
+    why = (f"track {view['track']}'s closed view ({view['reason']}; the moving track was first "
+           f"seen with its door open; its rows lie a median {med:.3f} m from that handle turned "
+           f"with the leaf over {k} frames)")  # fmt: skip
     return min(s0, span[0]), {**view, "reason": why}
 
 
@@ -427,7 +498,7 @@ def moving_handle(
     if not moving:
         summary.update(_nothing_moved(rows, cfg))
         return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
-    views = _views(moving, obs, cfg) if follows else {}
+    views = _views(moving, rows, obs, cfg, follows) if follows else {}
     pick, why, seen = _by_leaf(moving, views, cfg, follows) if follows else (0, None, {})
     for c in summary["candidates"]:
         if c["track"] in seen:
@@ -445,8 +516,7 @@ def moving_handle(
     )
     traj = traj[~spikes].reset_index(drop=True)
     closed = views[t][1] if t in views else closed_handle(obs, g, (s0, s1), cfg)
-    if follows:
-        s0, closed = _seen_closed(g, t, s0, closed, views, cfg, follows)
+    s0 = views[t][0][0] if t in views else s0  # from a borrowed closed view's start
     summary.update(
         track=t,
         n_points=int(len(traj)),
