@@ -128,9 +128,10 @@ def clean_track(
     centres /= np.bincount(inverse, minlength=len(uniq))[:, None]
     extra = None
     if stamp_ns is not None and len(xyz) > 1 and speed_m_s > 0:
+        stamp_ns = np.asarray(stamp_ns)
         order = np.argsort(stamp_ns, kind="stable")
         a, b = order[:-1], order[1:]
-        gap_s = (np.asarray(stamp_ns)[b] - np.asarray(stamp_ns)[a]) / 1e9
+        gap_s = (stamp_ns[b] - stamp_ns[a]) / 1e9
         near = np.linalg.norm(xyz[b] - xyz[a], axis=1) <= cluster_m + speed_m_s * gap_s
         near &= gap_s <= max_gap_s
         run = np.concatenate([[0], np.cumsum(gap_s > RUN_GAP_S)])  # per row in time order
@@ -239,6 +240,18 @@ def steady_position(
     return np.median(sel[sel.stamp_ns.isin(used)][XYZ].to_numpy(float), axis=0), used
 
 
+def uncovered(rows: pd.DataFrame) -> pd.DataFrame:
+    """The rows no hand covers (all of them without a ``covered`` column)."""
+    return rows[~rows.covered] if "covered" in rows else rows
+
+
+def _stayed(after: pd.DataFrame, pos: np.ndarray, cfg: HumanDemoConfig) -> bool:
+    """Whether ``after`` (observations) sees a handle within ``STAYED_M`` of ``pos`` in
+    ``closed_frames`` frames or more: a handle still at that place did not move."""
+    near = np.linalg.norm(after[XYZ].to_numpy(float) - pos, axis=1) < STAYED_M
+    return np.unique(after.stamp_ns.to_numpy()[near]).size >= cfg.closed_frames
+
+
 def _left(mov: pd.DataFrame, start: np.ndarray, gate: float) -> int:
     """The first stamp of three rows in a row of ``mov`` (time order) farther than ``gate``
     from ``start``: the moving handle had left its closed place; the last stamp if never."""
@@ -263,8 +276,7 @@ def closed_handle(
     of its frames before the span (:func:`steady_position`: the views of the whole handle) is
     the position (``seen_closed``). Without one, the moving track's own first
     ``closed_frames`` frames: a handle first seen with its door open."""
-    seen = obs[~obs.covered] if "covered" in obs else obs
-    mov = moving[~moving.covered] if "covered" in moving else moving
+    seen, mov = uncovered(obs), uncovered(moving)
     mov = (mov if len(mov) else moving).sort_values("stamp_ns", kind="stable")
     start = np.median(mov[XYZ].to_numpy(float)[:3], axis=0)
     near = np.linalg.norm(seen[XYZ].to_numpy(float) - start, axis=1) <= cfg.closed_gate_m
@@ -273,8 +285,7 @@ def closed_handle(
     found = []
     for t, rows in before.groupby("track"):
         pos, frames = steady_position(rows, None, first=True)
-        stayed = np.linalg.norm(after[XYZ].to_numpy(float) - pos, axis=1) < STAYED_M
-        if np.unique(after.stamp_ns.to_numpy()[stayed]).size < cfg.closed_frames:
+        if not _stayed(after, pos, cfg):
             found.append((int(frames[0]), int(t), pos, frames))
     if found:
         first, t, pos, frames = min(found, key=lambda f: f[0])
@@ -337,9 +348,10 @@ Follows = Callable[[pd.DataFrame, tuple[int, int], dict], "tuple[float, int] | N
 def _views(
     moving: list, rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows
 ) -> dict:
-    """{track: (span, closed handle)} of the ``leaf_candidates`` tracks that moved farthest;
-    one first seen with its door open takes the closed view it follows the leaf best under
-    (:func:`_seen_closed`), with the span from that view's start."""
+    """{track: (span, closed handle, how it follows the leaf or None when not yet known)} of
+    the ``leaf_candidates`` tracks that moved farthest; one first seen with its door open
+    takes the closed view it follows the leaf best under (:func:`_seen_closed`), with the
+    span from that view's start."""
     own = {}
     for r in moving[: cfg.leaf_candidates]:
         g = r[5].sort_values("stamp_ns")
@@ -347,12 +359,13 @@ def _views(
         own[r[0]] = (span, closed_handle(obs, g, span, cfg), g)
     out = {}
     for t, (span, closed, g) in own.items():
+        got = None
         if not closed["seen_closed"]:
             pool = {k: v[:2] for k, v in own.items() if k != t and v[1]["seen_closed"]}
             pool.update(_still_views(rows, obs, span[0], cfg))
-            s0, closed = _seen_closed(g, span[0], closed, pool, cfg, follows)
+            s0, closed, got = _seen_closed(g, span[0], closed, pool, cfg, follows)
             span = (s0, span[1])
-        out[t] = (span, closed)
+        out[t] = (span, closed, got)
     return out
 
 
@@ -362,7 +375,8 @@ def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) 
     ``leaf_follow_m`` over 2 frames or more; (0, None, ...) when none does."""
     best, seen = None, {}
     for i, r in enumerate(moving[: cfg.leaf_candidates]):
-        got = follows(r[5].sort_values("stamp_ns"), *views[r[0]])
+        span, closed, got = views[r[0]]
+        got = got or follows(r[5].sort_values("stamp_ns"), span, closed)
         if got is None:
             continue
         seen[r[0]] = got
@@ -383,18 +397,16 @@ def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -
     ``closed_frames`` frames) from then on: where that handle may have been seen closed, before
     the person hid it and the door took it out of the track gate (the span is the last frame
     it was seen there)."""
-    seen = obs[~obs.covered] if "covered" in obs else obs
-    after = seen[seen.stamp_ns.to_numpy() >= s0][XYZ].to_numpy(float)
-    after_ns = seen.stamp_ns.to_numpy()[seen.stamp_ns.to_numpy() >= s0]
+    seen = uncovered(obs)
+    after = seen[seen.stamp_ns.to_numpy() >= s0]
     out = {}
     for t, _, _, _, moved, g in rows:
-        g = g[~g.covered] if "covered" in g else g
-        before = g[g.stamp_ns.to_numpy() < s0]
+        before = uncovered(g)
+        before = before[before.stamp_ns.to_numpy() < s0]
         if moved or before.stamp_ns.nunique() < cfg.closed_frames:
             continue
         pos, frames = steady_position(before, None, first=True)
-        stayed = np.linalg.norm(after - pos, axis=1) < STAYED_M
-        if np.unique(after_ns[stayed]).size >= cfg.closed_frames:
+        if _stayed(after, pos, cfg):
             continue
         out[t] = ((int(frames[-1]), int(frames[-1])), {
             "x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2]),
@@ -407,8 +419,9 @@ def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -
 
 def _seen_closed(
     g: pd.DataFrame, s0: int, closed: dict, views: dict, cfg: HumanDemoConfig, follows: Follows
-) -> tuple[int, dict]:
-    """(span start, closed handle) of the moving track ``g`` first seen with its door open
+) -> tuple[int, dict, tuple[float, int] | None]:
+    """(span start, closed handle, how ``g`` follows the leaf under it from that start, or
+    None) of the moving track ``g`` first seen with its door open
     (its own span start ``s0`` and ``closed``): of the closed ``views`` of other tracks ({track:
     (span, closed)}: candidates seen closed before they moved, e.g. an earlier fragment of the
     same handle lost behind the person before the door opened far, and tracks that did not
@@ -421,12 +434,13 @@ def _seen_closed(
         if got and got[1] >= 2 and got[0] <= cfg.leaf_follow_m and (not best or got < best[0]):
             best = (got, span, view)
     if best is None:
-        return s0, closed
+        return s0, closed, None
     (med, k), span, view = best
     why = (f"track {view['track']}'s closed view ({view['reason']}; the moving track was first "
            f"seen with its door open; its rows lie a median {med:.3f} m from that handle turned "
            f"with the leaf over {k} frames)")  # fmt: skip
-    return min(s0, span[0]), {**view, "reason": why}
+    start = min(s0, span[0])  # the fit from an earlier start is another one: not known
+    return start, {**view, "reason": why}, (med, k) if start == span[0] else None
 
 
 def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:

@@ -407,7 +407,9 @@ def follows_leaf(
         fit, _ = _closed_leaf(grasps, features, closed, span[0])
         if fit.status != "ok":
             return None
-        seen = rows[~rows.covered] if "covered" in rows else rows
+        from doorlog.manip.human import uncovered
+
+        seen = uncovered(rows)
         stamp = seen.stamp_ns.to_numpy()
         seen = seen[(stamp >= fit.stamp_ns[0]) & (stamp <= fit.stamp_ns[-1])]
         if not len(seen):
