@@ -14,7 +14,7 @@ import pandas as pd
 from doorlog.geometry.grasp import rot_z
 from doorlog.manip.config import HumanDemoConfig
 from doorlog.manip.human import closed_handle, moving_handle, steady_position
-from doorlog.manip.leaf import chord_hinge, follows_leaf, leaf_trajectory
+from doorlog.manip.leaf import LeafFit, chord_hinge, depth_hinge, follows_leaf, leaf_trajectory
 from doorlog.schemas import TRAJECTORY
 
 FRAME_NS = 100_000_000  # 10 Hz
@@ -151,6 +151,50 @@ def test_the_planes_alone_put_a_thick_leafs_hinge_beside_its_axis():
     assert np.sqrt(np.mean(err**2)) < 0.04
 
 
+def test_the_handle_seen_turning_gives_the_axis_behind_the_front():
+    """Not seen at rest but seen uncovered while the leaf turned (35-62 deg): the axis 2 cm
+    behind the front comes from the planes and the turning handle, not the front's line."""
+    rng = np.random.default_rng(2)
+    obs, feats = observations(rng), features(rng)
+    k = np.arange(85, 106)
+    xyz = turned(H0, k) + rng.normal(0, 0.003, (len(k), 3))
+    seen = pd.DataFrame({"stamp_ns": k * FRAME_NS, "x": xyz[:, 0], "y": xyz[:, 1],
+                         "z": xyz[:, 2], "track": 2, "covered": False, "height": 0.05})  # fmt: skip
+    obs = pd.concat([obs[obs.track != 2], seen], ignore_index=True)
+    g = grasps(obs)
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok" and leaf["hinge_from"].startswith("leaf planes, the axis 0.0")
+    assert np.linalg.norm(np.asarray(leaf["hinge"])[:2] - AXIS[:2]) < 0.005
+    assert abs(leaf["radius_m"] - np.linalg.norm((H0 - AXIS)[:2])) < 0.005
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.006
+
+
+def test_depth_hinge_drops_the_planes_off_the_axis():
+    """``depth_hinge`` on a hand-made fit: 60 leaf planes 2 cm in front of the axis and 10
+    outliers (7 cm in front, turned 8 deg further: a leaf seen side-on near 90 deg) over
+    0-70 deg, the handle seen turning from 30 deg. The axis and its depth come out, the
+    outliers flagged."""
+    rng = np.random.default_rng(6)
+    k = np.arange(50, 120)
+    th = angle_at(k)
+    off = np.arange(len(k)) % 7 == 3  # every 7th frame is an outlier
+    n = np.stack([rot_z(-(a + math.radians(8) * o)) @ N0 for a, o in zip(th, off, strict=True)])
+    c = AXIS - np.where(off, 0.07, 0.02)[:, None] * n + 0.3 * np.cross([0.0, 0.0, 1.0], n)
+    planes = np.vstack([np.r_[N0[:2], FACE[:2]], np.column_stack([n[:, :2], c[:, :2]])])
+    fit = LeafFit("ok", AXIS + [-0.02, 0.015, 0.0], np.array([0.0, 0.0, -1.0]), 0.4,
+                  k * FRAME_NS, th, 0.01, planes)  # fmt: skip
+    seen = th >= math.radians(30)
+    xyz = turned(H0, k[seen]) + rng.normal(0, 0.003, (int(seen.sum()), 3))
+    g = pd.DataFrame({"stamp_ns": k[seen] * FRAME_NS, "status": "ok", "handle_x": xyz[:, 0],
+                      "handle_y": xyz[:, 1], "handle_z": xyz[:, 2]})  # fmt: skip
+    hinge, depth, keep = depth_hinge(fit, g, H0, 5)
+    assert np.linalg.norm(hinge - AXIS[:2]) < 0.003 and abs(depth - 0.02) < 0.003
+    assert keep[0] and keep[1:][~off].all() and not keep[1:][off].any()
+    assert depth_hinge(fit, g.iloc[:4], H0, 5) is None  # the handle seen in 4 frames
+
+
 def test_the_leaf_picks_the_handle_that_moved_with_it():
     """A false track that moves further than the hand-covered handle wins by distance moved,
     but not when tracks must follow the door leaf."""
@@ -162,6 +206,28 @@ def test_the_leaf_picks_the_handle_that_moved_with_it():
     assert summary["track"] == 1 and "moved with the door leaf" in summary["reason"]
     follow = {c["track"]: c.get("leaf_follow_m") for c in summary["candidates"]}
     assert follow[1] < 0.1 and (follow[4] is None or follow[4] > 0.5)
+
+
+def test_a_handle_hidden_for_the_whole_motion_is_found_closed_and_at_rest():
+    """The person covers the handle from before the door moves until after it stopped: no
+    track moves, but the handle seen closed (track 0, to frame 45) and at rest (track 2) are
+    one handle the leaf took from one place to the other; the still neighbour is not."""
+    rng = np.random.default_rng(5)
+    obs, feats = observations(rng), features(rng)
+    obs = obs[obs.track.isin([0, 2, 3]) & ((obs.track != 0) | (obs.stamp_ns < 45 * FRAME_NS))]
+    g = grasps(obs)
+    _, plain = moving_handle(obs, HumanDemoConfig())
+    assert not plain["moved"]  # by motion alone nothing moved
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    assert summary["moved"] and summary["track"] == 2 and summary["closed"]["track"] == 0
+    assert "hid the handle" in summary["reason"]
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok" and leaf["hinge_from"] == "the closed and the opened handle"
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.01 and abs(leaf["max_angle_deg"] - 70) < 2
+    # without a turning leaf the two stay apart: nothing moved
+    wall = feats[feats.normal_odom_y.abs() > 0.9]
+    assert not moving_handle(obs, HumanDemoConfig(), follows_leaf(g, wall))[1]["moved"]
 
 
 def test_no_leaf_leaves_the_track_as_it_is():

@@ -12,9 +12,11 @@ several viewpoints spreads over more voxels): among the tracks seen in at least
 ``min_track_frames`` frames whose smoothed path (:func:`track_motion`) gets
 ``min_displacement_m`` and ``noise_factor`` times their own noise from where they were first
 seen, the one that moved farthest. Its observations from ``span_margin_s`` before it started
-moving to as long after it stopped (:func:`motion_span`) are the trajectory. Without a moving
-track nothing moved: a robot session that never grasped, not a human demonstration
-(``summary["moved"]`` is False and the trajectory empty).
+moving to as long after it stopped (:func:`motion_span`) are the trajectory. With the door leaf
+(``follows``), the track that moved with it wins, and when none did, a handle seen closed and
+then at rest where the leaf took it (:func:`_hidden_motion`: the person hid it for the whole
+motion). Without either nothing moved: a robot session that never grasped, not a human
+demonstration (``summary["moved"]`` is False and the trajectory empty).
 """
 
 from __future__ import annotations
@@ -215,6 +217,7 @@ XYZ = ["x", "y", "z"]
 OWN = ("track", "covered", "height")  # observation columns the trajectory does not keep
 FLICKER = 3  # steady_position: frames looked at per frame used
 HEIGHT_TOL_M = 0.01  # ... rows this far below the whole handle's height are a part of it
+HIDDEN_FOLLOW_M = 0.06  # _hidden_motion: a still handle this near where the leaf took one
 
 
 def steady_position(
@@ -284,6 +287,8 @@ def closed_handle(
     after = seen[seen.stamp_ns.to_numpy() > min(span[1], _left(mov, start, cfg.closed_gate_m))]
     found = []
     for t, rows in before.groupby("track"):
+        if rows.stamp_ns.nunique() < cfg.closed_frames:
+            continue  # a glimpse is not a view of the closed handle
         pos, frames = steady_position(rows, None, first=True)
         if not _stayed(after, pos, cfg):
             found.append((int(frames[0]), int(t), pos, frames))
@@ -390,13 +395,24 @@ def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) 
                "seen moving"), seen  # fmt: skip
 
 
+def _still_view(t: int, before: pd.DataFrame) -> tuple[tuple[int, int], dict, np.ndarray]:
+    """(span, closed handle, position) of track ``t`` seen closed in the rows ``before``: the
+    span is the last frame it was seen there."""
+    pos, frames = steady_position(before, None, first=True)
+    return (int(frames[-1]), int(frames[-1])), {
+        "x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2]),
+        "stamp_ns": int(frames[0]), "until_ns": int(frames[-1]), "track": int(t),
+        "frames": int(len(frames)), "seen_closed": True,
+        "reason": f"track {t}, which did not move, seen before the span, not there after",
+    }, pos  # fmt: skip
+
+
 def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -> dict:
     """{track: (span, closed handle)} of the tracks that did not move but were seen before
     ``s0`` (the span start of a moving track first seen with its door open) in
     ``closed_frames`` frames or more, with nothing at their place (within ``STAYED_M`` in
     ``closed_frames`` frames) from then on: where that handle may have been seen closed, before
-    the person hid it and the door took it out of the track gate (the span is the last frame
-    it was seen there)."""
+    the person hid it and the door took it out of the track gate (:func:`_still_view`)."""
     seen = uncovered(obs)
     after = seen[seen.stamp_ns.to_numpy() >= s0]
     out = {}
@@ -405,15 +421,9 @@ def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -
         before = before[before.stamp_ns.to_numpy() < s0]
         if moved or before.stamp_ns.nunique() < cfg.closed_frames:
             continue
-        pos, frames = steady_position(before, None, first=True)
-        if _stayed(after, pos, cfg):
-            continue
-        out[t] = ((int(frames[-1]), int(frames[-1])), {
-            "x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2]),
-            "stamp_ns": int(frames[0]), "until_ns": int(frames[-1]), "track": int(t),
-            "frames": int(len(frames)), "seen_closed": True,
-            "reason": f"track {t}, which did not move, seen before the span, not there after",
-        })  # fmt: skip
+        span, view, pos = _still_view(t, before)
+        if not _stayed(after, pos, cfg):
+            out[t] = (span, view)
     return out
 
 
@@ -441,6 +451,74 @@ def _seen_closed(
            f"with the leaf over {k} frames)")  # fmt: skip
     start = min(s0, span[0])  # the fit from an earlier start is another one: not known
     return start, {**view, "reason": why}, (med, k) if start == span[0] else None
+
+
+def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows):
+    """(track, its rows, closed view, (median distance, frames)) of a handle the person hid for
+    the whole motion: a track seen from some time on in ``closed_frames`` frames or more, within
+    ``HIDDEN_FOLLOW_M`` (median) of where the door leaf took the closed view of a track seen
+    before it in as many frames and not at its place after (:func:`_still_view`, of any
+    track: noise makes a still one move a few centimetres): the handle seen closed, then at
+    rest with its door open. The nearest such pair; None without."""
+    seen = uncovered(obs)
+    stamps, xyz = seen.stamp_ns.to_numpy(), seen[XYZ].to_numpy(float)
+    tracks = {}
+    for t, _, _, _, _, g in rows:
+        g = uncovered(g).sort_values("stamp_ns", kind="stable")
+        if g.stamp_ns.nunique() >= cfg.closed_frames:
+            tracks[t] = (g, g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float))
+    views, best = {}, None  # views: {(track, rows before): _still_view}
+    for t, (g, own, _) in tracks.items():
+        after = stamps >= own[0]
+        for c, (cg, cs, cxyz) in tracks.items():
+            k = int(np.searchsorted(cs, own[0]))
+            if c == t or np.unique(cs[:k]).size < cfg.closed_frames:
+                continue
+            there = np.linalg.norm(cxyz[k:] - np.median(cxyz[:k], axis=0), axis=1) < STAYED_M
+            if np.unique(cs[k:][there]).size >= cfg.closed_frames:
+                continue  # its own track goes on where it was: it did not move
+            if (c, k) not in views:
+                views[(c, k)] = _still_view(c, cg.iloc[:k])
+            span, view, pos = views[(c, k)]
+            near = np.linalg.norm(xyz[after] - pos, axis=1) < STAYED_M
+            if np.unique(stamps[after][near]).size >= cfg.closed_frames:
+                continue  # still seen at its place: it did not move
+            got = follows(g, span, view)
+            if got and got[1] >= cfg.closed_frames and got[0] <= HIDDEN_FOLLOW_M:
+                if best is None or got < best[3]:
+                    best = (t, g, view, got)
+    return best
+
+
+def _hidden_summary(best: tuple, noise: float) -> tuple[pd.DataFrame, dict]:
+    """:func:`moving_handle`'s trajectory and summary fields for a :func:`_hidden_motion` pair
+    (``noise``: the still track's): its rows after the closed view, the span from the closed
+    view's last frame to the first frame it was seen at rest."""
+    t, g, view, (med, k) = best
+    xyz = g[XYZ].to_numpy(float)
+    closed = np.array([view["x"], view["y"], view["z"]])
+    traj = g.drop(columns=[c for c in OWN if c in g]).reset_index(drop=True)
+    why = (f"track {t}, seen at rest, lies a median {med:.3f} m from track "
+           f"{view['track']}'s closed handle turned with the door leaf over {k} frames: the "
+           "person hid the handle while the door moved")  # fmt: skip
+    return traj, {
+        "track": int(t),
+        "n_points": int(len(traj)),
+        "displacement_m": float(np.linalg.norm(np.median(xyz, axis=0) - closed)),
+        "noise_m": float(noise),
+        "extent_m": float(np.linalg.norm(np.ptp(xyz, axis=0))),
+        "span_start_ns": int(view["until_ns"]),
+        "span_end_ns": int(g.stamp_ns.iloc[0]),
+        "trimmed": 0,
+        "covered": 0,
+        "spikes": 0,
+        "closed": {
+            **view,
+            "reason": f"track {view['track']}'s frames before track {t} was seen, "
+            f"nothing at its place after ({why})",
+        },
+        "reason": why,
+    }
 
 
 def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
@@ -509,14 +587,18 @@ def moving_handle(
         ],
         **base,
     }
-    if not moving:
-        summary.update(_nothing_moved(rows, cfg))
-        return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
-    views = _views(moving, rows, obs, cfg, follows) if follows else {}
-    pick, why, seen = _by_leaf(moving, views, cfg, follows) if follows else (0, None, {})
+    views = _views(moving, rows, obs, cfg, follows) if follows and moving else {}
+    pick, why, seen = _by_leaf(moving, views, cfg, follows) if views else (0, None, {})
     for c in summary["candidates"]:
         if c["track"] in seen:
             c["leaf_follow_m"], c["leaf_follow_frames"] = seen[c["track"]]
+    hidden = _hidden_motion(rows, obs, cfg, follows) if follows and why is None else None
+    if hidden is not None:
+        traj, fields = _hidden_summary(hidden, next(r[3] for r in rows if r[0] == hidden[0]))
+        return traj, {**summary, **fields}
+    if not moving:
+        summary.update(_nothing_moved(rows, cfg))
+        return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
     t, n, moved_m, noise_m, _, g = moving[pick]
     g = g.sort_values("stamp_ns")
     s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)

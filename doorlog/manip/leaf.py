@@ -16,7 +16,8 @@ opening turns positively) and the leaf's angle at each agreeing frame.
 
 The trajectories stage uses it for human demonstrations (:func:`leaf_trajectory`): the closed
 handle (:func:`doorlog.manip.human.closed_handle`) turned with the leaf is the trajectory, the
-hinge refined by the handle seen at rest once the person let go (:func:`chord_hinge`), reaching
+hinge refined by the handle seen at rest once the person let go (:func:`chord_hinge`) or else by
+the handle seen while the leaf turned (:func:`depth_hinge`: the axis's depth behind the front), reaching
 back to the closed leaf when the handle was first seen with the door open
 (:func:`earlier_leaf`), a drawer's front instead when no leaf turns
 (:mod:`doorlog.manip.slide`); :func:`follows_leaf` tells the moving handle. The articulation
@@ -47,6 +48,8 @@ CHORD_AGREE_M = 0.05  # ... whose hinge lies this near the planes' one
 # ... turned at least this far: the chord's hinge is off by about the handles' error (~5 mm) over
 # sin(angle / 2), under the planes' 1-2 cm from about 30 deg on
 MIN_CHORD_DEG = 30.0
+DEPTH_RANGE_M = (0.0, 0.05)  # depth_hinge: the axis behind the front (a leaf up to 10 cm thick)
+MAX_TRIMS = 4  # ... fits, each without the planes the last one left farther than its tol
 
 
 @dataclass
@@ -60,6 +63,9 @@ class LeafFit:
     stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     angle: np.ndarray = field(default_factory=lambda: np.zeros(0))  # rad, opening positive
     rms_m: float = math.nan  # distance of the hinge line from the agreeing planes
+    # the closed front, then the agreeing planes at ``stamp_ns``: (N + 1, 4) rows of horizontal
+    # inward normal and a point on the plane (x, y)
+    planes: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     def summary(self, closed: np.ndarray) -> dict:
         """``trajectory_summary.json``'s ``leaf`` (an ok fit, ``closed`` its closed handle)."""
@@ -148,6 +154,7 @@ def leaf_hinge(
         doors.stamp_ns.to_numpy()[rows][order],
         angle[order],
         float(np.sqrt(np.mean(resid**2))),
+        np.vstack([np.r_[n0[:2], p0[:2]], np.column_stack([n[rows, :2], c[rows, :2]])[order]]),
     )
 
 
@@ -308,6 +315,50 @@ def leaf_result(leaf: dict, handle0: np.ndarray, base: dict) -> dict:
     }
 
 
+def depth_hinge(
+    fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int, tol: float = 0.03
+) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """The hinge (x, y), its depth behind the leaf's front and which of ``fit.planes`` agree
+    with it, from the leaf's planes and the handle seen turning with it; None with such rows in
+    fewer than ``frames`` frames.
+
+    An axis ``d`` behind the front passes ``d`` from every plane of the leaf:
+    ``n_i . g = n_i . c_i + d`` (inward normals), solved by least squares as
+    ``g(d) = g0 + d v``. An ok grasp row within ``CHORD_GATE_M`` of the planes' prediction
+    while the leaf is ``MIN_CHORD_DEG`` or more open is the closed handle ``h0`` turned about
+    ``g(d)``: ``x - R h0 = (I - R) g(d)`` gives one ``d`` per row by least squares. Their
+    median, within ``DEPTH_RANGE_M``, places the hinge; planes farther than ``tol`` from that
+    axis (less ``d``: a wall or the leaf's edge seen side-on near 90 deg) are dropped and the
+    axis found again, until none is (their angles are off too: 5-10 deg measured)."""
+    stamp = grasps.stamp_ns.to_numpy()
+    ok = grasps[(grasps.status == "ok") & (stamp >= fit.stamp_ns[0]) & (stamp <= fit.stamp_ns[-1])]
+    th = np.interp(ok.stamp_ns.to_numpy(), fit.stamp_ns, fit.angle)
+    pos = ok[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
+    near = np.linalg.norm(pos - leaf_positions(fit, h0, th), axis=1) <= CHORD_GATE_M
+    near &= np.abs(th) >= math.radians(MIN_CHORD_DEG)
+    if np.unique(ok.stamp_ns.to_numpy()[near]).size < frames:
+        return None
+    th = th[near] * fit.axis[2]
+
+    def turn(w: np.ndarray) -> np.ndarray:  # w (2,) turned by each row's angle: (N, 2)
+        return np.column_stack([np.cos(th) * w[0] - np.sin(th) * w[1],
+                                np.sin(th) * w[0] + np.cos(th) * w[1]])  # fmt: skip
+
+    nn, cc = fit.planes[:, :2], fit.planes[:, 2:]
+    keep = np.ones(len(nn), bool)
+    for _ in range(MAX_TRIMS):
+        pinv = np.linalg.pinv(nn[keep])
+        g0, v = pinv @ np.einsum("ij,ij->i", nn[keep], cc[keep]), pinv @ np.ones(int(keep.sum()))
+        u = v - turn(v)
+        r = pos[near, :2] - turn(np.asarray(h0, float)[:2]) - (g0 - turn(g0))
+        d = float(np.clip(np.median(np.sum(u * r, axis=1) / np.sum(u * u, axis=1)), *DEPTH_RANGE_M))
+        agree = np.abs(np.einsum("ij,ij->i", nn, g0 + d * v - cc) - d) <= tol
+        if (agree == keep).all() or agree.sum() < 3:
+            break
+        keep = agree
+    return g0 + d * v, d, keep
+
+
 def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) -> tuple:
     """``fit`` with the hinge that turns the closed handle onto the opened one (where both were
     seen, and within ``CHORD_AGREE_M`` of the planes' hinge), and where the hinge came from.
@@ -315,17 +366,27 @@ def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) ->
     The planes alone place the hinge on the closed front's line, but a leaf turns about an axis
     inside it, so the turned front meets that line beside the hinge (half the thickness times
     ``tan(angle/2)``: 1-2 cm too far from the handle); the handle seen at rest after the person
-    let go, with the leaf's angle there, pins the axis."""
-    opened = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M)
+    let go, with the leaf's angle there, pins the axis. Without it, the handle seen while the
+    leaf turned gives the axis's depth behind the front (:func:`depth_hinge`)."""
+    opened, deep = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M), None
     if opened is None or abs(opened[1]) < math.radians(MIN_CHORD_DEG):
-        return fit, "leaf planes (the handle was not seen at rest, opened)"
-    hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
+        deep = depth_hinge(fit, grasps, h0, frames)
+        if deep is None:
+            return fit, "leaf planes (the handle was not seen at rest, opened)"
+        hinge, why = deep[0], f"leaf planes, the axis {deep[1]:.3f} m behind (the handle turning)"
+        leaf = deep[2][1:]  # the frames whose planes agree with that axis
+    else:
+        hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
+        why = "the closed and the opened handle"
     if np.linalg.norm(hinge - fit.hinge[:2]) > CHORD_AGREE_M:
-        return fit, (f"leaf planes (the opened handle's hinge is "
-                     f"{np.linalg.norm(hinge - fit.hinge[:2]):.3f} m from theirs)")  # fmt: skip
+        return fit, (f"leaf planes (the {'opened' if deep is None else 'turning'} handle's hinge "
+                     f"is {np.linalg.norm(hinge - fit.hinge[:2]):.3f} m from theirs)")  # fmt: skip
     centre = np.array([hinge[0], hinge[1], fit.hinge[2]])
     radius = float(np.linalg.norm(h0[:2] - hinge))
-    return replace(fit, hinge=centre, radius=radius), "the closed and the opened handle"
+    if deep is not None:
+        fit = replace(fit, stamp_ns=fit.stamp_ns[leaf], angle=fit.angle[leaf],
+                      planes=fit.planes[np.r_[True, leaf]])  # fmt: skip
+    return replace(fit, hinge=centre, radius=radius), why
 
 
 def earlier_leaf(
@@ -403,8 +464,14 @@ def follows_leaf(
     (:func:`door_leaf` from the span's start): the median distance, m, and the frames, over
     the leaf's frames; None without a leaf or rows then."""
 
+    fits: dict[tuple, LeafFit] = {}  # one leaf per closed handle and start
+    features = features[(features["class"] != HANDLE) & (features.status == "ok")]  # its planes
+
     def follows(rows: pd.DataFrame, span: tuple[int, int], closed: dict):
-        fit, _ = _closed_leaf(grasps, features, closed, span[0])
+        key = (*_xyz(closed), int(closed["stamp_ns"]), int(closed["until_ns"]), int(span[0]))
+        if key not in fits:
+            fits[key] = _closed_leaf(grasps, features, closed, span[0])[0]
+        fit = fits[key]
         if fit.status != "ok":
             return None
         from doorlog.manip.human import uncovered
