@@ -461,7 +461,6 @@ def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows:
     track: noise makes a still one move a few centimetres): the handle seen closed, then at
     rest with its door open. The nearest such pair; None without."""
     seen = uncovered(obs)
-    stamps, xyz = seen.stamp_ns.to_numpy(), seen[XYZ].to_numpy(float)
     tracks = {}
     for t, _, _, _, _, g in rows:
         g = uncovered(g).sort_values("stamp_ns", kind="stable")
@@ -469,7 +468,7 @@ def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows:
             tracks[t] = (g, g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float))
     views, best = {}, None  # views: {(track, rows before): _still_view}
     for t, (g, own, _) in tracks.items():
-        after = stamps >= own[0]
+        after = seen[seen.stamp_ns.to_numpy() >= own[0]]
         for c, (cg, cs, cxyz) in tracks.items():
             k = int(np.searchsorted(cs, own[0]))
             if c == t or np.unique(cs[:k]).size < cfg.closed_frames:
@@ -480,8 +479,7 @@ def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows:
             if (c, k) not in views:
                 views[(c, k)] = _still_view(c, cg.iloc[:k])
             span, view, pos = views[(c, k)]
-            near = np.linalg.norm(xyz[after] - pos, axis=1) < STAYED_M
-            if np.unique(stamps[after][near]).size >= cfg.closed_frames:
+            if _stayed(after, pos, cfg):
                 continue  # still seen at its place: it did not move
             got = follows(g, span, view)
             if got and got[1] >= cfg.closed_frames and got[0] <= HIDDEN_FOLLOW_M:
