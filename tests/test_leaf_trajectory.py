@@ -230,6 +230,28 @@ def test_a_handle_hidden_for_the_whole_motion_is_found_closed_and_at_rest():
     assert not moving_handle(obs, HumanDemoConfig(), follows_leaf(g, wall))[1]["moved"]
 
 
+def test_a_handle_seen_closed_and_at_rest_wins_over_a_loose_follower():
+    """A track that follows the leaf only 8 cm off (the hand's points, frames 80-110, over 3 s
+    from the handle's own tracks, so not linked to them) loses to the handle seen closed (track
+    0) and at rest (track 2), 5 mm from where the leaf took it; a close follower keeps it."""
+    rng = np.random.default_rng(7)
+    obs, feats = observations(rng), features(rng)
+    obs = obs[(obs.track != 0) | (obs.stamp_ns < 45 * FRAME_NS)]
+    obs = obs[(obs.track != 1) | obs.stamp_ns.between(80 * FRAME_NS, 110 * FRAME_NS)]
+    g = grasps(obs)
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, feats))
+    follow = {c["track"]: c.get("leaf_follow_m") for c in summary["candidates"]}
+    assert 0.06 < follow[1] < 0.1  # track 1 moved with the leaf, loosely
+    assert summary["track"] == 2 and "hid the handle" in summary["reason"]
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.01
+    # the hand's points on the handle itself (a close follower) stay the moving handle
+    obs.loc[obs.track == 1, "z"] -= 0.08
+    _, close = moving_handle(obs, HumanDemoConfig(), follows_leaf(grasps(obs), feats))
+    assert close["track"] == 1
+
+
 def test_no_leaf_leaves_the_track_as_it_is():
     rng = np.random.default_rng(3)
     obs = observations(rng)

@@ -13,9 +13,9 @@ several viewpoints spreads over more voxels): among the tracks seen in at least
 ``min_displacement_m`` and ``noise_factor`` times their own noise from where they were first
 seen, the one that moved farthest. Its observations from ``span_margin_s`` before it started
 moving to as long after it stopped (:func:`motion_span`) are the trajectory. With the door leaf
-(``follows``), the track that moved with it wins, and when none did, a handle seen closed and
-then at rest where the leaf took it (:func:`_hidden_motion`: the person hid it for the whole
-motion). Without either nothing moved: a robot session that never grasped, not a human
+(``follows``), the track that moved with it wins, and when none did (or only as loosely as a
+hand pulls a handle), a handle seen closed and then at rest nearer where the leaf took it
+(:func:`_hidden_motion`: the person hid it for the whole motion). Without either nothing moved: a robot session that never grasped, not a human
 demonstration (``summary["moved"]`` is False and the trajectory empty).
 """
 
@@ -590,8 +590,11 @@ def moving_handle(
     for c in summary["candidates"]:
         if c["track"] in seen:
             c["leaf_follow_m"], c["leaf_follow_frames"] = seen[c["track"]]
-    hidden = _hidden_motion(rows, obs, cfg, follows) if follows and why is None else None
-    if hidden is not None:
+    # a track that moved with the leaf only as loosely as a hand pulls a handle (or none did):
+    # a handle seen closed and at rest where the leaf took it, nearer, wins
+    loose = why is None or seen[moving[pick][0]][0] > HIDDEN_FOLLOW_M
+    hidden = _hidden_motion(rows, obs, cfg, follows) if follows and loose else None
+    if hidden is not None and (why is None or hidden[3][0] < seen[moving[pick][0]][0]):
         traj, fields = _hidden_summary(hidden, next(r[3] for r in rows if r[0] == hidden[0]))
         return traj, {**summary, **fields}
     if not moving:
