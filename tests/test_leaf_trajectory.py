@@ -192,7 +192,9 @@ def test_depth_hinge_drops_the_planes_off_the_axis():
     hinge, depth, keep = depth_hinge(fit, g, H0, 5)
     assert np.linalg.norm(hinge - AXIS[:2]) < 0.003 and abs(depth - 0.02) < 0.003
     assert keep[0] and keep[1:][~off].all() and not keep[1:][off].any()
-    assert depth_hinge(fit, g.iloc[:4], H0, 5) is None  # the handle seen in 4 frames
+    # the handle seen in 4 frames: no depth, the planes' meeting point (2 cm in front)
+    hinge, depth, keep = depth_hinge(fit, g.iloc[:4], H0, 5)
+    assert depth is None and 0.015 < np.linalg.norm(hinge - AXIS[:2]) < 0.03
 
 
 def test_the_leaf_picks_the_handle_that_moved_with_it():

@@ -317,10 +317,10 @@ def leaf_result(leaf: dict, handle0: np.ndarray, base: dict) -> dict:
 
 def depth_hinge(
     fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int, tol: float = 0.03
-) -> tuple[np.ndarray, float, np.ndarray] | None:
+) -> tuple[np.ndarray, float | None, np.ndarray]:
     """The hinge (x, y), its depth behind the leaf's front and which of ``fit.planes`` agree
-    with it, from the leaf's planes and the handle seen turning with it; None with such rows in
-    fewer than ``frames`` frames.
+    with it, from the leaf's planes and the handle seen turning with it; with such rows in
+    fewer than ``frames`` frames the depth is None and the hinge the planes' meeting point.
 
     An axis ``d`` behind the front passes ``d`` from every plane of the leaf:
     ``n_i . g = n_i . c_i + d`` (inward normals), solved by least squares as
@@ -336,8 +336,7 @@ def depth_hinge(
     pos = ok[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
     near = np.linalg.norm(pos - leaf_positions(fit, h0, th), axis=1) <= CHORD_GATE_M
     near &= np.abs(th) >= math.radians(MIN_CHORD_DEG)
-    if np.unique(ok.stamp_ns.to_numpy()[near]).size < frames:
-        return None
+    seen = np.unique(ok.stamp_ns.to_numpy()[near]).size >= frames
     th = th[near] * fit.axis[2]
 
     def turn(w: np.ndarray) -> np.ndarray:  # w (2,) turned by each row's angle: (N, 2)
@@ -349,14 +348,17 @@ def depth_hinge(
     for _ in range(MAX_TRIMS):
         pinv = np.linalg.pinv(nn[keep])
         g0, v = pinv @ np.einsum("ij,ij->i", nn[keep], cc[keep]), pinv @ np.ones(int(keep.sum()))
-        u = v - turn(v)
-        r = pos[near, :2] - turn(np.asarray(h0, float)[:2]) - (g0 - turn(g0))
-        d = float(np.clip(np.median(np.sum(u * r, axis=1) / np.sum(u * u, axis=1)), *DEPTH_RANGE_M))
+        d = 0.0
+        if seen:
+            u = v - turn(v)
+            r = pos[near, :2] - turn(np.asarray(h0, float)[:2]) - (g0 - turn(g0))
+            d = float(np.clip(np.median(np.sum(u * r, axis=1) / np.sum(u * u, axis=1)),
+                              *DEPTH_RANGE_M))  # fmt: skip
         agree = np.abs(np.einsum("ij,ij->i", nn, g0 + d * v - cc) - d) <= tol
         if (agree == keep).all() or agree.sum() < 3:
             break
         keep = agree
-    return g0 + d * v, d, keep
+    return g0 + d * v, d if seen else None, keep
 
 
 def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) -> tuple:
@@ -367,20 +369,23 @@ def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) ->
     inside it, so the turned front meets that line beside the hinge (half the thickness times
     ``tan(angle/2)``: 1-2 cm too far from the handle); the handle seen at rest after the person
     let go, with the leaf's angle there, pins the axis. Without it, the handle seen while the
-    leaf turned gives the axis's depth behind the front (:func:`depth_hinge`)."""
+    leaf turned gives the axis's depth behind the front (:func:`depth_hinge`), and without that
+    the planes' least-squares meeting point is the hinge."""
     opened, deep = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M), None
     if opened is None or abs(opened[1]) < math.radians(MIN_CHORD_DEG):
         deep = depth_hinge(fit, grasps, h0, frames)
-        if deep is None:
-            return fit, "leaf planes (the handle was not seen at rest, opened)"
-        hinge, why = deep[0], f"leaf planes, the axis {deep[1]:.3f} m behind (the handle turning)"
-        leaf = deep[2][1:]  # the frames whose planes agree with that axis
+        hinge, leaf = deep[0], deep[2][1:]  # and the frames whose planes agree with that axis
+        why = (f"leaf planes, the axis {deep[1]:.3f} m behind (the handle turning)"
+               if deep[1] is not None else "leaf planes' meeting point (the handle not seen "
+               "turned or at rest)")  # fmt: skip
     else:
         hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
         why = "the closed and the opened handle"
     if np.linalg.norm(hinge - fit.hinge[:2]) > CHORD_AGREE_M:
-        return fit, (f"leaf planes (the {'opened' if deep is None else 'turning'} handle's hinge "
-                     f"is {np.linalg.norm(hinge - fit.hinge[:2]):.3f} m from theirs)")  # fmt: skip
+        what = ("opened handle's" if deep is None else
+                "turning handle's" if deep[1] is not None else "planes' meeting point's")  # fmt: skip
+        return fit, (f"leaf planes (the {what} hinge is "
+                     f"{np.linalg.norm(hinge - fit.hinge[:2]):.3f} m from theirs)")  # fmt: skip
     centre = np.array([hinge[0], hinge[1], fit.hinge[2]])
     radius = float(np.linalg.norm(h0[:2] - hinge))
     if deep is not None:
