@@ -15,8 +15,9 @@ seen, the one that moved farthest. Its observations from ``span_margin_s`` befor
 moving to as long after it stopped (:func:`motion_span`) are the trajectory. With the door leaf
 (``follows``), the track that moved with it wins, and when none did (or only as loosely as a
 hand pulls a handle), a handle seen closed and then at rest nearer where the leaf took it
-(:func:`_hidden_motion`: the person hid it for the whole motion). Without either nothing moved: a robot session that never grasped, not a human
-demonstration (``summary["moved"]`` is False and the trajectory empty).
+(:func:`_hidden_motion`: the person hid it for the whole motion). Without either nothing
+moved: a robot session that never grasped, not a human demonstration (``summary["moved"]`` is
+False and the trajectory empty).
 """
 
 from __future__ import annotations
@@ -454,22 +455,22 @@ def _seen_closed(
 
 
 def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows):
-    """(track, its rows, closed view, (median distance, frames)) of a handle the person hid for
-    the whole motion: a track seen from some time on in ``closed_frames`` frames or more, within
+    """(track, its rows, its noise, closed view, (median distance, frames)) of a handle the
+    person hid for the whole motion: a track seen from some time on in ``closed_frames`` frames or more, within
     ``HIDDEN_FOLLOW_M`` (median) of where the door leaf took the closed view of a track seen
     before it in as many frames and not at its place after (:func:`_still_view`, of any
     track: noise makes a still one move a few centimetres): the handle seen closed, then at
     rest with its door open. The nearest such pair; None without."""
     seen = uncovered(obs)
     tracks = {}
-    for t, _, _, _, _, g in rows:
+    for t, _, _, noise, _, g in rows:
         g = uncovered(g).sort_values("stamp_ns", kind="stable")
         if g.stamp_ns.nunique() >= cfg.closed_frames:
-            tracks[t] = (g, g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float))
+            tracks[t] = (g, g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), noise)
     views, best = {}, None  # views: {(track, rows before): _still_view}
-    for t, (g, own, _) in tracks.items():
+    for t, (g, own, _, noise) in tracks.items():
         after = seen[seen.stamp_ns.to_numpy() >= own[0]]
-        for c, (cg, cs, cxyz) in tracks.items():
+        for c, (cg, cs, cxyz, _) in tracks.items():
             k = int(np.searchsorted(cs, own[0]))
             if c == t or np.unique(cs[:k]).size < cfg.closed_frames:
                 continue
@@ -483,16 +484,16 @@ def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows:
                 continue  # still seen at its place: it did not move
             got = follows(g, span, view)
             if got and got[1] >= cfg.closed_frames and got[0] <= HIDDEN_FOLLOW_M:
-                if best is None or got < best[3]:
-                    best = (t, g, view, got)
+                if best is None or got < best[4]:
+                    best = (t, g, noise, view, got)
     return best
 
 
-def _hidden_summary(best: tuple, noise: float) -> tuple[pd.DataFrame, dict]:
-    """:func:`moving_handle`'s trajectory and summary fields for a :func:`_hidden_motion` pair
-    (``noise``: the still track's): its rows after the closed view, the span from the closed
-    view's last frame to the first frame it was seen at rest."""
-    t, g, view, (med, k) = best
+def _hidden_summary(best: tuple) -> tuple[pd.DataFrame, dict]:
+    """:func:`moving_handle`'s trajectory and summary fields for a :func:`_hidden_motion` pair:
+    the track seen at rest, its rows, the span from the closed view's last frame to the first
+    frame it was seen at rest."""
+    t, g, noise, view, (med, k) = best
     xyz = g[XYZ].to_numpy(float)
     closed = np.array([view["x"], view["y"], view["z"]])
     traj = g.drop(columns=[c for c in OWN if c in g]).reset_index(drop=True)
@@ -594,8 +595,8 @@ def moving_handle(
     # a handle seen closed and at rest where the leaf took it, nearer, wins
     loose = why is None or seen[moving[pick][0]][0] > HIDDEN_FOLLOW_M
     hidden = _hidden_motion(rows, obs, cfg, follows) if follows and loose else None
-    if hidden is not None and (why is None or hidden[3][0] < seen[moving[pick][0]][0]):
-        traj, fields = _hidden_summary(hidden, next(r[3] for r in rows if r[0] == hidden[0]))
+    if hidden is not None and (why is None or hidden[4][0] < seen[moving[pick][0]][0]):
+        traj, fields = _hidden_summary(hidden)
         return traj, {**summary, **fields}
     if not moving:
         summary.update(_nothing_moved(rows, cfg))
