@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from doorlog.report.view import DEPTH_EVERY
+from doorlog.report.view import DEPTH_EVERY, TIMELINE
 
 
 def read_recording(path: Path):
@@ -22,13 +22,16 @@ def read_recording(path: Path):
     rows: Counter = Counter()
     columns: dict[str, set[str]] = {}
     links: dict[str, list[tuple[int, list[float]]]] = {}
+    stamps: dict[str, list[int]] = {}
     for chunk in reader.stream():
         e = chunk.entity_path
         rows[e] += chunk.num_rows
         batch = chunk.to_record_batch()
         columns.setdefault(e, set()).update(batch.schema.names)
+        if TIMELINE in batch.schema.names:
+            stamps.setdefault(e, []).extend(batch.column(TIMELINE).cast("int64").to_pylist())
         if e.startswith("/world/robot/links/") and "Transform3D:translation" in batch.schema.names:
-            t = batch.column("log_time").cast("int64").to_pylist()
+            t = batch.column(TIMELINE).cast("int64").to_pylist()
             xyz = batch.column("Transform3D:translation").to_pylist()
             links.setdefault(e.rsplit("/", 1)[1], []).extend(
                 (ti, v[0]) for ti, v in zip(t, xyz, strict=True)
@@ -41,7 +44,7 @@ def read_recording(path: Path):
                 kind = batch.column("ViewBlueprint:class_identifier").to_pylist()[0][0]
                 origin = batch.column("ViewBlueprint:space_origin").to_pylist()[0][0]
                 views.setdefault(kind, set()).add(origin)
-    return rows, columns, views, links
+    return rows, columns, views, links, stamps
 
 
 def check_recording(path: Path, out: Path, log: Path) -> Counter:
@@ -49,8 +52,14 @@ def check_recording(path: Path, out: Path, log: Path) -> Counter:
     from doorlog.io import open_log
     from doorlog.robot.description import resolve
 
-    rows, columns, views, links = read_recording(path)
+    rows, columns, views, links, stamps = read_recording(path)
     frames = pd.read_parquet(out / "frames.parquet")
+    # everything on the log's own clock (not the time the recording was made)
+    assert sorted(stamps["/world/camera/image/rgb"]) == sorted(frames.stamp_ns)
+    grasps = pd.read_parquet(out / "grasps.parquet")
+    ok = grasps[grasps.status == "ok"]
+    if len(ok):
+        assert sorted(stamps["/world/handles"]) == sorted(set(ok.stamp_ns))
     # one camera entity: its pose, the pinhole, and the image plane's RGB, depth and boxes
     assert rows["/world/camera"] == int(frames.cam_x.notna().sum())
     assert "Pinhole:image_from_camera" in columns["/world/camera/image"]

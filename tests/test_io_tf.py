@@ -100,3 +100,27 @@ def test_out_of_order_and_duplicate_samples():
     b.add(tr("odom", "base", 0, [0, 0, 0], 0))
     b.add(tr("odom", "base", 0, [9, 9, 9], 0))  # duplicate stamp: first kept
     np.testing.assert_allclose(b.lookup("odom", "base", S // 2)[:3, 3], [1, 0, 0])
+
+
+def test_a_long_edge_packed_in_chunks_gives_the_same_lookups(monkeypatch):
+    """Samples beyond a chunk are packed into arrays: lookups are those of one flat list."""
+    import doorlog.io.tf as tfmod
+
+    rng = np.random.default_rng(0)
+    stamps = rng.permutation(np.arange(50) * 10_000_000)  # out of order, as a bag may hold
+    samples = [
+        Transform(Header(int(s), "odom"), "base", rng.normal(size=3), rng.normal(size=4))
+        for s in stamps
+    ]
+    bufs = []
+    for chunk in (10_000, 7):
+        monkeypatch.setattr(tfmod, "CHUNK", chunk)
+        b = tfmod.TFBuffer()
+        for tr in samples:
+            b.add(tr)
+        bufs.append(b)
+    at = np.arange(5, 480, 3) * 1_000_000
+    np.testing.assert_array_equal(
+        bufs[0].lookup_many("odom", "base", at), bufs[1].lookup_many("odom", "base", at)
+    )
+    assert bufs[1]._dynamic["base"]._packed  # the second did pack

@@ -8,7 +8,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from doorlog.detect.infer import Predictor, load_checkpoint, model_from_checkpoint
 from doorlog.errors import DoorlogError
@@ -24,6 +23,8 @@ def export_onnx(
         import onnx
     except ImportError as exc:
         raise DoorlogError("ONNX export needs the 'onnx' package (pip install onnx)") from exc
+    import torch
+
     ckpt = load_checkpoint(weights)
     model, cfg = model_from_checkpoint(ckpt)
     size = img_size or cfg.infer.img_size
@@ -75,7 +76,7 @@ class OnnxBackend:
             else:
                 so = ort.SessionOptions()
                 if threads is None:
-                    threads = int(os.environ.get("DOORLOG_ONNX_THREADS", "1") or 1)
+                    threads = onnx_threads()
                 so.intra_op_num_threads = threads  # 0: all cores
                 so.inter_op_num_threads = 1
                 try:
@@ -138,6 +139,17 @@ class OnnxBackend:
         return p
 
 
+def onnx_threads() -> int:
+    """onnxruntime's intra-op threads: ``DOORLOG_ONNX_THREADS`` (0: onnxruntime's choice), else
+    ``OMP_NUM_THREADS`` (a batch sets 1 per worker), else every core; the outputs do not depend
+    on it."""
+    for var in ("DOORLOG_ONNX_THREADS", "OMP_NUM_THREADS"):
+        v = os.environ.get(var, "").strip()
+        if v.isdigit():
+            return int(v)
+    return os.cpu_count() or 1
+
+
 def onnx_available() -> bool:
     """True when both ``onnx`` (export) and ``onnxruntime`` (inference) are installed."""
     try:
@@ -188,14 +200,12 @@ def predictor_for(
         )
     if engine == "torch" or (engine == "auto" and not onnx_available()):
         return Predictor.from_weights(w, img_size, conf, iou, max_det)
-    ckpt = load_checkpoint(w)  # validates before exporting
-    size = img_size or ckpt["config"]["infer"]["img_size"]
-    try:
-        path = cached_onnx(w, size)
+    try:  # exported (which validates the checkpoint) on first use; torch is not needed after
+        path = cached_onnx(w, img_size)
     except OSError:
         import tempfile
 
-        path = export_onnx(w, Path(tempfile.mkdtemp()) / "model.onnx", size)
+        path = export_onnx(w, Path(tempfile.mkdtemp()) / "model.onnx", img_size)
     return OnnxBackend(path, "auto" if engine == "auto" else engine).predictor(
-        size, conf, iou, max_det
+        img_size, conf, iou, max_det
     )

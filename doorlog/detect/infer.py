@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
-import torch
 
 from doorlog.detect.config import DetectorConfig, ModelConfig
 from doorlog.detect.data import letterbox
-from doorlog.detect.model import Detector, make_anchors
 from doorlog.errors import DoorlogError
+
+if TYPE_CHECKING:  # torch is imported where a model runs: ONNX inference does without it
+    import torch
+
+    from doorlog.detect.model import Detector
 
 CHECKPOINT_FORMAT = "doorlog-detector"
 
@@ -42,6 +46,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise DoorlogError(f"weights file {path} does not exist")
+    import torch
+
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unpickling failure is a bad file
@@ -60,6 +66,8 @@ def model_from_checkpoint(
     ckpt: dict[str, Any], key: str = "model"
 ) -> tuple[Detector, DetectorConfig]:
     """Build the network of a checkpoint and load its weights (``key``: ``model`` or ``ema``)."""
+    from doorlog.detect.model import Detector
+
     cfg = DetectorConfig.from_dict(ckpt["config"])
     model = Detector(len(cfg.class_names), ModelConfig(**ckpt["config"]["model"]))
     sd = ckpt.get(key) or ckpt["model"]
@@ -69,6 +77,18 @@ def model_from_checkpoint(
         raise DoorlogError(f"checkpoint weights do not match its model config: {exc}") from exc
     model.eval()
     return model, cfg
+
+
+def anchor_points(size: int, strides: list[int]) -> np.ndarray:
+    """Cell centres ``(A, 2)`` (x, y), float32, of a ``size x size`` input: the points of
+    :func:`doorlog.detect.model.make_anchors` (exact: half-integer multiples of the strides),
+    without torch."""
+    pts = []
+    for s in strides:
+        n = math.ceil(size / s)
+        ys, xs = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        pts.append(np.stack(((xs.ravel() + 0.5) * s, (ys.ravel() + 0.5) * s), 1))
+    return np.concatenate(pts).astype(np.float32)
 
 
 def preprocess(
@@ -119,7 +139,7 @@ def postprocess(
     ``raw_flipped`` (the output for the left-right flipped input) adds its candidates, flipped
     back (test-time augmentation).
     """
-    points = make_anchors(size, size, strides)[0].numpy()
+    points = anchor_points(size, strides)
     out = []
     for i in range(raw.shape[0]):
         boxes, s, c_idx = _candidates(raw[i], points, conf, pre_nms)
@@ -211,6 +231,8 @@ class Predictor:
         """Network output for a preprocessed batch."""
         if self.backend is not None:
             return self.backend(batch)
+        import torch
+
         with torch.inference_mode():
             return self.model(torch.from_numpy(batch)).numpy()
 

@@ -34,6 +34,7 @@ def detect_log(
     class_names: list[str] | None = None,
     topics: TopicConfig | None = None,
     warn: Callable[[str], None] | None = None,
+    live=None,
 ) -> pd.DataFrame:
     """Run the detector (default: the shipped model) on every ``stride``-th RGB image of ``log``;
     write the boxes with score >= ``conf`` to ``out`` (a parquet file) and return them.
@@ -42,11 +43,14 @@ def detect_log(
     ``classes``) and ``class_names`` replace the model built from ``weights``/``conf``; ``batch``
     is the number of images per call. The RGB topic is the first of ``topics.rgb`` in the log.
     Class names are made canonical; boxes of classes doorlog does not know are dropped (``warn``
-    says so), and a model with none of its classes is a :class:`DoorlogError`.
+    says so), and a model with none of its classes is a :class:`DoorlogError`. ``live``
+    (:class:`~doorlog.geometry.detections.LiveDetections`) receives each batch's boxes as they
+    come, for a grasp stage running beside this one.
     """
     from doorlog.detect.classes import CLASS_NAMES, canonical_name, check_model_classes
     from doorlog.errors import DecodeError
     from doorlog.io import open_log, pick_topic
+    from doorlog.io.prefetch import prefetch
 
     if stride < 1:
         raise DoorlogError("detect stride must be >= 1")
@@ -66,6 +70,7 @@ def detect_log(
     rows: list[tuple] = []
 
     def flush(stamps: list[int], imgs: list[np.ndarray]) -> None:
+        start = len(rows)
         for t, d in zip(stamps, detector(imgs), strict=True):
             for (x1, y1, x2, y2), s, c in zip(d.boxes, d.scores, d.classes, strict=True):
                 if s >= conf and int(c) < len(names) and names[int(c)] in CLASS_NAMES:
@@ -80,19 +85,26 @@ def detect_log(
                             float(y2),
                         )
                     )
+        if live is not None:
+            live.publish(stamps, rows[start:])
 
     with open_log(log) as reader:
         topic = pick_topic(reader, (topics or TopicConfig()).rgb, "RGB image")
         stamps: list[int] = []
         imgs: list[np.ndarray] = []
-        for i, msg in enumerate(reader.messages([topic])):
-            if i % stride:
-                continue
-            try:
-                bgr = _bgr(msg.data)
-            except DecodeError as exc:
-                raise DecodeError(f"{log}: {topic}: {exc}") from exc
-            stamps.append(msg.data.header.stamp_ns)
+
+        def frames():  # decoded in a thread while the model runs
+            for i, msg in enumerate(reader.messages([topic])):
+                if i % stride:
+                    continue
+                try:
+                    bgr = _bgr(msg.data)
+                except DecodeError as exc:
+                    raise DecodeError(f"{log}: {topic}: {exc}") from exc
+                yield msg.data.header.stamp_ns, bgr
+
+        for stamp, bgr in prefetch(frames(), depth=2 * batch):
+            stamps.append(stamp)
             imgs.append(bgr)
             if len(imgs) >= batch:
                 flush(stamps, imgs)

@@ -128,6 +128,88 @@ def table_source(
     return get
 
 
+class LiveDetections:
+    """The detector's boxes while the detect stage makes them, for a grasp stage running beside
+    it (:mod:`doorlog.pipeline.engine`).
+
+    The detect stage :meth:`publish`-es each batch's rows and :meth:`close`-s the stream; the grasp
+    stage's :meth:`source` answers a frame as :func:`table_source` over the finished table would,
+    waiting until boxes beyond that frame's stamp window have come (or the stream is closed).
+    Every answer is recorded, and :meth:`agrees` checks them all against the finished table, so a
+    log whose image stamps run out of order is found out (the engine then redoes the grasp stage
+    from the file)."""
+
+    def __init__(self, tolerance_ns: int = 1_000_000) -> None:
+        import threading
+
+        self.tolerance_ns = tolerance_ns
+        self._cond = threading.Condition()
+        self._boxes: dict[int, list[Detection]] = {}
+        self._stamps: list[int] = []  # sorted
+        self._latest: int | None = None  # the highest stamp published
+        self._closed = False
+        self.ok = True
+        self.answers: list[tuple[int, list[Detection]]] = []
+
+    def publish(self, stamps: list[int], rows: list[tuple]) -> None:
+        """One batch: the stamps of its images and its rows (``DETECTIONS`` columns)."""
+        import bisect
+
+        df = DETECTIONS.conform(pd.DataFrame(rows, columns=DETECTIONS.names))
+        got = _from_frame(df, "detect")
+        with self._cond:
+            for s, dets in got.items():
+                if s not in self._boxes:
+                    bisect.insort(self._stamps, s)
+                self._boxes.setdefault(s, []).extend(dets)
+            for s in stamps:
+                self._latest = s if self._latest is None else max(self._latest, int(s))
+            self._cond.notify_all()
+
+    def close(self, ok: bool = True) -> None:
+        """No more boxes: the detect stage finished (``ok``) or failed."""
+        with self._cond:
+            if not self._closed:
+                self._closed, self.ok = True, ok
+            self._cond.notify_all()
+
+    def _ready(self, stamp_ns: int) -> bool:
+        return self._closed or (
+            self._latest is not None and self._latest > stamp_ns + self.tolerance_ns
+        )
+
+    def _lookup(self, stamp_ns: int) -> list[Detection]:
+        import bisect
+
+        if stamp_ns in self._boxes:
+            return list(self._boxes[stamp_ns])
+        if not self._stamps:
+            return []
+        i = bisect.bisect_left(self._stamps, stamp_ns)
+        cand = [j for j in (i - 1, i) if 0 <= j < len(self._stamps)]
+        j = min(cand, key=lambda j: abs(self._stamps[j] - stamp_ns))
+        if abs(self._stamps[j] - stamp_ns) <= self.tolerance_ns:
+            return [Detection(stamp_ns, *_fields(d)) for d in self._boxes[self._stamps[j]]]
+        return []
+
+    def source(self) -> DetectionSource:
+        def get(stamp_ns: int, rgb: np.ndarray) -> list[Detection]:
+            with self._cond:
+                self._cond.wait_for(lambda: self._ready(int(stamp_ns)))
+                if not self.ok:
+                    raise DoorlogError("the detect stage failed: no boxes")
+                found = self._lookup(int(stamp_ns))
+                self.answers.append((int(stamp_ns), found))
+                return found
+
+        return get
+
+    def agrees(self, boxes: dict[int, list[Detection]]) -> bool:
+        """Whether every answer given is what :func:`table_source` over ``boxes`` gives."""
+        src = table_source(boxes, self.tolerance_ns)
+        return all(src(s, np.empty(0)) == got for s, got in self.answers)
+
+
 def _fields(d: Detection) -> tuple:
     return (d.cls, d.score, d.x1, d.y1, d.x2, d.y2, d.object_id, d.source)
 

@@ -453,6 +453,7 @@ def run_stage(
     what the caller should report (an unusable robot description)."""
     from doorlog.io import iter_rgbd_frames, open_log
     from doorlog.io.frame_table import load_tf
+    from doorlog.io.prefetch import prefetch
 
     cfg = cfg or GraspConfig()
     log_cfg = log_cfg or LogConfig()
@@ -467,7 +468,7 @@ def run_stage(
             reader, log_cfg.topics.robot_description, urdf, warn or _log.warning
         )
         tf = load_tf(reader, log_cfg)
-        for fr in iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames):
+        for fr in prefetch(iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames)):
             n_seen += 1
             if on_frame:
                 on_frame()

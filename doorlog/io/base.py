@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import heapq
 import itertools
@@ -115,6 +116,7 @@ class LogReader:
         self.warnings: list[str] = []
         self._duplicates: dict[str, int] = {}  # topic -> duplicates dropped (most seen in a pass)
         self._late = 0  # messages still out of log-time order after reordering (most in a pass)
+        self._captures: list[list[str]] = []  # see capture_warnings
 
     def _compression(self) -> str:
         """The log's compression for :class:`LogSummary` (readers override it)."""
@@ -133,7 +135,19 @@ class LogReader:
             self._compression(),
         )
 
+    @contextlib.contextmanager
+    def capture_warnings(self) -> Iterator[list[str]]:
+        """Every warning raised inside the block (repeats included), in order."""
+        got: list[str] = []
+        self._captures.append(got)
+        try:
+            yield got
+        finally:
+            self._captures.remove(got)
+
     def warn(self, text: str) -> None:
+        for c in self._captures:
+            c.append(text)
         if text not in self.warnings:
             self.warnings.append(text)
             log.warning("%s: %s", self.path.name, text)
@@ -184,7 +198,7 @@ class LogReader:
         late = 0
         last = None
         try:
-            for item in self._raw_messages(topics):
+            for item in self._source(topics):
                 topic, t_ns, _, raw = item
                 if seen.seen(topic, t_ns, raw):
                     dups[topic] = dups.get(topic, 0) + 1
@@ -215,6 +229,52 @@ class LogReader:
                 f"yielded {late} {_LATE_MARK} (further out of place in the file than the reorder "
                 "window)",
             )
+
+    def _cacheable_topics(self) -> frozenset[str]:
+        """Topics :mod:`doorlog.io.message_cache` may keep: none unless the reader's order is
+        total and the same whatever the topic filter (readers override it)."""
+        return frozenset()
+
+    def _prepare(self, topics: set[str]) -> None:
+        """What :meth:`_raw_messages` does for ``topics`` before decoding (type registration),
+        for a pass served from the cache (readers override it)."""
+
+    def _source(self, topics: Sequence[str] | None) -> Iterator[tuple[str, int, str, bytes]]:
+        """:meth:`_raw_messages`, or the same messages from :mod:`doorlog.io.message_cache`
+        inside a pipeline run: the first pass over the log also reads every small topic, later
+        reads of them come from memory."""
+        from doorlog.io import message_cache as mc
+
+        if topics is None or not mc.enabled():
+            yield from self._raw_messages(topics)
+            return
+        want = set(topics)
+        cached = mc.lookup(self.path)
+        if cached is not None and want <= cached.topics:
+            self._prepare(want)
+            for w in cached.warnings:
+                self.warn(w)
+            for item in cached.items:
+                if item[0] in want:
+                    yield item
+            return
+        small = self._cacheable_topics()
+        if not small or cached is not None:
+            yield from self._raw_messages(topics)
+            return
+        # the small topics come along with this pass (they are a sliver of the bytes)
+        kept = mc.CachedTopics(small)
+        size = 0
+        with self.capture_warnings() as kept.warnings:
+            for item in self._raw_messages(sorted(want | small)):
+                if item[0] in small:
+                    size += len(item[3])
+                    if size <= mc.MAX_BYTES:
+                        kept.items.append(item)
+                if item[0] in want:
+                    yield item
+        if size <= mc.MAX_BYTES:
+            mc.store(self.path, kept)
 
     def _raw_messages(
         self, topics: Sequence[str] | None = None

@@ -17,6 +17,8 @@ import pandas as pd
 from doorlog.config import LogConfig
 from doorlog.errors import TFLookupError
 from doorlog.io.frames import iter_rgbd_frames
+from doorlog.io.message_cache import memo
+from doorlog.io.prefetch import prefetch
 from doorlog.io.reader import LogReader
 from doorlog.io.tf import TFBuffer
 from doorlog.schemas import FRAMES
@@ -32,12 +34,18 @@ def load_tf(reader: LogReader, cfg: LogConfig) -> TFBuffer | None:
     if not tf_topics:
         reader.warn("no /tf or /tf_static in log: camera poses unknown")
         return None
-    tf = TFBuffer(max_gap_ns=int(cfg.frames.tf_max_gap_s * 1e9))
-    for m in reader.messages(tf_topics):
-        tf.add_message(m)
-    for w in tf.warnings:
-        reader.warn(w)
-    return tf
+    max_gap = int(cfg.frames.tf_max_gap_s * 1e9)
+
+    def build() -> TFBuffer:
+        tf = TFBuffer(max_gap_ns=max_gap)
+        for m in reader.messages(tf_topics):
+            tf.add_message(m)
+        for w in tf.warnings:
+            reader.warn(w)
+        return tf
+
+    # one buffer per log in a pipeline run, shared by the stages that need TF
+    return memo(reader, ("tf", tuple(tf_topics), max_gap), build)
 
 
 def camera_poses(
@@ -119,9 +127,8 @@ def frame_table(
 ) -> pd.DataFrame:
     """One row per assembled RGB-D frame (:data:`doorlog.schemas.FRAMES`); ``map_samples``
     receives :func:`map_from_odom`."""
-    tf = load_tf(reader, cfg)
     rows, cams = [], []
-    for fr in iter_rgbd_frames(reader, cfg.topics, cfg.frames, stats):
+    for fr in prefetch(iter_rgbd_frames(reader, cfg.topics, cfg.frames, stats)):
         d = fr.depth[::2, ::2]  # the median of every 2nd pixel: a summary, 4x cheaper
         finite = d[np.isfinite(d)]
         k = fr.info.k if fr.info is not None else np.full((3, 3), np.nan)
@@ -147,6 +154,7 @@ def frame_table(
             on_frame()
     depth_validity_warning(reader, [r["depth_valid_ratio"] for r in rows], stats)
     df = pd.DataFrame(rows, columns=FRAMES.names)
+    tf = load_tf(reader, cfg)  # after the frames: in a pipeline run, their pass brought TF along
     if tf is not None and len(rows):
         poses, status = camera_poses(tf, cfg.frames.odom_frame, cams, [r["stamp_ns"] for r in rows])
     else:

@@ -23,6 +23,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 
 from doorlog.errors import DecodeError, LogFormatError
 from doorlog.io.base import (
+    KNOWN_ENCODINGS,
     MCAP_MAGIC,
     LogReader,
     LogSummary,
@@ -179,6 +180,25 @@ class McapReader(LogReader):
                 self._ensure_type(info, self._schemas.get(info.schema_id))
                 ready.add(topic)
             yield key, item
+
+    def _cacheable_topics(self) -> frozenset[str]:
+        """With chunk indexes the order is log time, then file position, whatever the filter:
+        the small topics of known encoding may be cached."""
+        from doorlog.io.message_cache import BULKY_TYPES
+
+        if self._summary is None or not self._summary.chunk_indexes:
+            return frozenset()
+        return frozenset(
+            c.topic
+            for c in self._channels.values()
+            if c.msgtype not in BULKY_TYPES and c.encoding in KNOWN_ENCODINGS
+        )
+
+    def _prepare(self, topics: set[str]) -> None:
+        for info in self._channels.values():
+            if info.topic in topics:
+                check_encoding(info.topic, info.encoding)
+                self._ensure_type(info, self._schemas.get(info.schema_id))
 
     def _raw_messages(
         self, topics: Sequence[str] | None = None

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,22 +18,48 @@ from doorlog.errors import TFLookupError
 from doorlog.io.records import Message, Transform
 from doorlog.util.geometry import matrix_from_pose, quat_to_matrix, slerp
 
+CHUNK = 4096  # samples of an edge kept as Python objects before they are packed into arrays
+
 
 @dataclass
 class _Edge:
+    """One frame's samples relative to its parent, in the order they came: the latest few as
+    lists, the rest packed in arrays (about 60 bytes a sample instead of 400: a 5-minute log has
+    half a million)."""
+
     parent: str
     stamps: list[int]
     t: list[np.ndarray]
     q: list[np.ndarray]
     _arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    _packed: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+
+    def append(self, stamp_ns: int, t: np.ndarray, q: np.ndarray) -> None:
+        self.stamps.append(stamp_ns)
+        self.t.append(t)
+        self.q.append(q)
+        self._arrays = None
+        if len(self.stamps) >= CHUNK:
+            self._pack()
+
+    def _pack(self) -> None:
+        if self.stamps:
+            self._packed.append(
+                (np.asarray(self.stamps, np.int64), np.asarray(self.t), np.asarray(self.q))
+            )
+            self.stamps, self.t, self.q = [], [], []
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self._arrays is None:
-            s = np.asarray(self.stamps, dtype=np.int64)
+            if self._packed:
+                self._pack()
+                s, t, q = (np.concatenate(c) for c in zip(*self._packed, strict=True))
+            else:
+                s, t, q = np.asarray(self.stamps, np.int64), np.asarray(self.t), np.asarray(self.q)
             order = np.argsort(s, kind="stable")
             s = s[order]
-            t = np.asarray(self.t)[order]
-            q = np.asarray(self.q)[order]
+            t = t[order]
+            q = q[order]
             keep = np.ones(len(s), bool)
             keep[1:] = s[1:] != s[:-1]  # duplicated stamps: keep the first
             self._arrays = (s[keep], t[keep], q[keep])
@@ -77,10 +103,7 @@ class TFBuffer:
         n = np.linalg.norm(q)
         if not np.isfinite(n) or n < 1e-9 or not np.all(np.isfinite(tr.translation)):
             return
-        edge.stamps.append(tr.header.stamp_ns)
-        edge.t.append(np.asarray(tr.translation, dtype=float))
-        edge.q.append(q / n)
-        edge._arrays = None
+        edge.append(tr.header.stamp_ns, np.asarray(tr.translation, dtype=float), q / n)
 
     def clear_cache(self) -> None:
         """Forget the memoised single-stamp edge poses (they are also dropped on every add)."""

@@ -13,6 +13,7 @@ import hashlib
 import logging
 import os
 import shutil
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -90,12 +91,8 @@ def run_job(job: LogJob) -> list[dict[str, Any]]:
 
     t0 = time.perf_counter()
     base = {"log_id": job.log_id, "log": job.log}
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
+    if "torch" in sys.modules:  # imported later, torch reads OMP_NUM_THREADS itself
+        sys.modules["torch"].set_num_threads(1)
     try:
         pipe = load_pipeline(job.pipeline, job.overrides)
         res = run_pipeline(pipe, Path(job.log), Path(job.out), force=job.force)

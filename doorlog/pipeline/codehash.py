@@ -100,21 +100,49 @@ def module_closure(roots: Iterable[str], opaque: Iterable[str] = ()) -> set[str]
     return seen
 
 
+_LINE_RE = re.compile(r"[^\r\n]*(?:\r\n|\r|\n)|[^\r\n]+$")
+
+
+def split_lines(src: str) -> list[str]:
+    """Lines with their ends, split on ``\\r\\n``, ``\\r`` and ``\\n`` only (as
+    :func:`ast.get_source_segment` splits)."""
+    return _LINE_RE.findall(src)
+
+
+@functools.cache
+def _parsed(module: str) -> tuple[ast.Module, list[str]]:
+    src = _source(module).decode(errors="replace")
+    return ast.parse(src), split_lines(src)
+
+
+def segment(lines: list[str], node: ast.AST) -> str:
+    """``ast.get_source_segment(src, node) or ""`` from the source's :func:`split_lines`, without
+    splitting the source again for every node."""
+    end, end_col = getattr(node, "end_lineno", None), getattr(node, "end_col_offset", None)
+    if end is None or end_col is None:
+        return ""
+    first, col = node.lineno - 1, node.col_offset
+    if first == end - 1:
+        return lines[first].encode()[col:end_col].decode()
+    head = lines[first].encode()[col:].decode()
+    tail = lines[end - 1].encode()[:end_col].decode()
+    return "".join([head, *lines[first + 1 : end - 1], tail])
+
+
 def function_roots(fn: Callable) -> set[str]:
     """The modules ``fn`` needs: its module's top-level imports, and the imports inside ``fn``
     and inside the functions of its module that it calls (transitively)."""
     module = fn.__module__
-    src = _source(module).decode(errors="replace")
-    tree = ast.parse(src)
+    tree, lines = _parsed(module)
     funcs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
     top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
-    roots = _scan("\n".join(ast.get_source_segment(src, n) or "" for n in top), module)
+    roots = _scan("\n".join(segment(lines, n) for n in top), module)
     roots.add(module)
     todo = [funcs[fn.__name__]] if fn.__name__ in funcs else []
     seen = {fn.__name__}
     while todo:
         node = todo.pop()
-        roots |= _scan(ast.get_source_segment(src, node) or "", module)
+        roots |= _scan(segment(lines, node), module)
         for n in ast.walk(node):
             if isinstance(n, ast.Name) and n.id in funcs and n.id not in seen:
                 seen.add(n.id)

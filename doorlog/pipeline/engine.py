@@ -36,6 +36,8 @@ import yaml
 from doorlog import resources
 from doorlog.config import LogConfig, from_dict
 from doorlog.errors import ConfigError, DoorlogError
+from doorlog.io.message_cache import message_cache
+from doorlog.pipeline import overlap
 from doorlog.pipeline.codehash import code_digest
 from doorlog.pipeline.lock import STATE_DIR, folder_lock
 from doorlog.pipeline.registry import LOG, STAGES, StageContext, StageSpec
@@ -302,6 +304,24 @@ def _cached(rec_path: Path, key: str, out: Path, spec: StageSpec) -> dict | None
     return rec
 
 
+def _execute(spec: StageSpec, ctx: StageContext) -> tuple[bool, float, str]:
+    """Run one stage: (succeeded, seconds, the reason it failed)."""
+    t0 = time.perf_counter()
+    try:
+        spec.run(ctx)
+        missing = [o for o in spec.outputs if not (ctx.out / o).exists()]
+        if missing:
+            raise RuntimeError(f"stage {spec.name} did not write {', '.join(missing)}")
+    except Exception as exc:  # noqa: BLE001 - one stage's failure must not stop the others
+        if isinstance(exc, DoorlogError):
+            reason = str(exc)
+        else:  # a bug, not bad input: say so, keep the traceback in the debug log
+            log.debug("stage %s crashed", spec.name, exc_info=True)
+            reason = f"internal error: {type(exc).__name__}: {exc}"
+        return False, time.perf_counter() - t0, reason
+    return True, time.perf_counter() - t0, ""
+
+
 def run_pipeline(
     pipeline: Pipeline,
     log_path: Path | None,
@@ -317,7 +337,7 @@ def run_pipeline(
         )
     if log_path is not None and not log_path.exists():
         raise DoorlogError(f"{log_path}: no such file or directory")
-    with folder_lock(out, f"doorlog run {log_path}"):
+    with folder_lock(out, f"doorlog run {log_path}"), message_cache():
         return _run_locked(pipeline, log_path, out, force, from_stage, on_stage)
 
 
@@ -334,6 +354,7 @@ def _run_locked(
     n_tmp = clean_temporaries(out)
     if n_tmp:
         log.info("removed %d temporary file(s) of an interrupted run in %s", n_tmp, out)
+    overlap.clean_staging(state)
     log_digest = _digest_or_dash(log_path, False)
     if _retarget(out, state, log_path, log_digest):
         log.info("%s held results of another log: removed", out)
@@ -346,60 +367,56 @@ def _run_locked(
         if on_stage:
             on_stage(rec)
 
-    for ps in pipeline.stages:
-        spec = ps.spec
-        if from_stage == spec.name:
-            rerun = True
-        rec_path = state / f"{spec.name}.json"
-        blocked = [i for i in spec.inputs if i in unavailable]
-        if blocked:
+    prepared: dict[str, overlap.Staged] = {}  # stages run beside the one before them
+    try:
+        for i, ps in enumerate(pipeline.stages):
+            spec = ps.spec
+            if from_stage == spec.name:
+                rerun = True
+            rec_path = state / f"{spec.name}.json"
+            blocked = [x for x in spec.inputs if x in unavailable]
+            if blocked:
+                rec_path.unlink(missing_ok=True)
+                _remove(out, spec.outputs)
+                unavailable.update(spec.outputs)
+                reason = f"needs {', '.join(blocked)} (failed upstream)"
+                emit(StageRecord(spec.name, "skipped", reason=reason))
+                continue
+            key = stage_key(spec, ps.params, log_path, out, pipeline.log_config, log_digest)
+            if not rerun and (rec := _cached(rec_path, key, out, spec)) is not None:
+                seconds, warnings = rec.get("seconds", 0.0), rec.get("warnings", [])
+                emit(StageRecord(spec.name, "cached", seconds, warnings=warnings))
+                continue
+            # from here on the old results are gone: a kill now leaves the stage to be redone
             rec_path.unlink(missing_ok=True)
             _remove(out, spec.outputs)
-            unavailable.update(spec.outputs)
-            emit(
-                StageRecord(
-                    spec.name, "skipped", reason=f"needs {', '.join(blocked)} (failed upstream)"
+            ctx = StageContext(log_path, out, ps.params, pipeline.log_config)
+            staged = prepared.pop(spec.name, None)
+            side = overlap.partner(list(pipeline.stages), i, unavailable)
+            if staged is not None and staged.adopt(out):
+                ctx, (ok, dt, reason) = staged.ctx, (True, staged.seconds, "")
+            elif side is not None:
+                (ok, dt, reason), prepared[side.spec.name] = overlap.side_by_side(
+                    spec, ctx, side, state, _execute
                 )
-            )
-            continue
-        key = stage_key(spec, ps.params, log_path, out, pipeline.log_config, log_digest)
-        if not rerun and (rec := _cached(rec_path, key, out, spec)) is not None:
-            emit(
-                StageRecord(
-                    spec.name, "cached", rec.get("seconds", 0.0), warnings=rec.get("warnings", [])
-                )
-            )
-            continue
-        # from here on the old results are gone: a kill now leaves the stage to be redone
-        rec_path.unlink(missing_ok=True)
-        _remove(out, spec.outputs)
-        ctx = StageContext(log_path, out, ps.params, pipeline.log_config)
-        t0 = time.perf_counter()
-        try:
-            spec.run(ctx)
-            missing = [o for o in spec.outputs if not (out / o).exists()]
-            if missing:
-                raise RuntimeError(f"stage {spec.name} did not write {', '.join(missing)}")
-        except Exception as exc:  # noqa: BLE001 - one stage's failure must not stop the others
-            dt = time.perf_counter() - t0
-            if isinstance(exc, DoorlogError):
-                reason = str(exc)
-            else:  # a bug, not bad input: say so, keep the traceback in the debug log
-                log.debug("stage %s crashed", spec.name, exc_info=True)
-                reason = f"internal error: {type(exc).__name__}: {exc}"
-            _remove(out, spec.outputs)
-            unavailable.update(spec.outputs)
-            log.error("stage %s failed: %s", spec.name, reason)
-            emit(StageRecord(spec.name, "failed", dt, reason, ctx.warnings))
-            continue
-        dt = time.perf_counter() - t0
-        rec = {
-            "key": key,
-            "seconds": dt,
-            "warnings": ctx.warnings,
-            "outputs": {o: _stamp(out / o) for o in spec.outputs},
-        }
-        with atomic_path(rec_path) as tmp:
-            tmp.write_text(json.dumps(rec))
-        emit(StageRecord(spec.name, "done", dt, warnings=ctx.warnings))
+            else:
+                ok, dt, reason = _execute(spec, ctx)
+            if not ok:
+                _remove(out, spec.outputs)
+                unavailable.update(spec.outputs)
+                log.error("stage %s failed: %s", spec.name, reason)
+                emit(StageRecord(spec.name, "failed", dt, reason, ctx.warnings))
+                continue
+            rec = {
+                "key": key,
+                "seconds": dt,
+                "warnings": ctx.warnings,
+                "outputs": {o: _stamp(out / o) for o in spec.outputs},
+            }
+            with atomic_path(rec_path) as tmp:
+                tmp.write_text(json.dumps(rec))
+            emit(StageRecord(spec.name, "done", dt, warnings=ctx.warnings))
+    finally:
+        for st in prepared.values():
+            st.drop()
     return RunResult(out, records)

@@ -39,6 +39,9 @@ class StageContext:
     params: Any = field(default_factory=NoParams)
     log_config: LogConfig = field(default_factory=LogConfig)
     warnings: list[str] = field(default_factory=list)
+    # the boxes stream (doorlog.geometry.detections.LiveDetections) the detect stage publishes to
+    # and the grasp stage reads from while the engine runs them side by side; None otherwise
+    live: Any = None
 
     def path(self, name: str) -> Path:
         return self.out / name

@@ -163,6 +163,7 @@ def detect(ctx: StageContext) -> None:
         conf=p.conf,
         topics=ctx.log_config.topics,
         warn=ctx.warn,
+        live=ctx.live,
     )
 
 
@@ -174,6 +175,8 @@ def _box_source(ctx: StageContext):
         truth_path,
     )
 
+    if ctx.live is not None:  # the detect stage's boxes as it makes them (engine: side by side)
+        return ctx.live.source(), "detections"
     truth = truth_path(ctx.log)
     if ctx.params.boxes == "truth":
         if not truth.is_file():

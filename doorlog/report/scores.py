@@ -31,6 +31,11 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.abs((a * b).sum(-1)), 0, 1)))
 
 
+def _rows_by_stamp(df: pd.DataFrame) -> dict[int, np.ndarray]:
+    """Row positions of each ``stamp_ns``, in table order."""
+    return {int(t): np.asarray(i) for t, i in df.groupby("stamp_ns", sort=False).indices.items()}
+
+
 def detection_scores(dets: pd.DataFrame, boxes: pd.DataFrame) -> dict:
     """VOC all-point AP at IoU 0.5 of the detector's boxes (as the detect stage kept them, at the
     pipeline's confidence threshold) against the visible truth boxes, per class; truth boxes of
@@ -42,23 +47,17 @@ def detection_scores(dets: pd.DataFrame, boxes: pd.DataFrame) -> dict:
     gts, ds = [], []
     cid = {c: i for i, c in enumerate(CLASS_NAMES)}
     vis = boxes[boxes.visible_px > 0]
+    # each frame's rows, in table order, from one pass over each table
+    g_rows, d_rows = _rows_by_stamp(vis), _rows_by_stamp(dets)
+    g_box, g_cls = vis[["vx0", "vy0", "vx1", "vy1"]].to_numpy(float), vis.cls.map(cid)
+    g_diff = (vis.visible_fraction < DIFFICULT_BELOW).to_numpy()
+    d_box, d_cls = dets[["x1", "y1", "x2", "y2"]].to_numpy(float), dets["class"].map(cid)
+    d_score = dets.score.to_numpy(float)
+    none = np.zeros(0, int)
     for t in stamps:
-        g = vis[vis.stamp_ns == t]
-        d = dets[dets.stamp_ns == t]
-        gts.append(
-            ImageBoxes(
-                g[["vx0", "vy0", "vx1", "vy1"]].to_numpy(float),
-                g.cls.map(cid).to_numpy(int),
-                difficult=(g.visible_fraction < DIFFICULT_BELOW).to_numpy(),
-            )
-        )
-        ds.append(
-            ImageBoxes(
-                d[["x1", "y1", "x2", "y2"]].to_numpy(float),
-                d["class"].map(cid).to_numpy(int),
-                d.score.to_numpy(float),
-            )
-        )
+        g, d = g_rows.get(t, none), d_rows.get(t, none)
+        gts.append(ImageBoxes(g_box[g], g_cls.iloc[g].to_numpy(int), difficult=g_diff[g]))
+        ds.append(ImageBoxes(d_box[d], d_cls.iloc[d].to_numpy(int), d_score[d]))
     res = evaluate(gts, ds, CLASS_NAMES, 0.5, coco=False)
     return {
         "mAP": res.mAP,

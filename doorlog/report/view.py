@@ -36,7 +36,7 @@ from doorlog.outputs import ArticulationResult, LogInfo
 from doorlog.report.tables import table_or_none
 from doorlog.util.atomic import atomic_path
 
-TIMELINE = "log_time"
+TIMELINE = "stamp"  # the log's header stamps (rerun keeps "log_time" for its own clock)
 CAMERA = "world/camera"  # the camera pose in odom
 IMAGE = f"{CAMERA}/image"  # its pinhole; the image plane's entities below
 RGB, DEPTH = f"{IMAGE}/rgb", f"{IMAGE}/depth"
@@ -206,11 +206,12 @@ def _log_images(
     import rerun as rr
 
     from doorlog.io import iter_rgbd_frames, open_log
+    from doorlog.io.prefetch import prefetch
 
     image_every, depth_every, roi_every = opts.image_every, opts.depth_every, opts.roi_every
     with open_log(log) as reader:
         pinhole = False
-        for i, fr in enumerate(iter_rgbd_frames(reader, cfg.topics, cfg.frames)):
+        for i, fr in enumerate(prefetch(iter_rgbd_frames(reader, cfg.topics, cfg.frames))):
             if i % image_every:
                 continue
             _time(rec, fr.stamp_ns)
@@ -295,46 +296,50 @@ def _log_proposals(rec, feats: pd.DataFrame | None, counts: dict[str, int]) -> N
 
 
 def _log_grasps(rec, grasps: pd.DataFrame | None, counts: dict[str, int]) -> None:
-    """Handles, door normals and gripper goals per frame; each handle track's goal frame."""
+    """Handles, door normals and gripper goals per frame; each handle track's goal frame. Sent
+    as columns (one call per entity, partitioned by frame), not frame by frame."""
     import rerun as rr
 
     if grasps is None or not len(grasps):
         return
-    ok = grasps[grasps.status == "ok"]
-    for t, g in ok.groupby("stamp_ns"):
-        _time(rec, int(t))
-        h = g[["handle_x", "handle_y", "handle_z"]].to_numpy()
-        rec.log(
+    ok = grasps[grasps.status == "ok"].sort_values("stamp_ns", kind="stable")
+    if not len(ok):
+        return
+    stamps, lengths = np.unique(ok.stamp_ns.to_numpy(np.int64), return_counts=True)
+    index = [_time_column(stamps)]
+    h = ok[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
+    labels = [str(i) for i in ok.handle_id]
+    normals = 0.2 * ok[["normal_x", "normal_y", "normal_z"]].to_numpy(float)
+    goals = ok[["grasp_x", "grasp_y", "grasp_z"]].to_numpy(float)
+    f, one = len(stamps), np.ones(len(stamps), int)  # one radius and colour per frame
+    for entity, cols, splat in (
+        (
             "world/handles",
-            rr.Points3D(h, labels=[str(i) for i in g.handle_id], radii=0.015),
-        )
-        rec.log(
-            "world/normals",
-            rr.Arrows3D(
-                origins=h, vectors=0.2 * g[["normal_x", "normal_y", "normal_z"]].to_numpy()
-            ),
-        )
-        rec.log(
+            rr.Points3D.columns(positions=h, labels=labels),
+            rr.Points3D.columns(radii=np.full(f, 0.015)),
+        ),
+        ("world/normals", rr.Arrows3D.columns(origins=h, vectors=normals), None),
+        (
             "world/grasps",
-            rr.Points3D(
-                g[["grasp_x", "grasp_y", "grasp_z"]].to_numpy(),
-                radii=0.01,
-                colors=[255, 160, 0],
+            rr.Points3D.columns(positions=goals),
+            rr.Points3D.columns(radii=np.full(f, 0.01), colors=np.tile([255, 160, 0], (f, 1))),
+        ),
+    ):
+        columns = [*cols.partition(lengths), *(splat.partition(one) if splat else [])]
+        rec.send_columns(entity, indexes=index, columns=columns)
+    _count(counts, "world/handles", len(stamps))
+    for hid, g in ok.groupby("handle_id", sort=True):  # the gripper goal of each track, as a frame
+        entity = f"world/grasp_frames/{int(hid)}"
+        rec.log(entity, rr.TransformAxes3D(0.08), static=True)
+        rec.send_columns(
+            entity,
+            indexes=[_time_column(g.stamp_ns.to_numpy())],
+            columns=rr.Transform3D.columns(
+                translation=g[["grasp_x", "grasp_y", "grasp_z"]].to_numpy(float),
+                quaternion=g[["grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw"]].to_numpy(float),
             ),
         )
-        _count(counts, "world/handles")
-        for r in g.itertuples():  # the gripper goal of each handle track, as a frame
-            entity = f"world/grasp_frames/{int(r.handle_id)}"
-            if entity not in counts:
-                rec.log(entity, rr.TransformAxes3D(0.08), static=True)
-            rec.log(
-                entity,
-                rr.Transform3D(
-                    translation=[r.grasp_x, r.grasp_y, r.grasp_z],
-                    quaternion=[r.grasp_qx, r.grasp_qy, r.grasp_qz, r.grasp_qw],
-                ),
-            )
-            _count(counts, entity)
+        _count(counts, entity, len(g))
 
 
 def _log_trajectory(rec, traj: pd.DataFrame | None, counts: dict[str, int]) -> None:
