@@ -16,7 +16,7 @@ Targets (issue "Throughput"): the 30 s session in at most 15 s, the main job in 
 5-minute session within 1.2x of 10x the 30 s figure and under 1 GB peak RSS, 2 workers at least
 1.7x the throughput of 1.
 Usage: ``.venv/bin/python bench/pipeline.py [--durations 30,120,300] [--logs 8] [--skip-batch]
-[--baseline REV] [--work DIR]``
+[--baseline REV] [--repeats N] [--work DIR]`` (a session already in ``--work`` is reused).
 """
 
 from __future__ import annotations
@@ -176,6 +176,7 @@ def main() -> None:
     ap.add_argument("--logs", type=int, default=8, help="logs in the batch")
     ap.add_argument("--skip-batch", action="store_true")
     ap.add_argument("--baseline", help="git revision (or a folder of exported code) to time too")
+    ap.add_argument("--repeats", type=int, default=1, help="runs of the 30 s session per code")
     ap.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
     args = ap.parse_args()
     durations = [float(d) for d in args.durations.split(",")]
@@ -190,7 +191,8 @@ def main() -> None:
         base = Path(args.baseline).name if args.baseline else ""
         if args.baseline:
             codes = {base: export(args.baseline, work), **codes}
-        walls: dict[tuple[str, float], float] = {}
+        walls: dict[tuple[str, float], float] = {}  # the median of the repeats
+        seen: dict[tuple[str, float], list[float]] = {}
         for label, code in codes.items():
             cmd, env = doorlog(code, "run", "--out", work / f"main-{label}")
             wall, rss, rc = timed(cmd, env)
@@ -208,10 +210,18 @@ def main() -> None:
                                        "--out", log)  # fmt: skip
                     t_sim = timed(cmd, env)[0]
                     print(f"simulated a {d:.0f} s session in {t_sim:.1f} s", flush=True)
-            for label, code in codes.items():
-                if code is not None and d != 30:
-                    continue
-                walls[label, d] = single(code, log, work / f"run-{label}-{d:.0f}", d, label)
+            for _ in range(args.repeats if d == 30 else 1):
+                for label, code in codes.items():  # alternating, so both see the same load
+                    if code is not None and d != 30:
+                        continue
+                    out = work / f"run-{label}-{d:.0f}"
+                    shutil.rmtree(out, ignore_errors=True)
+                    seen.setdefault((label, d), []).append(single(code, log, out, d, label))
+            for (label, dd), ws in seen.items():
+                walls[label, dd] = sorted(ws)[len(ws) // 2]
+                if dd == d and len(ws) > 1:
+                    print(f"{label}: {d:.0f} s session over {len(ws)} runs: median "
+                          f"{sorted(ws)[len(ws) // 2]:.1f} s, [{min(ws):.1f}, {max(ws):.1f}]")  # fmt: skip
             if d == 30 and base:
                 bad = differences(work / f"run-{base}-30", work / "run-head-30")
                 print(f"tables of {base} and head equal: {not bad} {bad or ''}")

@@ -165,3 +165,24 @@ def test_missing_wrench_and_no_grasp_give_status(sim_log, tmp_path):
 
     with pytest.raises(DoorlogError, match="grasp"):
         run_trajectories(sim_log("human-demo", 1), tmp_path / "b")
+
+
+def test_a_stream_not_asked_for_is_not_reported_missing(tmp_path):
+    """The recording reads joints and odometry only (no wrench): no "no wrist wrench" warning;
+    a configured topic that is absent still warns."""
+    import dataclasses
+
+    from logfactory import write_ros1_bag
+
+    from doorlog.config import TopicConfig
+    from doorlog.io import open_log
+    from doorlog.manip.signals import read_signals
+
+    write_ros1_bag(tmp_path / "a.bag")
+    with open_log(tmp_path / "a.bag") as r:
+        sig = read_signals(r, dataclasses.replace(TopicConfig(), wrench=[]))
+        assert sig.wrench is None and sig.joints is not None
+        assert not [w for w in r.warnings if "wrench" in w]
+    with open_log(tmp_path / "a.bag") as r:
+        read_signals(r, dataclasses.replace(TopicConfig(), wrench=["/no/such/wrench"]))
+        assert "no wrist wrench topic in log" in r.warnings

@@ -68,13 +68,19 @@ class Signals:
 
 
 def read_signals(reader: LogReader, topics: TopicConfig | None = None) -> Signals:
-    """Joint states, wrist wrench and odometry of a log; a missing stream is None (and a warning)."""
+    """Joint states, wrist wrench and odometry of a log; a missing stream is None (and a warning;
+    a stream whose topic list in ``topics`` is empty is not read, without a warning)."""
     topics = topics or TopicConfig()
     js_t = pick_topic(reader, topics.joint_states, "joint states", required=False)
     wr_t = pick_topic(reader, topics.wrench, "wrist wrench", required=False)
     od_t = pick_topic(reader, topics.odom, "odometry", required=False)
-    for name, t in (("joint states", js_t), ("wrist wrench", wr_t), ("odometry", od_t)):
-        if t is None:
+    asked = (
+        ("joint states", js_t, topics.joint_states),
+        ("wrist wrench", wr_t, topics.wrench),
+        ("odometry", od_t, topics.odom),
+    )
+    for name, t, candidates in asked:
+        if t is None and candidates:  # an empty list of candidates: not wanted (not missing)
             reader.warn(f"no {name} topic in log")
     wanted = [t for t in (js_t, wr_t, od_t) if t]
     js_rows: list[tuple[int, dict[str, float]]] = []

@@ -108,10 +108,9 @@ def side_by_side(
 
     th = threading.Thread(target=run_first, name=f"doorlog-{first.name}", daemon=True)
     th.start()
-    try:
-        ok, dt, _ = execute(second.spec, sctx)
-    finally:
-        th.join()
+    # an interrupt (Ctrl-C) leaves at once: the thread is a daemon, its writes are atomic
+    ok, dt, _ = execute(second.spec, sctx)
+    th.join()
     res = box.get("res", (False, 0.0, f"internal error: stage {first.name} did not finish"))
     return res, Staged(second.spec, sctx, ok, dt)
 
