@@ -119,3 +119,18 @@ def test_a_failed_stream_raises_in_the_reader():
     live.close(ok=False)
     with pytest.raises(DoorlogError, match="detect stage failed"):
         live.source()(0, None)
+
+
+def test_the_environment_switch_turns_side_by_side_off(monkeypatch):
+    from doorlog.pipeline.engine import load_pipeline as lp
+
+    stages = list(lp("default").stages)
+    i = [s.spec.name for s in stages].index("detect")
+    assert overlap.partner(stages, i, set()) is stages[i + 1]
+    assert overlap.partner(stages, i, {"info.json"}) is stages[i + 1]
+    monkeypatch.setenv("DOORLOG_SIDE_BY_SIDE", "0")
+    assert overlap.partner(stages, i, set()) is None
+    monkeypatch.delenv("DOORLOG_SIDE_BY_SIDE")
+    strided = list(lp("default", {"detect": {"stride": 2}}).stages)
+    truth = list(lp("default", {"grasp": {"boxes": "truth"}}).stages)
+    assert overlap.partner(strided, i, set()) is None and overlap.partner(truth, i, set()) is None

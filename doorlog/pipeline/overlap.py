@@ -29,6 +29,7 @@ from doorlog.pipeline.registry import StageContext, StageSpec
 log = logging.getLogger(__name__)
 
 ENABLED = True  # tests compare against the stages run one after the other
+# DOORLOG_SIDE_BY_SIDE=0 in the environment runs them one after the other too
 PAIRS = {"detect": "grasp"}  # the stage that streams -> the stage beside it
 STREAMED_INPUT = "detections.parquet"
 
@@ -76,7 +77,8 @@ def partner(stages: list[Any], i: int, unavailable: set[str]) -> Any | None:
     """The pipeline stage to run beside ``stages[i]``, or None."""
     ps = stages[i]
     name = PAIRS.get(ps.spec.name)
-    if not ENABLED or name is None or i + 1 >= len(stages) or getattr(ps.params, "stride", 1) != 1:
+    off = not ENABLED or os.environ.get("DOORLOG_SIDE_BY_SIDE", "1") == "0"
+    if off or name is None or i + 1 >= len(stages) or getattr(ps.params, "stride", 1) != 1:
         return None
     nxt = stages[i + 1]
     if nxt.spec.name != name or getattr(nxt.params, "boxes", "") != "detections":
