@@ -163,14 +163,28 @@ def test_prefetch_closed_early_stops_its_thread_and_the_stream():
     assert closed == [True] and threading.active_count() == before
 
 
-def test_anchor_points_without_torch_equal_the_model_s():
-    from doorlog.detect.infer import anchor_points
+def test_anchor_grid_without_torch_equals_torch_s_arithmetic():
+    """The numpy grid equals the grid built with torch (as the model built it before)."""
+    import math
+
+    import torch
+
+    from doorlog.detect.anchors import anchor_grid
     from doorlog.detect.model import make_anchors
 
-    for size in (96, 320, 416, 333):
-        want = make_anchors(size, size, [8, 16, 32])[0].numpy()
-        got = anchor_points(size, [8, 16, 32])
-        assert got.dtype == want.dtype and np.array_equal(got, want)
+    for h, w in ((96, 96), (416, 416), (333, 333), (64, 128)):
+        pts, strs = [], []
+        for s in (8, 16, 32):
+            ny, nx = math.ceil(h / s), math.ceil(w / s)
+            ys, xs = torch.meshgrid(torch.arange(ny), torch.arange(nx), indexing="ij")
+            pts.append(torch.stack(((xs.flatten() + 0.5) * s, (ys.flatten() + 0.5) * s), 1))
+            strs.append(torch.full((ny * nx,), float(s)))
+        want_p, want_s = torch.cat(pts).float().numpy(), torch.cat(strs).numpy()
+        got_p, got_s = anchor_grid(h, w, [8, 16, 32])
+        assert got_p.dtype == want_p.dtype and np.array_equal(got_p, want_p)
+        assert got_s.dtype == want_s.dtype and np.array_equal(got_s, want_s)
+        model_p, model_s = make_anchors(h, w, [8, 16, 32])
+        assert np.array_equal(model_p.numpy(), want_p) and np.array_equal(model_s.numpy(), want_s)
 
 
 def test_source_segments_equal_ast_s():

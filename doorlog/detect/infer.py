@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -11,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from doorlog.detect.anchors import anchor_grid
 from doorlog.detect.config import DetectorConfig, ModelConfig
 from doorlog.detect.data import letterbox
 from doorlog.errors import DoorlogError
@@ -79,18 +79,6 @@ def model_from_checkpoint(
     return model, cfg
 
 
-def anchor_points(size: int, strides: list[int]) -> np.ndarray:
-    """Cell centres ``(A, 2)`` (x, y), float32, of a ``size x size`` input: the points of
-    :func:`doorlog.detect.model.make_anchors` (exact: half-integer multiples of the strides),
-    without torch."""
-    pts = []
-    for s in strides:
-        n = math.ceil(size / s)
-        ys, xs = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        pts.append(np.stack(((xs.ravel() + 0.5) * s, (ys.ravel() + 0.5) * s), 1))
-    return np.concatenate(pts).astype(np.float32)
-
-
 def preprocess(
     images: list[np.ndarray], size: int
 ) -> tuple[np.ndarray, list[tuple[float, int, int]]]:
@@ -139,7 +127,7 @@ def postprocess(
     ``raw_flipped`` (the output for the left-right flipped input) adds its candidates, flipped
     back (test-time augmentation).
     """
-    points = anchor_points(size, strides)
+    points = anchor_grid(size, size, strides)[0]
     out = []
     for i in range(raw.shape[0]):
         boxes, s, c_idx = _candidates(raw[i], points, conf, pre_nms)

@@ -11,6 +11,7 @@ import math
 import torch
 from torch import nn
 
+from doorlog.detect.anchors import anchor_grid
 from doorlog.detect.config import ModelConfig
 
 
@@ -147,14 +148,10 @@ class Detector(nn.Module):
 
 
 def make_anchors(h: int, w: int, strides: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
-    """Cell centres ``(A, 2)`` (x, y) and strides ``(A,)`` for an ``h x w`` input."""
-    pts, strs = [], []
-    for s in strides:
-        ny, nx = math.ceil(h / s), math.ceil(w / s)
-        ys, xs = torch.meshgrid(torch.arange(ny), torch.arange(nx), indexing="ij")
-        pts.append(torch.stack(((xs.flatten() + 0.5) * s, (ys.flatten() + 0.5) * s), 1))
-        strs.append(torch.full((ny * nx,), float(s)))
-    return torch.cat(pts).float(), torch.cat(strs)
+    """Cell centres ``(A, 2)`` (x, y) and strides ``(A,)`` for an ``h x w`` input
+    (:func:`doorlog.detect.anchors.anchor_grid` as tensors)."""
+    pts, strs = anchor_grid(h, w, strides)
+    return torch.from_numpy(pts), torch.from_numpy(strs)
 
 
 def decode_boxes(dist: torch.Tensor, points: torch.Tensor) -> torch.Tensor:

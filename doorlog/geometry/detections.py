@@ -111,21 +111,31 @@ def table_source(
     boxes: dict[int, list[Detection]], tolerance_ns: int = 1_000_000
 ) -> DetectionSource:
     """Look up the boxes of an image by its stamp (nearest within ``tolerance_ns``)."""
-    stamps = np.array(sorted(boxes), dtype=np.int64)
+    stamps = sorted(boxes)
 
     def get(stamp_ns: int, rgb: np.ndarray) -> list[Detection]:
-        if stamp_ns in boxes:
-            return boxes[stamp_ns]
-        if not len(stamps):
-            return []
-        i = int(np.searchsorted(stamps, stamp_ns))
-        cand = [j for j in (i - 1, i) if 0 <= j < len(stamps)]
-        j = min(cand, key=lambda j: abs(int(stamps[j]) - stamp_ns))
-        if abs(int(stamps[j]) - stamp_ns) <= tolerance_ns:
-            return [Detection(stamp_ns, *_fields(d)) for d in boxes[int(stamps[j])]]
-        return []
+        return nearest_boxes(boxes, stamps, stamp_ns, tolerance_ns)
 
     return get
+
+
+def nearest_boxes(
+    boxes: dict[int, list[Detection]], stamps: list[int], stamp_ns: int, tolerance_ns: int
+) -> list[Detection]:
+    """The boxes of the image stamped ``stamp_ns``: its own, else those of the nearest stamp in
+    ``stamps`` (the sorted keys of ``boxes``) within ``tolerance_ns``, restamped; else none."""
+    import bisect
+
+    if stamp_ns in boxes:
+        return boxes[stamp_ns]
+    if not stamps:
+        return []
+    i = bisect.bisect_left(stamps, stamp_ns)
+    cand = [j for j in (i - 1, i) if 0 <= j < len(stamps)]
+    j = min(cand, key=lambda j: abs(stamps[j] - stamp_ns))
+    if abs(stamps[j] - stamp_ns) <= tolerance_ns:
+        return [Detection(stamp_ns, *_fields(d)) for d in boxes[stamps[j]]]
+    return []
 
 
 class LiveDetections:
@@ -178,27 +188,14 @@ class LiveDetections:
             self._latest is not None and self._latest > stamp_ns + self.tolerance_ns
         )
 
-    def _lookup(self, stamp_ns: int) -> list[Detection]:
-        import bisect
-
-        if stamp_ns in self._boxes:
-            return list(self._boxes[stamp_ns])
-        if not self._stamps:
-            return []
-        i = bisect.bisect_left(self._stamps, stamp_ns)
-        cand = [j for j in (i - 1, i) if 0 <= j < len(self._stamps)]
-        j = min(cand, key=lambda j: abs(self._stamps[j] - stamp_ns))
-        if abs(self._stamps[j] - stamp_ns) <= self.tolerance_ns:
-            return [Detection(stamp_ns, *_fields(d)) for d in self._boxes[self._stamps[j]]]
-        return []
-
     def source(self) -> DetectionSource:
         def get(stamp_ns: int, rgb: np.ndarray) -> list[Detection]:
             with self._cond:
                 self._cond.wait_for(lambda: self._ready(int(stamp_ns)))
                 if not self.ok:
                     raise DoorlogError("the detect stage failed: no boxes")
-                found = self._lookup(int(stamp_ns))
+                got = nearest_boxes(self._boxes, self._stamps, int(stamp_ns), self.tolerance_ns)
+                found = list(got)  # a copy: a later batch may still extend the frame's list
                 self.answers.append((int(stamp_ns), found))
                 return found
 

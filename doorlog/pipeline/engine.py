@@ -368,8 +368,9 @@ def _run_locked(
             on_stage(rec)
 
     prepared: dict[str, overlap.Staged] = {}  # stages run beside the one before them
+    stages = list(pipeline.stages)
     try:
-        for i, ps in enumerate(pipeline.stages):
+        for i, ps in enumerate(stages):
             spec = ps.spec
             if from_stage == spec.name:
                 rerun = True
@@ -392,7 +393,7 @@ def _run_locked(
             _remove(out, spec.outputs)
             ctx = StageContext(log_path, out, ps.params, pipeline.log_config)
             staged = prepared.pop(spec.name, None)
-            side = overlap.partner(list(pipeline.stages), i, unavailable)
+            side = overlap.partner(stages, i, unavailable)
             if staged is not None and staged.adopt(out):
                 ctx, (ok, dt, reason) = staged.ctx, (True, staged.seconds, "")
             elif side is not None:
