@@ -28,7 +28,8 @@ from pathlib import Path
 
 import pandas as pd
 
-TIMING = ("ik_ms", "planning_s", "planned_planning_s", "seconds")
+from doorlog.schemas import TIMING_COLUMNS
+
 JSONS = ("info.json", "articulation.json", "trajectory_summary.json")
 
 
@@ -48,7 +49,7 @@ def results(out: Path) -> dict[str, object]:
     res: dict[str, object] = {}
     for f in sorted(out.glob("*.parquet")):
         df = pd.read_parquet(f)
-        res[f.name] = df.drop(columns=[c for c in TIMING if c in df.columns])
+        res[f.name] = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
     for name in JSONS:
         if (out / name).is_file():
             res[name] = json.loads((out / name).read_text())

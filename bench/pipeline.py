@@ -33,8 +33,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from doorlog.schemas import TIMING_COLUMNS
+
 ROOT = Path(__file__).resolve().parents[1]
-TIMING_COLUMNS = ("ik_ms", "planning_s", "planned_planning_s", "seconds")
 SCENARIO = "cabinet-left"  # the default session's scenario and seed
 BATCH_SCENARIOS = ["cabinet-left", "drawer", "cabinet-right", "refrigerator", "room-door",
                    "human-demo", "cabinet-left", "drawer"]  # fmt: skip

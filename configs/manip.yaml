@@ -42,4 +42,19 @@ egomotion:
   voxel_m: 0.05
   initial_threshold_m: 0.3
   min_motion_m: 0.01
-
+replan:
+  step_deg: 2.0              # waypoints every 2 deg of a hinge ...
+  step_m: 0.01               # ... or 1 cm of a drawer
+  position_tolerance_m: 0.01 # a waypoint farther from its TSR fails
+  rotation_tolerance_deg: 2.0
+  clearance_m: 0.03          # collision-free: the robot clears the door panel and the scene map by this
+  collisions: true           # false: IK only, no collision check, no OMPL fallback
+  ompl_time_s: 5.0           # OMPL's planning time limit
+  ompl_states: 60            # states of the interpolated OMPL path
+  map_voxel_m: 0.04          # the scene map from the depth frames
+  map_frame_stride: 5        # every n-th depth image
+  map_pixel_stride: 4        # every n-th pixel in x and y
+  map_max_range_m: 3.5
+  map_min_hits: 2            # frames hitting a voxel before it counts
+  floor_m: 0.04              # lower points are the floor
+  self_filter_m: 0.06        # points this near the robot's own spheres are dropped

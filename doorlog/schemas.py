@@ -161,6 +161,16 @@ def _table(name: str, rows: str, spec: str, filename: str = "") -> TableSchema:
     return TableSchema(name, rows, _cols(spec), filename)
 
 
+#: Columns (and JSON keys) that hold wall-clock timings: they differ from run to run, so
+#: comparisons of two runs' outputs leave them out.
+TIMING_COLUMNS: tuple[str, ...] = (
+    "ik_ms",
+    "planning_s",
+    "planned_planning_s",
+    "planned_ompl_planning_s",
+    "seconds",
+)
+
 STAMP = "RGB image header stamp (ns)"
 QUAT = "orientation quaternion (x, y, z, w), w >= 0"
 
@@ -388,7 +398,14 @@ ik_orientation_error_deg | float64 | palm to waypoint goal orientation, deg
 tsr_position_m | float64 | position excess over the TSR bounds, m
 tsr_rotation_deg | float64 | rotation excess over the TSR bounds, deg
 limit_margin | float64 | smallest distance of a joint to its limit (m or rad)
-ok | bool | the waypoint meets the IK and TSR tolerances
+ok | bool | the waypoint meets the IK and TSR tolerances and, when collisions are checked, clears the door panel and the scene by `replan.clearance_m`
+panel_clearance_m | float64 | robot (less the hand holding the handle) to the door panel at this fraction, m; null when collisions are not checked
+scene_clearance_m | float64 | robot to the scene map (occupied voxels' centres less their half diagonal), m; null when collisions are not checked
+unseen_clearance_m | float64 | the base to floor the camera never saw (nor the base stood on), m
+clearance_m | float64 | the smallest of the three, m
+closest_link | string | the robot link nearest to the panel or the scene
+panel_x panel_y panel_z | float64 | the door panel's centre at this fraction (odom, m); null without a panel
+panel_qx panel_qy panel_qz panel_qw | float64 | its orientation (x along the door normal towards the robot, z up)
 """,
 )
 
@@ -407,12 +424,39 @@ planned_max_tsr_rotation_deg | float64 | largest rotation excess over the TSR, d
 planned_min_limit_margin | float64 | smallest joint limit margin along the path
 planned_joint_path_length | float64 | sum of |joint steps| of the arm joints
 planned_base_path_length_m | float64 | base path length, m
-planned_planning_s | float64 | planning time, s
+planned_planning_s | float64 | planning time, s (both planners when the second ran)
+planner | string | `projection` (IK waypoints, collision-free), `ompl` (its path collided or failed: OMPL's constrained planner) or `none` (no valid path)
+collision_status | string | `ok`, or why collisions were not checked (no log, no depth, checking off)
+planned_min_clearance_m | float64 | smallest clearance along the planned path, m
+planned_min_panel_clearance_m | float64 | ... to the door panel, m
+planned_min_scene_clearance_m | float64 | ... to the scene map, m
+planned_min_unseen_clearance_m | float64 | ... of the base to unseen floor, m
+planned_closest_link | string | the link at the smallest clearance
+planned_projection_min_clearance_m | float64 | the projection planner's path: smallest clearance, m (negative: it collides)
+planned_projection_min_panel_clearance_m | float64 | ... to the door panel, m
+planned_projection_min_scene_clearance_m | float64 | ... to the scene map, m
+planned_projection_min_unseen_clearance_m | float64 | ... of the base to unseen floor, m
+planned_projection_closest_link | string | ... the link at its smallest clearance
+planned_ompl_status | string | OMPL's result when it ran
+planned_ompl_planning_s | float64 | OMPL's time (goal IK, planning, shortcutting), s
+planned_start_moved_m | float64 | OMPL's start: how far its base is from the executed grasp's (0: the same; more: that one collided and the nearest collision-free grasp configuration was taken)
+panel_source | string | the door panel's size: `detections` (door boxes cut with their planes) or `model` (hinge to handle)
+panel_views | int64 | door detections the panel was measured from
+panel_thickness_m panel_width_m panel_height_m | float64 | the door panel's size, m
+map_frames | int64 | depth frames in the scene map
+map_voxels | int64 | occupied voxels of the scene map
 executed_max_tsr_position_m | float64 | executed palm: largest distance to the TSR, m
 executed_mean_tsr_position_m | float64 | executed palm: mean distance to the TSR, m
 executed_max_tsr_rotation_deg | float64 | executed palm: largest rotation excess, deg
 executed_palm_path_m | float64 | executed palm path length, m
 executed_duration_s | float64 | executed opening duration, s
+executed_min_clearance_m | float64 | executed configurations (joint states and odometry): smallest clearance, m
+executed_min_panel_clearance_m | float64 | ... to the door panel, m
+executed_min_scene_clearance_m | float64 | ... to the scene map, m
+executed_min_unseen_clearance_m | float64 | ... of the base to unseen floor, m
+executed_closest_ns | int64 | when the executed motion came closest (joint-state stamp, ns)
+executed_closest_link | string | the link nearest then
+executed_closest_fraction | float64 | the fraction of the opening then
 peak_radial_n | float64 | peak radial hand force while opening, N
 mean_radial_n | float64 | mean radial hand force, N
 mean_abs_tangential_n | float64 | mean |tangential| hand force, N

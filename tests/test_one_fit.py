@@ -24,7 +24,14 @@ def test_replan_uses_the_articulation_model(sim_log, tmp_path, scenario):
     assert res.ok, [(r.stage, r.reason) for r in res.records if r.status not in ("done", "cached")]
     art = json.loads((out / "articulation.json").read_text())
     rep = pd.read_parquet(out / "replan_summary.parquet").iloc[0]
-    assert art["model"] in ("prismatic", "revolute") and rep.status == "ok"
+    assert art["model"] in ("prismatic", "revolute")
+    # a collision-free path: verified, or off the floor the camera saw (unverified, docs/manip.md)
+    assert rep.status == "ok" or rep.status.startswith("unverified: "), rep.status
+    assert rep.planner in ("projection", "ompl") and rep.collision_status == "ok"
+    path = pd.read_parquet(out / "replan.parquet")
+    assert (np.minimum(path.panel_clearance_m, path.scene_clearance_m) >= 0.03 - 1e-9).all()
+    assert (path.clearance_m >= 0.03 - 1e-9).all() == (rep.status == "ok")
+    assert path.ok.all()
     assert rep.model == art["model"]
     assert rep.posterior == pytest.approx(art["posterior"][art["model"]], abs=0)
     # the planned opening is the executed one measured with that very model
@@ -52,3 +59,21 @@ def test_replan_follows_the_articulation_config(sim_log, tmp_path):
     assert status["articulation"] == status["replan"] == "done"
     assert json.loads((out / "articulation.json").read_text())["model"] == "prismatic"
     assert pd.read_parquet(out / "replan_summary.parquet").model.iloc[0] == "prismatic"
+
+
+def test_replan_without_camera_poses_is_unchecked_not_ok(sim_log, tmp_path):
+    """No camera pose (no TF): no scene map, so the path is not presented as collision-free."""
+    from doorlog.manip.stage import run_replan
+    from doorlog.schemas import FRAMES, read_table, write_table
+
+    out = tmp_path / "out"
+    log = sim_log("drawer")
+    run_pipeline(load_pipeline("default"), log, out)
+    frames = read_table(out / "frames.parquet", FRAMES)
+    frames["cam_x"] = np.nan
+    write_table(frames, out / "frames.parquet", FRAMES)
+    res = run_replan(out, log=log)
+    rep = pd.read_parquet(out / "replan_summary.parquet").iloc[0]
+    assert rep.collision_status.startswith("no camera poses")
+    assert rep.status.startswith("unchecked for collisions: no camera poses"), rep.status
+    assert res.summary["status"] == rep.status

@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from doorlog.pipeline import load_pipeline, run_pipeline
+from doorlog.schemas import TIMING_COLUMNS
 
 SCENARIOS = [
     "drawer",
@@ -39,8 +40,10 @@ def test_default_pipeline_report_and_scores(processed):
     assert scores["articulation"]["model"] == "revolute" and scores["articulation"]["model_correct"]
     assert scores["unlatch"]["mechanism_correct"] and scores["unlatch"]["direction_correct"]
     assert scores["trajectory"]["rms_m"] < 0.01
-    assert scores["replan"]["status"] == "ok"
-    for png in ("trajectory", "posterior", "wrench"):
+    assert scores["replan"]["status"] == "ok" or scores["replan"]["status"].startswith("unverified")
+    assert scores["replan"]["planned_min_clearance_m"] is not None
+    assert "## Replanned opening" in report
+    for png in ("trajectory", "posterior", "wrench", "replan"):
         assert (out / "plots" / f"{png}.png").stat().st_size > 1000
 
 
@@ -228,8 +231,6 @@ def test_batch_over_all_scenarios_same_on_both_executors(sim_log, tmp_path):
         ]
         a = a.assign(log_id=a.log_id.astype(str)).sort_values(key).reset_index(drop=True)
         b = b.assign(log_id=b.log_id.astype(str)).sort_values(key).reset_index(drop=True)
-        drop = [
-            c for c in ("ik_ms", "seconds", "planning_s", "planned_planning_s") if c in a.columns
-        ]
+        drop = [c for c in TIMING_COLUMNS if c in a.columns]
         assert len(a) == len(b), (name, len(a), len(b))
         pd.testing.assert_frame_equal(a.drop(columns=drop), b.drop(columns=drop), check_like=True)

@@ -21,15 +21,14 @@ import pytest
 from doorlog.errors import ConfigError
 from doorlog.pipeline import load_pipeline, run_pipeline
 from doorlog.pipeline.batch import run_batch
-
-TIMING = ("ik_ms", "planning_s", "planned_planning_s", "seconds")
+from doorlog.schemas import TIMING_COLUMNS
 
 
 def tables(out: Path) -> dict[str, pd.DataFrame]:
     res = {}
     for f in sorted(out.glob("*.parquet")):
         df = pd.read_parquet(f)
-        res[f.name] = df.drop(columns=[c for c in TIMING if c in df.columns])
+        res[f.name] = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
     return res
 
 

@@ -16,7 +16,9 @@ def register(app: typer.Typer) -> None:
 
 
 LOG_CONFIG_HELP = "Log layout YAML (topics, frames; see configs/hsr.yaml)."
-CONFIG_HELP = "Stage parameters YAML (phases, unlatch, trajectory, human; see configs/manip.yaml)."
+CONFIG_HELP = (
+    "Stage parameters YAML (phases, unlatch, trajectory, human, replan; see configs/manip.yaml)."
+)
 URDF_HELP = "Robot URDF for FK (default: the log's /robot_description, else doorlog's HSR model)."
 
 
@@ -104,11 +106,19 @@ def replan(
     config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
     as_json: JsonOpt = False,
 ) -> None:
-    """Replan the opening under the door's TSR with whole-body IK; compare with what was executed."""
+    """Replan the opening under the door's TSR with whole-body IK, checked for collisions with the
+    door panel and the scene mapped from the log's depth (OMPL's constrained planner when the IK
+    path collides); compare with what was executed."""
     from doorlog.manip.stage import run_replan
 
     _, cfg = _cfgs(config)
     res = run_replan(folder, urdf, cfg)
     if not as_json:
-        typer.echo(f"replan: {res.summary.get('status')}")
+        s = res.summary
+        typer.echo(f"replan: {s.get('status')} (planner: {s.get('planner', 'none')})")
+        if s.get("planned_min_clearance_m") is not None:
+            typer.echo(
+                f"clearance: planned {s['planned_min_clearance_m']:.3f} m, executed "
+                f"{s.get('executed_min_clearance_m', float('nan')):.3f} m"
+            )
     _report(res, as_json)

@@ -100,9 +100,34 @@ class EgoMotionConfig:
 
 
 @dataclass(frozen=True)
+class ReplanConfig:
+    """TSR replanning (doorlog.manip.replan) and its collision checking against the scene."""
+
+    step_deg: float = bounded(2.0, gt=0.0)
+    step_m: float = bounded(0.01, gt=0.0)
+    position_tolerance_m: float = bounded(0.01, gt=0.0)  # a waypoint farther from its TSR fails
+    rotation_tolerance_deg: float = bounded(2.0, gt=0.0)
+    # a configuration is collision-free when the robot's spheres clear the door panel and the
+    # scene map by this much (the map's voxels count half a voxel wide)
+    clearance_m: float = bounded(0.03, ge=0.0)
+    collisions: bool = True  # check collisions (and fall back on OMPL); false: IK only
+    ompl_time_s: float = bounded(5.0, gt=0.0)  # OMPL's planning time limit
+    ompl_states: int = bounded(60, ge=2)  # states of the interpolated OMPL path
+    # the scene map (doorlog.manip.scene_map)
+    map_voxel_m: float = bounded(0.04, gt=0.0)
+    map_frame_stride: int = bounded(5, ge=1)  # every n-th depth image
+    map_pixel_stride: int = bounded(4, ge=1)  # every n-th pixel in x and y
+    map_max_range_m: float = bounded(3.5, gt=0.0)
+    map_min_hits: int = bounded(2, ge=1)  # frames that hit a voxel before it counts
+    floor_m: float = bounded(0.04, ge=0.0)  # points lower than this are the floor
+    self_filter_m: float = bounded(0.06, ge=0.0)  # points this near the robot's spheres: itself
+
+
+@dataclass(frozen=True)
 class ManipConfig:
     phases: PhaseConfig = field(default_factory=PhaseConfig)
     unlatch: UnlatchConfig = field(default_factory=UnlatchConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     human: HumanDemoConfig = field(default_factory=HumanDemoConfig)
     egomotion: EgoMotionConfig = field(default_factory=EgoMotionConfig)
+    replan: ReplanConfig = field(default_factory=ReplanConfig)

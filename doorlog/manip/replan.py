@@ -1,32 +1,27 @@
-"""TSR-constrained replanning of a door opening with whole-body IK (a projection planner).
+"""TSR-constrained replanning of a door opening: a projection planner first, OMPL when it collides.
 
-The opening is cut into waypoints (every ``step_deg`` of a hinge, ``step_m`` of a drawer); each
-waypoint's end-effector pose lies on the door's constraint TSR and is reached by the Pinocchio
-whole-body IK warm-started from the previous waypoint, within the joint limits. Each achieved pose
-is checked against the constraint TSR (position and rotation excess). The executed motion is
-scored the same way for comparison.
+The projection planner cuts the opening into waypoints (every ``step_deg`` of a hinge, ``step_m``
+of a drawer); each waypoint's end-effector pose lies on the door's constraint TSR and is reached by
+the Pinocchio whole-body IK warm-started from the previous waypoint, within the joint limits. Each
+achieved pose is checked against the constraint TSR (position and rotation excess) and, with a
+:class:`~doorlog.manip.clearance.CollisionChecker`, for clearance to the door panel and the scene.
+When that path fails or collides, OMPL's constrained planner (:mod:`doorlog.manip.constrained`)
+plans it again. The executed motion is scored the same way for comparison.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from doorlog.geometry.ik import VARIABLES, WholeBodyIK
+from doorlog.manip.clearance import CollisionChecker
+from doorlog.manip.config import ReplanConfig
 from doorlog.tsr import DoorTSR, drawer_tsr, hinge_tsr
 from doorlog.tsr.tsr import inv
-
-
-@dataclass(frozen=True)
-class ReplanConfig:
-    step_deg: float = 2.0
-    step_m: float = 0.01
-    position_tolerance_m: float = 0.01  # a waypoint farther from its TSR fails
-    rotation_tolerance_deg: float = 2.0
 
 
 def handle_frame_from_palm(palm: np.ndarray, grasp_offset: float) -> np.ndarray:
@@ -92,9 +87,7 @@ def plan_opening(
         goal = door.pose_at(float(s))
         res = ik.solve(goal, seeds=[prev] + ik.seeds(goal)[:2] if prev is not None else None)
         dp, dr = tsr_excess(door, res.achieved)
-        margin = float(
-            np.min(np.minimum(res.values[3:] - ik.lower[3:], ik.upper[3:] - res.values[3:]))
-        )
+        margin = _limit_margin(ik, res.values)
         ok = res.reachable and dp <= cfg.position_tolerance_m and dr <= cfg.rotation_tolerance_deg
         row = {
             "waypoint": i,
@@ -113,7 +106,6 @@ def plan_opening(
             break
         prev = res.values
     path = pd.DataFrame(rows)
-    vals = path[list(VARIABLES)].to_numpy()
     summary = {
         "kind": door.kind,
         "amount": float(door.amount),
@@ -122,12 +114,7 @@ def plan_opening(
         "max_tsr_position_m": float(path.tsr_position_m.max()),
         "max_tsr_rotation_deg": float(path.tsr_rotation_deg.max()),
         "min_limit_margin": float(path.limit_margin.min()),
-        "joint_path_length": float(np.abs(np.diff(vals[:, 2:], axis=0)).sum())
-        if len(vals) > 1
-        else 0.0,
-        "base_path_length_m": float(np.linalg.norm(np.diff(vals[:, :2], axis=0), axis=1).sum())
-        if len(vals) > 1
-        else 0.0,
+        **_joint_lengths(path),
         "planning_s": time.perf_counter() - t0,
     }
     return path, summary
@@ -145,4 +132,170 @@ def score_executed(door: DoorTSR, palms: np.ndarray, t_ns: np.ndarray) -> dict:
         if len(xyz) > 1
         else 0.0,
         "executed_duration_s": float((t_ns[-1] - t_ns[0]) / 1e9) if len(t_ns) > 1 else 0.0,
+    }
+
+
+def _limit_margin(ik: WholeBodyIK, values: np.ndarray) -> float:
+    return float(np.min(np.minimum(values[3:] - ik.lower[3:], ik.upper[3:] - values[3:])))
+
+
+def _with_clearance(path: pd.DataFrame, checker: CollisionChecker) -> pd.DataFrame:
+    """The path's rows with their clearance (panel, scene, smallest, nearest link)."""
+    vals = path[list(VARIABLES)].to_numpy()
+    cl = [checker.at(v, f) for v, f in zip(vals, path.fraction.to_numpy(), strict=True)]
+    path = path.copy()
+    path["panel_clearance_m"] = [c.panel_m for c in cl]
+    path["scene_clearance_m"] = [c.scene_m for c in cl]
+    path["unseen_clearance_m"] = [c.unseen_m for c in cl]
+    path["clearance_m"] = [c.min_m for c in cl]
+    path["closest_link"] = [c.link for c in cl]
+    path["ok"] = path.ok & np.array([checker.blocking(c) >= checker.margin_m for c in cl], bool)
+    if checker.panel is not None and len(path):
+        from doorlog.util.geometry import matrix_to_quat
+
+        poses = np.stack([checker.panel.at(checker.door, float(f)) for f in path.fraction])
+        path[["panel_x", "panel_y", "panel_z"]] = poses[:, :3, 3]
+        path[["panel_qx", "panel_qy", "panel_qz", "panel_qw"]] = matrix_to_quat(poses[:, :3, :3])
+    return path
+
+
+def _ompl_path(door: DoorTSR, ik: WholeBodyIK, states: np.ndarray, cfg: ReplanConfig):
+    rows = []
+    for i, x in enumerate(states):
+        pose = ik.fk(x[:8])
+        goal = door.pose_at(float(x[8]))
+        dp, dr = tsr_excess(door, pose)
+        cos = (np.trace(pose[:3, :3].T @ goal[:3, :3]) - 1.0) / 2.0
+        rows.append(
+            {
+                "waypoint": i,
+                "fraction": float(x[8]),
+                **dict(zip(VARIABLES, x[:8].tolist(), strict=True)),
+                "ik_position_error_m": float(np.linalg.norm(pose[:3, 3] - goal[:3, 3])),
+                "ik_orientation_error_deg": math.degrees(math.acos(max(-1.0, min(1.0, cos)))),
+                "tsr_position_m": dp,
+                "tsr_rotation_deg": dr,
+                "limit_margin": _limit_margin(ik, x[:8]),
+                "ok": dp <= cfg.position_tolerance_m and dr <= cfg.rotation_tolerance_deg,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _path_summary(path: pd.DataFrame, prefix: str = "") -> dict:
+    if not len(path):
+        return {}
+    return {
+        f"{prefix}min_clearance_m": float(path.clearance_m.min()),
+        f"{prefix}min_panel_clearance_m": float(path.panel_clearance_m.min()),
+        f"{prefix}min_scene_clearance_m": float(path.scene_clearance_m.min()),
+        f"{prefix}min_unseen_clearance_m": float(path.unseen_clearance_m.min()),
+        f"{prefix}closest_link": str(path.closest_link.iloc[int(path.clearance_m.argmin())]),
+    }
+
+
+def replan_clear(
+    door: DoorTSR,
+    ik: WholeBodyIK,
+    start: np.ndarray | None,
+    checker: CollisionChecker | None,
+    cfg: ReplanConfig | None = None,
+) -> tuple[pd.DataFrame, dict]:
+    """The projection planner's path if it is collision-free, else OMPL's; without a checker
+    the projection planner's path unchecked. When no path keeps the base on floor the camera saw,
+    the plan is made again with unseen floor taken as free: status ``unverified: ...``. Returns
+    (waypoints, summary)."""
+    cfg = cfg or ReplanConfig()
+    path, summ = plan_opening(door, ik, start, cfg)
+    summ["planner"] = "projection"
+    if checker is None:
+        return path, summ
+    strict = _collision_free(door, ik, start, checker, cfg, path, dict(summ))
+    if strict[1]["planner"] != "none" or not checker.unseen:
+        return strict
+    loose = _collision_free(door, ik, start, checker.relaxed(), cfg, path, dict(summ))
+    if loose[1]["planner"] == "none" or loose[1]["status"] != "ok":
+        return strict
+    by = loose[1]["min_unseen_clearance_m"]
+    loose[1]["status"] = (
+        f"unverified: the base leaves the floor the camera saw (clearance {by:.3f} m); "
+        f"on seen floor only: {strict[1]['status']}"
+    )
+    loose[1]["planning_s"] += strict[1]["planning_s"]
+    return loose
+
+
+def _collision_free(door, ik, start, checker, cfg, path, summ) -> tuple[pd.DataFrame, dict]:
+    """The projection path (``path``, ``summ``) checked; OMPL's when it fails or collides."""
+    path = _with_clearance(path, checker)
+    summ.update(_path_summary(path, "projection_"))
+    if summ["status"] == "ok" and bool(path.ok.all()):
+        summ.update(_path_summary(path))
+        return path, summ
+    why = summ["status"] if summ["status"] != "ok" else "collides"
+    from doorlog.manip.constrained import plan_constrained
+
+    if start is None:
+        summ["status"] = f"projection path {why}; no start configuration for OMPL"
+        summ["planner"] = "none"
+        return path, summ
+    vals = path[list(VARIABLES)].to_numpy()
+    plan = plan_constrained(
+        door, ik, checker, start, cfg.ompl_time_s, hint=vals[-1], n_states=cfg.ompl_states
+    )
+    summ.update(
+        ompl_status=plan.status, ompl_planning_s=plan.seconds, start_moved_m=plan.start_moved_m
+    )
+    summ["planning_s"] += plan.seconds
+    if plan.status != "ok":
+        summ["status"] = f"projection path {why}; OMPL: {plan.status}"
+        summ["planner"] = "none"
+        return path, summ
+    opath = _with_clearance(_ompl_path(door, ik, plan.states, cfg), checker)
+    summ.update(
+        planner="ompl",
+        n_waypoints=len(opath),
+        max_tsr_position_m=float(opath.tsr_position_m.max()),
+        max_tsr_rotation_deg=float(opath.tsr_rotation_deg.max()),
+        min_limit_margin=float(opath.limit_margin.min()),
+        **_joint_lengths(opath),
+        **_path_summary(opath),
+    )
+    bad = opath[~opath.ok]
+    summ["status"] = (
+        "ok"
+        if not len(bad)
+        else f"OMPL path fails its check at {bad.fraction.iloc[0]:.0%} of the opening"
+    )
+    return opath, summ
+
+
+def _joint_lengths(path: pd.DataFrame) -> dict:
+    vals = path[list(VARIABLES)].to_numpy()
+    if len(vals) < 2:
+        return {"joint_path_length": 0.0, "base_path_length_m": 0.0}
+    return {
+        "joint_path_length": float(np.abs(np.diff(vals[:, 2:], axis=0)).sum()),
+        "base_path_length_m": float(np.linalg.norm(np.diff(vals[:, :2], axis=0), axis=1).sum()),
+    }
+
+
+def executed_clearance(
+    checker: CollisionChecker, values: np.ndarray, fractions: np.ndarray, t_ns: np.ndarray
+) -> dict:
+    """Clearance of the executed configurations (``VARIABLES`` order) at their fractions of the
+    opening: the smallest, and when and where it was."""
+    if not len(values):
+        return {}
+    cl = [checker.at(v, f) for v, f in zip(values, fractions, strict=True)]
+    mins = np.array([c.min_m for c in cl])
+    i = int(np.argmin(mins))
+    return {
+        "executed_min_clearance_m": float(mins[i]),
+        "executed_min_panel_clearance_m": float(min(c.panel_m for c in cl)),
+        "executed_min_scene_clearance_m": float(min(c.scene_m for c in cl)),
+        "executed_min_unseen_clearance_m": float(min(c.unseen_m for c in cl)),
+        "executed_closest_ns": int(t_ns[i]),
+        "executed_closest_link": cl[i].link,
+        "executed_closest_fraction": float(fractions[i]),
     }

@@ -269,17 +269,94 @@ def _replan_robot(
 ):
     """The IK's robot: ``urdf``, else the URDF of the log (given, or the one ``info.json``
     names), else doorlog's."""
-    from doorlog.outputs import LogInfo
     from doorlog.robot.description import builtin, from_file
 
     if urdf is not None:
         return from_file(urdf)
-    if log is None and (info := LogInfo.load_or_none(folder)) is not None:
-        log = Path(info.path) if Path(info.path).exists() else None
+    log = _log_path(folder, log)
     if log is None:
         return builtin()
     with open_log(log) as reader:
         return _robot(reader, log_cfg, None, res.warnings)
+
+
+def _log_path(folder: Path, log: Path | None) -> Path | None:
+    """The log: ``log``, else the one ``info.json`` names (when it still exists)."""
+    from doorlog.outputs import LogInfo
+
+    if log is None and (info := LogInfo.load_or_none(folder)) is not None:
+        log = Path(info.path) if Path(info.path).exists() else None
+    return log
+
+
+def _plan_with_scene(
+    folder: Path,
+    log: Path | None,
+    log_cfg: LogConfig | None,
+    cfg: ManipConfig,
+    robot,
+    door,
+    palm0: np.ndarray,
+    grasp_t: int,
+    opening: pd.DataFrame,
+    qs: np.ndarray,
+    open_ns: int | None,
+) -> dict:
+    """Plan the opening on the perceived scene and score the executed motion's clearance; the
+    planned waypoints are under ``_path``. With the joint states, the plan starts from the IK
+    solution of the grasp nearest the configuration the robot grasped in (at ``grasp_t``)."""
+    from doorlog.geometry.ik import WholeBodyIK
+    from doorlog.manip.collision_scene import configurations, perceived_scene
+    from doorlog.manip.replan import executed_clearance, replan_clear
+    from doorlog.manip.signals import read_signals
+
+    rc = cfg.replan
+    ik = WholeBodyIK(robot, None)
+    start = ik.solve(palm0)
+    out: dict = {}
+    checker = None
+    log = _log_path(folder, log)
+    if rc.collisions and log is None:
+        out["collision_status"] = "no log to map the scene from"
+    elif rc.collisions:
+        log_cfg = log_cfg or LogConfig()
+        handle = palm0[:3, 3] + cfg.trajectory.grasp_offset_m * palm0[:3, 2]
+        with open_log(log) as reader:
+            sig = read_signals(reader, log_cfg.topics)
+            scene = perceived_scene(folder, reader, log_cfg, sig, door, ik, handle, open_ns, rc)
+        checker = scene.checker
+        out["collision_status"] = scene.status
+        if sig.joints is not None:
+            grasped = configurations(sig, np.array([grasp_t]))[0]
+            near = ik.solve(palm0, seeds=[grasped])
+            start = near if near.reachable else start
+        if scene.panel is not None:
+            out.update(
+                panel_source=scene.panel.source,
+                panel_views=scene.panel.n_views,
+                panel_thickness_m=float(scene.panel.size[0]),
+                panel_width_m=float(scene.panel.size[1]),
+                panel_height_m=float(scene.panel.size[2]),
+            )
+        if scene.scene is not None:
+            out.update(map_frames=scene.scene.n_frames, map_voxels=len(scene.scene.points))
+        if checker is not None and sig.joints is not None:
+            t = opening.stamp_ns.to_numpy()
+            frac = np.clip(np.abs(qs - qs[0]) / max(abs(qs.max() - qs.min()), 1e-9), 0.0, 1.0)
+            out.update(executed_clearance(checker, configurations(sig, t), frac, t))
+    else:
+        out["collision_status"] = "collision checking off (replan.collisions: false)"
+    path, summ = replan_clear(door, ik, start.values if start.reachable else None, checker, rc)
+    out.update(
+        {
+            f"planned_{k}" if k not in ("kind", "amount", "status", "planner") else k: v
+            for k, v in summ.items()
+        }
+    )
+    if checker is None and rc.collisions and summ["status"] == "ok":
+        out["status"] = f"unchecked for collisions: {out['collision_status']}"
+    out["_path"] = path
+    return out
 
 
 def run_replan(
@@ -295,9 +372,8 @@ def run_replan(
     The door's model is the articulation stage's fit (``articulation.json``): one fit per door.
     The IK's robot is ``urdf``, else the log's URDF, else doorlog's HSR model."""
     from doorlog.articulation.models import model_from_params
-    from doorlog.geometry.ik import WholeBodyIK
     from doorlog.manip import compliance
-    from doorlog.manip.replan import door_tsr_from_model, plan_opening, score_executed
+    from doorlog.manip.replan import door_tsr_from_model, score_executed
 
     cfg = cfg or ManipConfig()
     res = StageOutput()
@@ -347,20 +423,15 @@ def run_replan(
                     model, params, palm0, cfg.trajectory.grasp_offset_m, amount, push
                 )
                 robot = _replan_robot(folder, log, urdf, log_cfg, res)
-                ik = WholeBodyIK(robot, None)
                 row["robot"] = robot.source
-                start = ik.solve(palm0)
-                path, summ = plan_opening(door, ik, start.values if start.reachable else None)
-                row.update(
-                    {
-                        f"planned_{k}" if k not in ("kind", "amount", "status") else k: v
-                        for k, v in summ.items()
-                    }
-                )
+                moving = np.abs(qs - qs[0]) > 0.02 * abs(amount)
+                t_grasp = int(at_grasp.stamp_ns.iloc[0])
+                scene = (folder, log, log_cfg, cfg, robot, door)
+                row.update(_plan_with_scene(*scene, palm0, t_grasp, opening, qs, open_ns))
                 # score the executed motion once the door moves (the lever may still be turning back
                 # when the palm starts to move)
-                moving = np.abs(qs - qs[0]) > 0.02 * abs(amount)
                 row.update(score_executed(door, palms[moving], opening.stamp_ns.to_numpy()[moving]))
+                path = row.pop("_path")
                 if opening[["force_x", "force_y", "force_z"]].notna().any(axis=None):
                     comp = compliance.decompose(
                         opening[["x", "y", "z"]].to_numpy(),
@@ -371,7 +442,7 @@ def run_replan(
                     comp.insert(0, "stamp_ns", opening.stamp_ns.to_numpy())
                     row.update(compliance.summary(comp))
     res.files += [
-        write_table(path, folder / REPLAN.file, REPLAN),
+        write_table(REPLAN.complete(path), folder / REPLAN.file, REPLAN),
         write_table(REPLAN_SUMMARY.complete([row]), folder / REPLAN_SUMMARY.file, REPLAN_SUMMARY),
         write_table(comp, folder / COMPLIANCE.file, COMPLIANCE),
     ]

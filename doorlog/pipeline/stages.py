@@ -376,13 +376,15 @@ def articulation(ctx: StageContext) -> None:
 @stage(
     "replan",
     inputs=(LOG, "trajectory.parquet", "unlatch.parquet", "articulation.json"),
+    optional=("frames.parquet", "features.parquet", "ik.parquet"),  # camera poses, door panel
     outputs=("replan.parquet", "replan_summary.parquet", "compliance.parquet"),
     params=ReplanParams,
     key_files=lambda p, log: [Path(p.urdf)] if p.urdf else [],
 )
 def replan(ctx: StageContext) -> None:
-    """TSR-constrained whole-body replanning of the opening on the articulation stage's model;
-    planned vs executed; compliance."""
+    """TSR-constrained whole-body replanning of the opening on the articulation stage's model,
+    collision-checked against the door panel and the scene mapped from the log's depth (OMPL when
+    the IK path collides); planned vs executed; compliance."""
     from doorlog.manip.stage import run_replan
 
     res = run_replan(ctx.out, ctx.params.urdf, ctx.params.config, ctx.log, ctx.log_config)

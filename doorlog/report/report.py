@@ -156,7 +156,69 @@ def plots(folder: Path) -> list[str]:
         _save(fig, out / "wrench.png")
         plt.close(fig)
         made.append("plots/wrench.png")
+    if (p := _replan_plot(folder, out, plt)) is not None:
+        made.append(p)
     return made
+
+
+def _replan_plot(folder: Path, out: Path, plt) -> str | None:
+    """Clearance along the replanned opening (panel and scene), with the margin."""
+    path = table_or_none(folder, "replan.parquet")
+    rep = table_or_none(folder, "replan_summary.parquet")
+    if path is None or not len(path) or path.clearance_m.isna().all():
+        return None
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.plot(path.fraction, path.panel_clearance_m, ".-", ms=3, label="to the door panel")
+    ax.plot(path.fraction, path.scene_clearance_m, ".-", ms=3, label="to the scene map")
+    if rep is not None and len(rep) and pd.notna(rep.executed_min_clearance_m.iloc[0]):
+        r = rep.iloc[0]
+        ax.plot(r.executed_closest_fraction, r.executed_min_clearance_m, "kx", ms=8,
+                label=f"executed: closest ({r.executed_closest_link})")  # fmt: skip
+    ax.axhline(0.0, c="r", lw=0.8)
+    ax.set_xlabel("fraction of the opening")
+    ax.set_ylabel("clearance [m]")
+    planner = rep.planner.iloc[0] if rep is not None and len(rep) else "?"
+    ax.set_title(f"replanned opening ({planner}): robot clearance")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, out / "replan.png")
+    plt.close(fig)
+    return "plots/replan.png"
+
+
+def _replan_lines(folder: Path) -> list[str]:
+    """The replanned opening: planner, status, TSR error and clearance, planned vs executed."""
+    rep = table_or_none(folder, "replan_summary.parquet")
+    if rep is None or not len(rep):
+        return []
+    r = rep.iloc[0]
+    lines = ["## Replanned opening", "", f"Status: {r.status}."]
+    if pd.isna(r.planner):
+        return lines + [""]
+    lines.append(
+        f"Planner: `{r.planner}`, {int(r.planned_n_waypoints)} waypoints, "
+        f"{r.planned_planning_s:.2f} s; TSR error at most {r.planned_max_tsr_position_m * 1000:.2f} mm "
+        f"/ {r.planned_max_tsr_rotation_deg:.3f} deg. Collision check: {r.collision_status}."
+    )
+    if pd.notna(r.planned_projection_min_clearance_m):
+        rows = [
+            ("planned", r.planned_min_clearance_m, r.planned_min_panel_clearance_m,
+             r.planned_min_scene_clearance_m, r.planned_closest_link),
+            ("projection planner", r.planned_projection_min_clearance_m,
+             r.planned_projection_min_panel_clearance_m,
+             r.planned_projection_min_scene_clearance_m, r.planned_projection_closest_link),
+            ("executed", r.executed_min_clearance_m, r.executed_min_panel_clearance_m,
+             r.executed_min_scene_clearance_m, r.executed_closest_link),
+        ]  # fmt: skip
+        df = pd.DataFrame(
+            rows, columns=["motion", "min clearance m", "to panel m", "to scene m", "link"]
+        )
+        lines += ["", markdown_table(df)]
+        lines.append(
+            f"\nDoor panel: {r.panel_source} ({r.panel_width_m:.2f} x {r.panel_height_m:.2f} m); "
+            f"scene map: {int(r.map_voxels)} voxels from {int(r.map_frames)} depth frames."
+        )
+    return lines + [""]
 
 
 def _scores_md(scores: dict) -> list[str]:
@@ -215,6 +277,7 @@ def write_report(folder: Path, log: Path | None) -> dict:
         "",
         markdown_table(doors) if len(doors) else "(none)",
         "",
+        *_replan_lines(folder),
     ]
     if scores:
         lines += _scores_md({k: v for k, v in scores.items() if isinstance(v, dict)}) + [""]

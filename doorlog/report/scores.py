@@ -285,6 +285,10 @@ def score_folder(folder: Path, log: Path | None) -> dict:
                 "planned_max_tsr_rotation_deg",
                 "planned_min_limit_margin",
                 "planned_planning_s",
+                "planner",
+                "planned_min_clearance_m",
+                "planned_projection_min_clearance_m",
+                "executed_min_clearance_m",
             )
         }
     return scores

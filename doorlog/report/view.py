@@ -468,6 +468,50 @@ def _log_robot(
     rec.log(ROBOT, rr.TextDocument(f"robot model: {desc.source} ({desc.where})"), static=True)
 
 
+def _log_replan(rec, folder: Path, counts: dict[str, int]) -> None:
+    """The replanned path on the ``plan`` timeline (one step per waypoint): the robot's collision
+    spheres (doorlog's HSR model) and the door panel where it is at that fraction."""
+    import rerun as rr
+
+    path = table_or_none(folder, "replan.parquet")
+    rep = table_or_none(folder, "replan_summary.parquet")
+    if path is None or not len(path) or rep is None or not len(rep):
+        return
+    from doorlog.geometry.ik import VARIABLES, WholeBodyIK
+    from doorlog.robot.collision import RobotSpheres
+
+    spheres = RobotSpheres(WholeBodyIK())
+    r = rep.iloc[0]
+    size = np.array([r.panel_thickness_m, r.panel_width_m, r.panel_height_m])
+    has_panel = bool(np.isfinite(size).all() and path.panel_x.notna().all())
+    colors = np.where(spheres.holding[:, None], [[90, 200, 120]], [[120, 160, 230]])
+    for i, row in enumerate(path.itertuples()):
+        rec.set_time("plan", sequence=i)
+        values = np.array([getattr(row, v) for v in VARIABLES])
+        rec.log(
+            "world/replan/robot",
+            rr.Points3D(spheres.centres(values), radii=spheres.radii, colors=colors),
+        )
+        if has_panel:
+            rec.log(
+                "world/replan/door_panel",
+                rr.Boxes3D(
+                    centers=[[row.panel_x, row.panel_y, row.panel_z]],
+                    half_sizes=[size / 2],
+                    quaternions=[[row.panel_qx, row.panel_qy, row.panel_qz, row.panel_qw]],
+                    colors=[[230, 160, 60]],
+                ),
+            )
+    rec.log(
+        "world/replan",
+        rr.TextDocument(f"planner: {r.planner}; status: {r.status}"),
+        static=True,
+    )
+    _count(counts, "world/replan/robot", len(path))
+    if has_panel:
+        _count(counts, "world/replan/door_panel", len(path))
+
+
 def blueprint():
     """The default layout: the 3-D scene beside the camera view, the wrench and the posteriors."""
     import rerun.blueprint as rrb
@@ -539,6 +583,7 @@ def build_recording(
         _log_model(rec, ArticulationResult.load_or_none(folder), counts)
         _log_posterior(rec, table_or_none(folder, "articulation_series.parquet"), counts)
         _log_wrench(rec, table_or_none(folder, "wrench.parquet"), counts)
+        _log_replan(rec, folder, counts)
         rec.flush()
         rec.disconnect()
     if opts.connect:

@@ -1,0 +1,141 @@
+"""The perceived scene of a replanned opening: robot spheres, door panel and occupancy map."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from doorlog.config import LogConfig
+from doorlog.geometry.ik import ARM_JOINTS, WholeBodyIK
+from doorlog.io.frames import pick_topic
+from doorlog.manip.clearance import CollisionChecker
+from doorlog.manip.config import ReplanConfig
+from doorlog.manip.panel import DoorPanel, panel_from_views
+from doorlog.manip.scene_map import SceneMap, build_scene_map
+from doorlog.manip.signals import Signals
+from doorlog.robot.collision import RobotSpheres, sphere_box_distance
+from doorlog.schemas import FEATURES, FRAMES, read_table
+from doorlog.tsr import DoorTSR
+
+SWEEP_STEP_RAD = math.radians(5.0)
+SWEEP_STEP_M = 0.02
+SWEEP_MARGIN_M = np.array([0.1, 0.04, 0.04])  # the handle stands out of the panel
+
+
+@dataclass
+class PerceivedScene:
+    checker: CollisionChecker | None
+    panel: DoorPanel | None
+    scene: SceneMap | None
+    status: str  # ok, or why collisions are not checked
+
+
+def configurations(sig: Signals, t_ns: np.ndarray) -> np.ndarray:
+    """``(N, 8)`` configurations (``VARIABLES`` order) at ``t_ns``: the base from odometry, the
+    arm from the nearest joint sample."""
+    t_ns = np.asarray(t_ns, np.int64)
+    out = np.zeros((len(t_ns), 8))
+    if sig.base is not None:
+        out[:, :3] = sig.base.at(t_ns)
+    js = sig.joints
+    idx = np.clip(np.searchsorted(js.t_ns, t_ns), 0, len(js) - 1)
+    prev = np.clip(idx - 1, 0, len(js) - 1)
+    idx = np.where(np.abs(js.t_ns[prev] - t_ns) < np.abs(js.t_ns[idx] - t_ns), prev, idx)
+    for k, name in enumerate(ARM_JOINTS):
+        if name in js.names:
+            out[:, 3 + k] = np.nan_to_num(js.col(name)[idx])
+    return out
+
+
+def sweep_fractions(door: DoorTSR) -> np.ndarray:
+    step = SWEEP_STEP_RAD if door.kind == "revolute" else SWEEP_STEP_M
+    return np.linspace(0.0, 1.0, max(2, int(math.ceil(abs(door.amount) / step)) + 1))
+
+
+def on_swept_panel(panel: DoorPanel, door: DoorTSR) -> Callable[[np.ndarray], np.ndarray]:
+    """A predicate: points (odom) within the panel (inflated) anywhere along the opening."""
+    poses = [panel.at(door, float(f)) for f in sweep_fractions(door)]
+    size = panel.size + 2 * SWEEP_MARGIN_M
+    signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) / 2
+    corners = np.concatenate([(signs * size) @ m[:3, :3].T + m[:3, 3] for m in poses])
+    lo, hi = corners.min(0), corners.max(0)  # the sweep's bounding box: most points are outside
+
+    def inside(points: np.ndarray) -> np.ndarray:
+        hit = np.zeros(len(points), bool)
+        near = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
+        zero = np.zeros(len(near))
+        for pose in poses:
+            hit[near] |= sphere_box_distance(points[near], zero, pose, size) <= 0
+        return hit
+
+    return inside
+
+
+def _depth_images(reader, log_cfg: LogConfig, stride: int) -> Iterator:
+    """Every ``stride``-th depth image of the log, decoded (the others are skipped undecoded)."""
+    from doorlog.io.decode import to_record
+
+    topic = pick_topic(reader, log_cfg.topics.depth, "depth image")
+    for i, (t, _, msgtype, raw) in enumerate(reader.raw_messages([topic])):
+        if i % stride == 0:
+            yield to_record(msgtype, reader.decode(t, msgtype, raw))
+
+
+def _door_class(folder: Path, handle: np.ndarray) -> str:
+    p = folder / "ik.parquet"
+    if p.is_file():
+        ik = pd.read_parquet(p, columns=["door_class", "handle_x", "handle_y", "handle_z"])
+        if len(ik):
+            d = np.linalg.norm(ik[["handle_x", "handle_y", "handle_z"]].to_numpy() - handle, axis=1)
+            if np.nanmin(d) < 0.2:
+                return str(ik.door_class.iloc[int(np.nanargmin(d))])
+    return "door"
+
+
+def perceived_scene(
+    folder: Path,
+    reader,
+    log_cfg: LogConfig,
+    sig: Signals,
+    door: DoorTSR,
+    ik: WholeBodyIK,
+    handle: np.ndarray,
+    open_ns: int | None,
+    cfg: ReplanConfig,
+) -> PerceivedScene:
+    """Panel from the door detections before ``open_ns``, map from the log's depth frames."""
+    spheres = RobotSpheres(ik)
+    if sig.joints is None:
+        return PerceivedScene(None, None, None, "no joint states: the robot cannot be placed")
+    fpath, ftab = folder / "features.parquet", folder / FRAMES.file
+    frames = read_table(ftab, FRAMES) if ftab.is_file() else None
+    feats = read_table(fpath, FEATURES) if fpath.is_file() else None
+    hinge = door.constraint.T0_w[:3, 3] if door.kind == "revolute" else None
+    panel = panel_from_views(
+        feats, frames, door, handle, _door_class(folder, handle), hinge, open_ns
+    )
+    if frames is None or not np.isfinite(frames.cam_x).any():
+        return PerceivedScene(None, panel, None, "no camera poses (frames.parquet): no scene map")
+
+    def robot_at(t_ns: int):
+        return spheres.centres(configurations(sig, np.array([t_ns]))[0]), spheres.radii
+
+    images = _depth_images(reader, log_cfg, cfg.map_frame_stride)
+    visited = None  # where the base stood before the opening (the opening is what is judged)
+    if sig.base is not None:
+        before = (
+            sig.base.t_ns < open_ns if open_ns is not None else np.ones(len(sig.base.t_ns), bool)
+        )
+        visited = (sig.base.xy_yaw[before][::10, :2], spheres.footprint_radius + cfg.clearance_m)
+    scene = build_scene_map(images, frames, cfg, robot_at, on_swept_panel(panel, door), visited)
+    if scene.n_frames == 0:
+        return PerceivedScene(
+            None, panel, scene, "no depth frames with a camera pose: no scene map"
+        )
+    checker = CollisionChecker(spheres, door, panel, scene, cfg.clearance_m)
+    return PerceivedScene(checker, panel, scene, "ok")
