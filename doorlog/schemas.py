@@ -398,11 +398,12 @@ ik_orientation_error_deg | float64 | palm to waypoint goal orientation, deg
 tsr_position_m | float64 | position excess over the TSR bounds, m
 tsr_rotation_deg | float64 | rotation excess over the TSR bounds, deg
 limit_margin | float64 | smallest distance of a joint to its limit (m or rad)
-ok | bool | the waypoint meets the IK and TSR tolerances and, when collisions are checked, clears the door panel and the scene by `replan.clearance_m`
+ok | bool | the waypoint meets the IK and TSR tolerances and, when collisions are checked, clears the door panel, the scene map and (unless the summary's status is `unverified: ...`) the unseen floor by `replan.clearance_m`
 panel_clearance_m | float64 | robot (less the hand holding the handle) to the door panel at this fraction, m; null when collisions are not checked
-scene_clearance_m | float64 | robot to the scene map (occupied voxels' centres less their half diagonal), m; null when collisions are not checked
+scene_clearance_m | float64 | robot (less the hand holding the handle) to the scene map (occupied voxels' centres less their half diagonal), m; null when collisions are not checked
 unseen_clearance_m | float64 | the base to floor the camera never saw (nor the base stood on), m
-clearance_m | float64 | the smallest of the three, m
+hand_clearance_m | float64 | the hand holding the handle to the scene map, m (it must be at the handle: it only has to stay out of the voxels, > 0)
+clearance_m | float64 | the smallest of the four, m
 closest_link | string | the robot link nearest to the panel or the scene
 panel_x panel_y panel_z | float64 | the door panel's centre at this fraction (odom, m); null without a panel
 panel_qx panel_qy panel_qz panel_qw | float64 | its orientation (x along the door normal towards the robot, z up)
@@ -431,11 +432,13 @@ planned_min_clearance_m | float64 | smallest clearance along the planned path, m
 planned_min_panel_clearance_m | float64 | ... to the door panel, m
 planned_min_scene_clearance_m | float64 | ... to the scene map, m
 planned_min_unseen_clearance_m | float64 | ... of the base to unseen floor, m
+planned_min_hand_clearance_m | float64 | ... of the hand to the scene map, m
 planned_closest_link | string | the link at the smallest clearance
 planned_projection_min_clearance_m | float64 | the projection planner's path: smallest clearance, m (negative: it collides)
 planned_projection_min_panel_clearance_m | float64 | ... to the door panel, m
 planned_projection_min_scene_clearance_m | float64 | ... to the scene map, m
 planned_projection_min_unseen_clearance_m | float64 | ... of the base to unseen floor, m
+planned_projection_min_hand_clearance_m | float64 | ... of the hand to the scene map, m
 planned_projection_closest_link | string | ... the link at its smallest clearance
 planned_ompl_status | string | OMPL's result when it ran
 planned_ompl_planning_s | float64 | OMPL's time (goal IK, planning, shortcutting), s
@@ -454,6 +457,7 @@ executed_min_clearance_m | float64 | executed configurations (joint states and o
 executed_min_panel_clearance_m | float64 | ... to the door panel, m
 executed_min_scene_clearance_m | float64 | ... to the scene map, m
 executed_min_unseen_clearance_m | float64 | ... of the base to unseen floor, m
+executed_min_hand_clearance_m | float64 | ... of the hand to the scene map, m
 executed_closest_ns | int64 | when the executed motion came closest (joint-state stamp, ns)
 executed_closest_link | string | the link nearest then
 executed_closest_fraction | float64 | the fraction of the opening then

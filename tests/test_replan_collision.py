@@ -281,3 +281,32 @@ def test_scene_map_distance_agrees_with_coal_octree():
             assert ours <= 1e-9  # touching in coal: touching in ours
             continue
         assert -(np.sqrt(3) - 1) / 2 * v - 1e-6 <= ours - theirs <= 1e-6, (ours, theirs)
+
+
+def test_the_hand_only_has_to_stay_out_of_the_map(ik, spheres):
+    door, _ = _pull_door()
+    x = ik.solve(door.pose_at(0.0)).values
+    c = spheres.centres(x)
+    hand = int(np.flatnonzero(spheres.holding)[-1])
+    body = int(np.flatnonzero(spheres.links == "arm_flex_link")[0])
+
+    def near(i: int, gap: float) -> SceneMap:
+        """One voxel ``gap`` beyond sphere i, on the side away from every other sphere."""
+        v = 0.01
+        best = None
+        for d in np.vstack([np.eye(3), -np.eye(3)]):
+            p = c[i] + d * (spheres.radii[i] + gap + v * np.sqrt(3) / 2)
+            others = np.delete(np.linalg.norm(c - p, axis=1) - spheres.radii, i)
+            if best is None or others.min() > best[0]:
+                best = (others.min(), p)
+        assert best[0] > 0.04
+        return SceneMap(best[1][None], v, 1)
+
+    for i, valid in ((hand, True), (body, False)):  # 1 cm off: the hand may, the arm may not
+        checker = CollisionChecker(spheres, door, None, near(i, 0.01), 0.03)
+        cl = checker.at(x, 0.0)
+        assert checker.valid(x, 0.0) is valid
+        assert (cl.hand_m if i == hand else cl.scene_m) == pytest.approx(0.01, abs=1e-6)
+    # inside the voxel: the hand collides too
+    checker = CollisionChecker(spheres, door, None, near(hand, -0.005), 0.03)
+    assert not checker.valid(x, 0.0)

@@ -15,13 +15,14 @@ from doorlog.tsr import DoorTSR
 @dataclass(frozen=True)
 class Clearance:
     panel_m: float  # robot (less the hand on the handle) to the door panel; inf without a panel
-    scene_m: float  # robot to the occupancy map; inf without a map
+    scene_m: float  # robot (less the hand) to the occupancy map; inf without a map
     link: str  # the link nearest to any of them
     unseen_m: float = float("inf")  # the base to floor the camera never saw
+    hand_m: float = float("inf")  # the hand on the handle to the occupancy map
 
     @property
     def min_m(self) -> float:
-        return min(self.panel_m, self.scene_m, self.unseen_m)
+        return min(self.panel_m, self.scene_m, self.unseen_m, self.hand_m)
 
 
 class CollisionChecker:
@@ -48,8 +49,10 @@ class CollisionChecker:
         )
 
     def blocking(self, c: Clearance) -> float:
-        """The clearance that decides validity."""
-        return c.min_m if self.unseen else min(c.panel_m, c.scene_m)
+        """The clearance that decides validity (against the margin). The hand must be at the
+        handle, so next to whatever surrounds it: it only has to be out of the map's voxels."""
+        free = min(c.panel_m, c.scene_m, c.hand_m + self.margin_m)
+        return min(free, c.unseen_m) if self.unseen else free
 
     def at(self, values: np.ndarray, fraction: float) -> Clearance:
         self.checks += 1
@@ -69,7 +72,14 @@ class CollisionChecker:
             du[fp] = self.scene.unseen_distance(c[fp, :2], sp.radii[fp])
         d = np.minimum(np.minimum(dp, ds), du)
         i = int(np.argmin(d))
-        return Clearance(float(dp.min()), float(ds.min()), str(sp.links[i]), float(du.min()))
+        hand = sp.holding
+        return Clearance(
+            float(dp.min()),
+            float(ds[~hand].min()),
+            str(sp.links[i]),
+            float(du.min()),
+            float(ds[hand].min()) if hand.any() else float("inf"),
+        )
 
     def valid(self, values: np.ndarray, fraction: float) -> bool:
         return self.blocking(self.at(values, fraction)) >= self.margin_m

@@ -131,13 +131,16 @@ def _clear_solutions(
     return found, best
 
 
-def blocked_by(c: Clearance, unseen: bool = True) -> str:
-    """What a clearance is limited by, in words (``unseen``: unseen floor counts)."""
-    if unseen and c.unseen_m <= min(c.panel_m, c.scene_m):
-        return f"the base needs floor the camera never saw ({c.unseen_m:.3f} m)"
-    if c.panel_m <= c.scene_m:
-        return f"the door panel ({c.link}, {c.panel_m:.3f} m)"
-    return f"the scene ({c.link}, {c.scene_m:.3f} m)"
+def blocked_by(c: Clearance, checker: CollisionChecker) -> str:
+    """What decides a clearance (:meth:`CollisionChecker.blocking`), in words."""
+    parts = {
+        f"the door panel ({c.link}, {c.panel_m:.3f} m)": c.panel_m,
+        f"the scene ({c.link}, {c.scene_m:.3f} m)": c.scene_m,
+        f"the scene at the hand ({c.hand_m:.3f} m)": c.hand_m + checker.margin_m,
+    }
+    if checker.unseen:
+        parts[f"the base needs floor the camera never saw ({c.unseen_m:.3f} m)"] = c.unseen_m
+    return min(parts, key=parts.get)
 
 
 def _start(door, ik, checker, start: np.ndarray) -> tuple[np.ndarray | None, str]:
@@ -145,7 +148,7 @@ def _start(door, ik, checker, start: np.ndarray) -> tuple[np.ndarray | None, str
     to it (the robot repositions while it holds the closed door), else None and why."""
     if checker.valid(start, 0.0):
         return start, ""
-    why = f"the start state is blocked by {blocked_by(checker.at(start, 0.0), checker.unseen)}"
+    why = f"the start state is blocked by {blocked_by(checker.at(start, 0.0), checker)}"
     pose = door.pose_at(0.0)
     seeds = [start] + ik.seeds(pose)[:DETERMINISTIC_SEEDS] + floor_seeds(checker, pose, ik)
     found, _ = _clear_solutions(door, ik, checker, 0.0, seeds)
@@ -177,7 +180,7 @@ def plan_constrained(
         why = (
             "no reachable open-door configuration"
             if best is None
-            else f"every open-door configuration is blocked; the best by {blocked_by(best, checker.unseen)}"
+            else f"every open-door configuration is blocked; the best by {blocked_by(best, checker)}"
         )
         return ConstrainedPlan(np.zeros((0, 9)), why, time.perf_counter() - t0)
     states = _solve_isolated(door, ik, checker, start, goals, time_s, n_states)

@@ -147,6 +147,7 @@ def _with_clearance(path: pd.DataFrame, checker: CollisionChecker) -> pd.DataFra
     path["panel_clearance_m"] = [c.panel_m for c in cl]
     path["scene_clearance_m"] = [c.scene_m for c in cl]
     path["unseen_clearance_m"] = [c.unseen_m for c in cl]
+    path["hand_clearance_m"] = [c.hand_m for c in cl]
     path["clearance_m"] = [c.min_m for c in cl]
     path["closest_link"] = [c.link for c in cl]
     path["ok"] = path.ok & np.array([checker.blocking(c) >= checker.margin_m for c in cl], bool)
@@ -190,6 +191,7 @@ def _path_summary(path: pd.DataFrame, prefix: str = "") -> dict:
         f"{prefix}min_panel_clearance_m": float(path.panel_clearance_m.min()),
         f"{prefix}min_scene_clearance_m": float(path.scene_clearance_m.min()),
         f"{prefix}min_unseen_clearance_m": float(path.unseen_clearance_m.min()),
+        f"{prefix}min_hand_clearance_m": float(path.hand_clearance_m.min()),
         f"{prefix}closest_link": str(path.closest_link.iloc[int(path.clearance_m.argmin())]),
     }
 
@@ -295,6 +297,7 @@ def executed_clearance(
         "executed_min_panel_clearance_m": float(min(c.panel_m for c in cl)),
         "executed_min_scene_clearance_m": float(min(c.scene_m for c in cl)),
         "executed_min_unseen_clearance_m": float(min(c.unseen_m for c in cl)),
+        "executed_min_hand_clearance_m": float(min(c.hand_m for c in cl)),
         "executed_closest_ns": int(t_ns[i]),
         "executed_closest_link": cl[i].link,
         "executed_closest_fraction": float(fractions[i]),

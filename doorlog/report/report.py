@@ -170,6 +170,7 @@ def _replan_plot(folder: Path, out: Path, plt) -> str | None:
     fig, ax = plt.subplots(figsize=(6, 3))
     ax.plot(path.fraction, path.panel_clearance_m, ".-", ms=3, label="to the door panel")
     ax.plot(path.fraction, path.scene_clearance_m, ".-", ms=3, label="to the scene map")
+    ax.plot(path.fraction, path.unseen_clearance_m, ".-", ms=3, label="base to unseen floor")
     if rep is not None and len(rep) and pd.notna(rep.executed_min_clearance_m.iloc[0]):
         r = rep.iloc[0]
         ax.plot(r.executed_closest_fraction, r.executed_min_clearance_m, "kx", ms=8,
@@ -201,19 +202,18 @@ def _replan_lines(folder: Path) -> list[str]:
         f"/ {r.planned_max_tsr_rotation_deg:.3f} deg. Collision check: {r.collision_status}."
     )
     if pd.notna(r.planned_projection_min_clearance_m):
+        what = ("", "panel_", "scene_", "unseen_", "hand_")
         rows = [
-            ("planned", r.planned_min_clearance_m, r.planned_min_panel_clearance_m,
-             r.planned_min_scene_clearance_m, r.planned_closest_link),
-            ("projection planner", r.planned_projection_min_clearance_m,
-             r.planned_projection_min_panel_clearance_m,
-             r.planned_projection_min_scene_clearance_m, r.planned_projection_closest_link),
-            ("executed", r.executed_min_clearance_m, r.executed_min_panel_clearance_m,
-             r.executed_min_scene_clearance_m, r.executed_closest_link),
-        ]  # fmt: skip
-        df = pd.DataFrame(
-            rows, columns=["motion", "min clearance m", "to panel m", "to scene m", "link"]
-        )
-        lines += ["", markdown_table(df)]
+            (name, *(r[f"{prefix}min_{w}clearance_m"] for w in what))
+            for name, prefix in (
+                ("planned", "planned_"),
+                ("projection planner", "planned_projection_"),
+                ("executed", "executed_"),
+            )
+        ]
+        cols = ["motion", "min clearance m", "to panel m", "to scene m", "base to unseen floor m",
+                "hand to scene m"]  # fmt: skip
+        lines += ["", markdown_table(pd.DataFrame(rows, columns=cols))]
         lines.append(
             f"\nDoor panel: {r.panel_source} ({r.panel_width_m:.2f} x {r.panel_height_m:.2f} m); "
             f"scene map: {int(r.map_voxels)} voxels from {int(r.map_frames)} depth frames."
