@@ -22,7 +22,7 @@ from doorlog.io.prefetch import prefetch
 from doorlog.io.reader import LogReader
 from doorlog.io.tf import TFBuffer
 from doorlog.schemas import FRAMES
-from doorlog.util.geometry import matrix_to_quat
+from doorlog.util.geometry import matrix_from_pose, matrix_to_quat
 
 DEPTH_VALID_MIN = 0.5  # below this mean fraction of valid depth pixels the table warns
 
@@ -72,6 +72,22 @@ def camera_poses(
             except TFLookupError as exc:
                 status[i] = str(exc)
     return poses, status
+
+
+def frame_cameras(
+    frames: pd.DataFrame, key: str = "stamp_ns"
+) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Per row of ``frames.parquet`` with a camera pose, by ``key`` (``stamp_ns`` or
+    ``depth_stamp_ns``): its intrinsics ``(fx, fy, cx, cy)`` (NaN without camera info) and the
+    camera's pose (4x4, odom)."""
+    out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for r in frames[frames.cam_x.notna()].itertuples():
+        pose = matrix_from_pose(
+            np.array([r.cam_x, r.cam_y, r.cam_z]),
+            np.array([r.cam_qx, r.cam_qy, r.cam_qz, r.cam_qw]),
+        )
+        out[int(getattr(r, key))] = (np.array([r.fx, r.fy, r.cx, r.cy], float), pose)
+    return out
 
 
 def depth_validity_warning(

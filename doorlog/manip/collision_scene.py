@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from doorlog.config import LogConfig
+from doorlog.errors import DecodeError
 from doorlog.geometry.ik import ARM_JOINTS, WholeBodyIK
 from doorlog.io.frames import pick_topic
 from doorlog.manip.clearance import CollisionChecker
@@ -80,10 +81,16 @@ def _depth_images(reader, log_cfg: LogConfig, stride: int) -> Iterator:
     """Every ``stride``-th depth image of the log, decoded (the others are skipped undecoded)."""
     from doorlog.io.decode import to_record
 
-    topic = pick_topic(reader, log_cfg.topics.depth, "depth image")
+    topic = pick_topic(reader, log_cfg.topics.depth, "depth image", required=False)
+    if topic is None:
+        return
     for i, (t, _, msgtype, raw) in enumerate(reader.raw_messages([topic])):
-        if i % stride == 0:
+        if i % stride:
+            continue
+        try:
             yield to_record(msgtype, reader.decode(t, msgtype, raw))
+        except DecodeError:  # a corrupt image: the map is built from the others
+            continue
 
 
 def _door_class(folder: Path, handle: np.ndarray) -> str:
@@ -109,7 +116,10 @@ def perceived_scene(
     cfg: ReplanConfig,
 ) -> PerceivedScene:
     """Panel from the door detections before ``open_ns``, map from the log's depth frames."""
-    spheres = RobotSpheres(ik)
+    try:
+        spheres = RobotSpheres(ik)
+    except ValueError as exc:  # a user URDF without the HSR's link names
+        return PerceivedScene(None, None, None, str(exc))
     if sig.joints is None:
         return PerceivedScene(None, None, None, "no joint states: the robot cannot be placed")
     fpath, ftab = folder / "features.parquet", folder / FRAMES.file

@@ -17,8 +17,8 @@ import numpy as np
 import pandas as pd
 
 from doorlog.detect.classes import DOOR_CLASSES
+from doorlog.io.frame_table import frame_cameras
 from doorlog.tsr import DoorTSR
-from doorlog.util.geometry import quat_to_matrix
 
 THICKNESS_M = 0.03  # behind the detected plane; a single view does not show the thickness
 EDGE_MARGIN_M = 0.06  # the panel's free edge beyond the handle when no detection shows it
@@ -58,10 +58,8 @@ def _corners(row, k: np.ndarray, cam: np.ndarray) -> np.ndarray | None:
     n = np.array([row.normal_odom_x, row.normal_odom_y, row.normal_odom_z])
     c = np.array([row.centroid_odom_x, row.centroid_odom_y, row.centroid_odom_z])
     px = np.array([[row.x1, row.y1], [row.x2, row.y1], [row.x2, row.y2], [row.x1, row.y2]])
-    rays = (
-        np.column_stack([(px[:, 0] - k[0]) / k[1], (px[:, 1] - k[2]) / k[3], np.ones(4)])
-        @ cam[:3, :3].T
-    )
+    fx, fy, cx, cy = k
+    rays = np.column_stack([(px[:, 0] - cx) / fx, (px[:, 1] - cy) / fy, np.ones(4)]) @ cam[:3, :3].T
     denom = rays @ n
     if np.any(np.abs(denom) < 0.2 * np.linalg.norm(rays, axis=1)):
         return None
@@ -69,18 +67,6 @@ def _corners(row, k: np.ndarray, cam: np.ndarray) -> np.ndarray | None:
     if np.any(t <= 0):
         return None
     return cam[:3, 3] + t[:, None] * rays
-
-
-def _camera_poses(frames: pd.DataFrame) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    out = {}
-    for f in frames.itertuples():
-        if not np.isfinite(f.cam_x) or not np.isfinite(f.fx):
-            continue
-        m = np.eye(4)
-        m[:3, :3] = quat_to_matrix(np.array([f.cam_qx, f.cam_qy, f.cam_qz, f.cam_qw]))
-        m[:3, 3] = (f.cam_x, f.cam_y, f.cam_z)
-        out[int(f.stamp_ns)] = (np.array([f.cx, f.fx, f.cy, f.fy]), m)
-    return out
 
 
 def panel_from_views(
@@ -98,13 +84,13 @@ def panel_from_views(
     rot = _frame(normal)
     los, his, planes, n = [], [], [], 0
     if features is not None and frames is not None and len(features):
-        cams = _camera_poses(frames)
+        cams = frame_cameras(frames)
         det = features[features["class"].isin(DOOR_CLASSES) & (features.status == "ok")]
         if before_ns is not None:
             det = det[det.stamp_ns < before_ns]
         for row in det.itertuples():
             kc = cams.get(int(row.stamp_ns))
-            if kc is None or not np.isfinite(row.normal_odom_x):
+            if kc is None or not np.isfinite(kc[0]).all() or not np.isfinite(row.normal_odom_x):
                 continue
             cn = _corners(row, *kc)
             if cn is None:

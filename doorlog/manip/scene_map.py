@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from doorlog.io.frame_table import frame_cameras
 from doorlog.io.frames import depth_to_metres
-from doorlog.util.geometry import quat_to_matrix
 
 HALF_DIAGONAL = math.sqrt(3.0) / 2  # of a unit cube
 
@@ -151,15 +151,8 @@ def _disc_cells(xy: np.ndarray, radius: float, voxel: float) -> np.ndarray:
 
 def camera_views(frames: pd.DataFrame) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Per depth stamp: intrinsics (fx, fy, cx, cy) and the camera pose (4x4, odom)."""
-    out = {}
-    ok = frames[np.isfinite(frames.cam_x) & np.isfinite(frames.fx)]
-    rots = quat_to_matrix(ok[["cam_qx", "cam_qy", "cam_qz", "cam_qw"]].to_numpy())
-    for f, r in zip(ok.itertuples(), rots, strict=True):
-        m = np.eye(4)
-        m[:3, :3] = r
-        m[:3, 3] = (f.cam_x, f.cam_y, f.cam_z)
-        out[int(f.depth_stamp_ns)] = (np.array([f.fx, f.fy, f.cx, f.cy]), m)
-    return out
+    views = frame_cameras(frames, "depth_stamp_ns")
+    return {t: v for t, v in views.items() if np.isfinite(v[0]).all()}
 
 
 def build_scene_map(

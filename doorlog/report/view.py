@@ -136,16 +136,11 @@ def _door_rows(feats: pd.DataFrame | None) -> pd.DataFrame | None:
 
 def _camera_poses(frames: pd.DataFrame | None) -> dict[int, np.ndarray]:
     """Camera pose matrices (odom) by frame stamp."""
-    poses: dict[int, np.ndarray] = {}
-    if frames is not None:
-        from doorlog.util.geometry import matrix_from_pose
+    if frames is None:
+        return {}
+    from doorlog.io.frame_table import frame_cameras
 
-        for r in frames[frames.cam_x.notna()].itertuples():
-            poses[int(r.stamp_ns)] = matrix_from_pose(
-                np.array([r.cam_x, r.cam_y, r.cam_z]),
-                np.array([r.cam_qx, r.cam_qy, r.cam_qz, r.cam_qw]),
-            )
-    return poses
+    return {t: pose for t, (_, pose) in frame_cameras(frames).items()}
 
 
 def _find_log(folder: Path, log: Path | None, warn: Callable[[str], None] | None) -> Path | None:
