@@ -40,7 +40,6 @@ class CollisionChecker:
         self.spheres, self.door, self.panel, self.scene = spheres, door, panel, scene
         self.margin_m = margin_m
         self.unseen = unseen  # the base must keep clear of unseen floor too
-        self.checks = 0
 
     def relaxed(self) -> CollisionChecker:
         """The same check, with unseen floor taken as free (reported, not enforced)."""
@@ -55,7 +54,6 @@ class CollisionChecker:
         return min(free, c.unseen_m) if self.unseen else free
 
     def at(self, values: np.ndarray, fraction: float) -> Clearance:
-        self.checks += 1
         sp = self.spheres
         c = sp.centres(values)
         dp = np.full(len(c), np.inf)

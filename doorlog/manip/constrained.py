@@ -27,7 +27,6 @@ from doorlog.manip.clearance import Clearance, CollisionChecker
 from doorlog.tsr import DoorTSR
 
 _SEEDED = False
-LOG_LEVEL = None  # OMPL log level (None: silent)
 BASE_SPAN = (0.5, 0.5, 1.0)  # m, m, rad beyond the start's and the goals' base poses
 DELTA = 0.05  # the manifold traversal's step
 
@@ -39,7 +38,6 @@ class ConstrainedPlan:
     states: np.ndarray
     status: str
     seconds: float
-    goal_clearance_m: float = math.nan
     start_moved_m: float = 0.0  # base shift from the given start (it collided) to the planned one
 
 
@@ -49,7 +47,7 @@ def _ompl():
     from ompl import geometric as og
     from ompl import util as ou
 
-    ou.setLogLevel(ou.LOG_NONE if LOG_LEVEL is None else LOG_LEVEL)
+    ou.setLogLevel(ou.LOG_NONE)
     if not _SEEDED:
         ou.RNG.setSeed(1)  # reproducible plans; OMPL allows this once per process
         _SEEDED = True
@@ -185,7 +183,7 @@ def plan_constrained(
         return ConstrainedPlan(np.zeros((0, 9)), why, time.perf_counter() - t0)
     states = _solve_isolated(door, ik, checker, start, goals, time_s, n_states)
     status = "ok" if len(states) else f"OMPL found no path in {time_s:.1f} s"
-    return ConstrainedPlan(states, status, time.perf_counter() - t0, checker.blocking(best), moved)
+    return ConstrainedPlan(states, status, time.perf_counter() - t0, moved)
 
 
 def _solve_isolated(door, ik, checker, start, goals, time_s, n_states) -> np.ndarray:
