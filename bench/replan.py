@@ -7,8 +7,10 @@ planner's base backs into the wall, so OMPL's constrained planner runs).
 Part 2 (``--seeds N``): robot sessions of every robot scenario, simulated and run through
 ``doorlog run``; per session the planned path's TSR error (against the fitted TSR and against the
 true handle path), joint-limit margin, and minimum clearance of the planned and the executed motion,
-against the perceived map and against the simulator's true geometry (every part of the scene as a
-box, the target door at its true opening).
+against the perceived map and against the simulator's true geometry: every part of the scene the
+session was scripted in (``doorlog.sim.simulate.script_session``) as a box, the target door at its
+true opening, the floor left out. The body (every sphere but the hand's) must be 2 cm clear; the
+hand holding the handle is reported apart, against everything but its own door.
 Usage: ``.venv/bin/python bench/replan.py [--repeat 3] [--seeds 3 --first-seed 93000 --work W]``
 """
 
@@ -30,7 +32,8 @@ from doorlog.manip.clearance import CollisionChecker
 from doorlog.manip.panel import DoorPanel
 from doorlog.manip.replan import door_tsr_from_model, replan_clear
 from doorlog.manip.scene_map import SceneMap
-from doorlog.robot.collision import RobotSpheres, sphere_box_distance
+from doorlog.robot.collision import RobotSpheres
+from doorlog.sim.clearance import SceneBoxes, scene_boxes, sphere_distances
 
 ROBOT_SCENARIOS = ("drawer", "cabinet-left", "cabinet-right", "refrigerator", "room-door")
 
@@ -103,35 +106,14 @@ def timing(repeat: int) -> None:
 # -- part 2: simulated sessions against the truth -------------------------------------------------
 
 
-def true_boxes(scene, target_id: str, q: float) -> list[tuple[np.ndarray, np.ndarray, bool]]:
-    """Every part of the scene as (pose, size, on the target door), the target opened by ``q``
-    (cylinders and spheres by their bounding boxes)."""
-    out = []
-
-    def add(part, body: np.ndarray, target: bool) -> None:
-        size = part.size
-        if part.shape == "cylinder":
-            size = (2 * size[0], 2 * size[0], size[1])
-        elif part.shape == "sphere":
-            size = (2 * size[0],) * 3
-        out.append((body @ part.pose, np.asarray(size, float), target))
-
-    for p in scene.static:
-        add(p, np.eye(4), False)
-    for d in scene.doors:
-        body = d.panel_tf(q if d.id == target_id else 0.0)
-        for p in d.parts + d.handle.parts:
-            add(p, body, d.id == target_id)
-    return out
-
-
-def true_clearance(spheres: RobotSpheres, values: np.ndarray, boxes) -> float:
-    c = spheres.centres(values)
-    best = math.inf
-    for pose, size, target in boxes:
-        keep = ~spheres.holding if target else np.ones(len(c), bool)
-        best = min(best, float(sphere_box_distance(c[keep], spheres.radii[keep], pose, size).min()))
-    return best
+def true_clearance(
+    spheres: RobotSpheres, values: np.ndarray, boxes: SceneBoxes
+) -> tuple[float, float]:
+    """The robot's distance to the true scene: the body (every sphere but the hand's), and the
+    hand holding the handle to everything but its own door."""
+    d = sphere_distances(spheres.centres(values), spheres.radii, boxes)
+    hand = d[~boxes.target][:, spheres.holding]
+    return float(d[:, ~spheres.holding].min()), float(hand.min()) if hand.size else math.inf
 
 
 def true_q(door, handle: np.ndarray) -> tuple[float, float]:
@@ -168,11 +150,10 @@ def evaluate(out: Path, log: Path, scenario: str, seed: int, ik, spheres) -> dic
     from doorlog.manip.collision_scene import configurations
     from doorlog.manip.signals import read_signals
     from doorlog.sim.config import load_config
-    from doorlog.sim.scene import build_scene, pick_target
+    from doorlog.sim.simulate import SimOptions, script_session
 
-    target = pick_target(scenario, seed)
-    scene = build_scene(seed, load_config().scene, target)
-    door = scene.door(target)
+    ses = script_session(SimOptions(scenario, seed, seed), load_config())
+    scene, target, door = ses.scene, ses.target, ses.door
     s = pd.read_parquet(out / "replan_summary.parquet").iloc[0]
     path = pd.read_parquet(out / "replan.parquet")
     row = {"scenario": scenario, "seed": seed, "status": s.status[:40], "planner": s.planner}
@@ -188,7 +169,8 @@ def evaluate(out: Path, log: Path, scenario: str, seed: int, ik, spheres) -> dic
         palm = ik.fk(v)
         q, d = true_q(door, palm[:3, 3] + 0.07 * palm[:3, 2])
         off.append(d)
-        tc.append(true_clearance(spheres, v, true_boxes(scene, target, q)))
+        tc.append(true_clearance(spheres, v, scene_boxes(scene, target, q)))
+    tc = np.array(tc)
     lim = (path[list(VARIABLES)].to_numpy()[:, 3:] - ik.lower[3:] >= -1e-9) & (
         ik.upper[3:] - path[list(VARIABLES)].to_numpy()[:, 3:] >= -1e-9
     )
@@ -199,18 +181,21 @@ def evaluate(out: Path, log: Path, scenario: str, seed: int, ik, spheres) -> dic
         vals = configurations(read_signals(reader), t)
     k = np.clip(np.searchsorted(truth.stamp_ns.to_numpy(), t), 0, len(truth) - 1)
     ex = [
-        true_clearance(spheres, v, true_boxes(scene, target, float(truth.door_q.iloc[i])))
+        true_clearance(spheres, v, scene_boxes(scene, target, float(truth.door_q.iloc[i])))
         for v, i in zip(vals, k, strict=True)
     ]
+    ex = np.array(ex)
     row.update(
         tsr_mm=1000 * float(path.tsr_position_m.max()),
         tsr_deg=float(path.tsr_rotation_deg.max()),
         true_path_cm=100 * float(np.max(off)),
         in_limits=bool(lim.all()),
         planned_map_cm=100 * float(s.planned_min_clearance_m),
-        planned_true_cm=100 * float(np.min(tc)),
+        planned_true_cm=100 * float(tc[:, 0].min()),
+        planned_hand_true_cm=100 * float(tc[:, 1].min()),
         executed_map_cm=100 * float(s.executed_min_clearance_m),
-        executed_true_cm=100 * float(np.min(ex)),
+        executed_true_cm=100 * float(ex[:, 0].min()),
+        executed_hand_true_cm=100 * float(ex[:, 1].min()),
         projection_map_cm=100 * float(s.planned_projection_min_clearance_m),
         planning_s=float(s.planned_planning_s),
     )
@@ -243,10 +228,17 @@ def sessions(work: Path, seeds: list[int], replan: bool = False) -> None:
         if not len(ok):
             print(f"{label}: 0/{len(df)}")
             continue
-        good = ok[(ok.tsr_mm <= 10) & (ok.tsr_deg <= 2) & ok.in_limits & (ok.planned_true_cm >= 2)]
+        good = ok[
+            (ok.tsr_mm <= 10)
+            & (ok.tsr_deg <= 2)
+            & ok.in_limits
+            & (ok.planned_true_cm >= 2)
+            & (ok.planned_hand_true_cm >= 0)
+        ]
         print(
             f"{label}: {len(ok)}/{len(df)}; of them {len(good)} within 1 cm / 2 deg of the TSR, "
-            f"inside the joint limits and >= 2 cm clear of the true scene; planned true "
+            f"inside the joint limits, the body >= 2 cm clear of the true scene and the hand clear of "
+            f"all but its door; planned true body "
             f"clearance median {ok.planned_true_cm.median():.1f} cm "
             f"[{ok.planned_true_cm.min():.1f}, {ok.planned_true_cm.max():.1f}], executed "
             f"{ok.executed_true_cm.median():.1f} cm [{ok.executed_true_cm.min():.1f}, "

@@ -244,6 +244,25 @@ def test_the_base_must_stay_on_floor_the_camera_saw():
     assert np.all(np.abs(m.points[:, 0] - 3.0) < 0.1)  # the floor is not an obstacle
 
 
+def test_a_base_retracing_its_own_path_is_on_seen_floor(ik, spheres):
+    """The floor the base drove over (the opening included) counts as seen: a configuration whose
+    base is on the driven path keeps the margin to unseen floor, one 30 cm beside it does not."""
+    from doorlog.manip.collision_scene import visited_floor
+
+    cfg = ReplanConfig()
+    a = np.linspace(0.0, 1.2, 400)  # an arc the base drove while pulling a door, 1 cm steps
+    path = np.column_stack([1.2 + 0.5 * np.sin(a), 0.5 * (1 - np.cos(a))])
+    images, frames = _views(2, person_until=0)  # a wall 3 m ahead; the floor is never seen
+    m = build_scene_map(images, frames, cfg, visited=visited_floor(path, spheres, cfg))
+    fp = spheres.footprint
+    for (x, y), yaw in zip(path[::7], a[::7], strict=True):  # between the kept samples too
+        c = spheres.centres(np.array([x, y, yaw, 0.2, -0.5, 0.0, -1.0, 0.0]))
+        assert m.unseen_distance(c[fp, :2], spheres.radii[fp]).min() >= cfg.clearance_m
+        side = np.array([-np.sin(yaw), np.cos(yaw)]) * 0.3
+        c2 = spheres.centres(np.array([x + side[0], y + side[1], yaw, 0.2, -0.5, 0.0, -1.0, 0.0]))
+        assert m.unseen_distance(c2[fp, :2], spheres.radii[fp]).min() < 0
+
+
 def test_a_goal_out_of_reach_is_a_status_not_a_path(ik, spheres):
     # a door 2.5 m up: neither planner reaches it
     door = door_tsr_from_model(

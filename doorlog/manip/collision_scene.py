@@ -104,6 +104,14 @@ def _door_class(folder: Path, handle: np.ndarray) -> str:
     return "door"
 
 
+def visited_floor(base_xy: np.ndarray, spheres: RobotSpheres, cfg: ReplanConfig):
+    """The floor the base drove over, the opening included (nothing stood there then): every
+    10th odometry position and the reach around it that counts as seen, the footprint plus the
+    margin plus one voxel (the cells' quantisation), so that a base retracing its own path keeps
+    the margin to unseen floor."""
+    return base_xy[::10], spheres.footprint_radius + cfg.clearance_m + cfg.map_voxel_m
+
+
 def perceived_scene(
     folder: Path,
     reader,
@@ -136,12 +144,7 @@ def perceived_scene(
         return spheres.centres(configurations(sig, np.array([t_ns]))[0]), spheres.radii
 
     images = _depth_images(reader, log_cfg, cfg.map_frame_stride)
-    visited = None  # where the base stood before the opening (the opening is what is judged)
-    if sig.base is not None:
-        before = (
-            sig.base.t_ns < open_ns if open_ns is not None else np.ones(len(sig.base.t_ns), bool)
-        )
-        visited = (sig.base.xy_yaw[before][::10, :2], spheres.footprint_radius + cfg.clearance_m)
+    visited = visited_floor(sig.base.xy_yaw[:, :2], spheres, cfg) if sig.base is not None else None
     scene = build_scene_map(images, frames, cfg, robot_at, on_swept_panel(panel, door), visited)
     if scene.n_frames == 0:
         return PerceivedScene(

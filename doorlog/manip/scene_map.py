@@ -9,7 +9,7 @@ The rest vote into a voxel grid (``map_voxel_m``). A voxel is occupied when it w
 person walking by leaves hits where later views see through: free-space evidence).
 
 What the camera never saw is not free: the floor cells it saw (points below ``floor_m``) and the
-cells the robot's base stood on are the *seen floor*; the base must keep its clearance from every
+cells the robot's base drove over are the *seen floor*; the base must keep its clearance from every
 other cell (:meth:`SceneMap.unseen_distance`), so a plan cannot drive into furniture out of view.
 """
 

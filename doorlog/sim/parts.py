@@ -10,9 +10,11 @@ import numpy as np
 @dataclass
 class Part:
     """A primitive: ``box`` (size = sx, sy, sz), ``cylinder`` (radius, length along local z) or
-    ``sphere`` (radius). ``pose`` places it in its body frame. ``role``: static, panel (door front,
+    ``sphere`` (radius). ``pose`` places it in its body frame. ``role``: static, floor, panel (door front,
     in the door's box), body (moves with the door, not in its box), handle, grip (the handle part
-    that is grasped; defines the handle centroid), lever (grip that turns when unlatching)."""
+    that is grasped; defines the handle centroid), lever (grip that turns when unlatching).
+    ``group`` names loose furniture (the parts that move together, e.g. a table and its objects);
+    empty for the room's structure and the doors."""
 
     shape: str
     size: tuple[float, ...]
@@ -21,3 +23,4 @@ class Part:
     material: str = "matte"  # matte | dark | specular
     texture: str = "plain"  # plain | wood | tile | checker | fabric
     role: str = "static"
+    group: str = ""

@@ -33,6 +33,7 @@ SCENARIOS: tuple[str, ...] = (
     "human-demo-moving",
 )
 CLASSES: tuple[str, ...] = CLASS_NAMES  # the one class list (doorlog.detect.classes)
+FRIDGE_CLEAR_M = 0.45  # floor between the refrigerator's side and the cabinet's front
 
 
 @dataclass
@@ -370,7 +371,7 @@ def _room_shell(room: _Room) -> list[Part]:
     gap0, gap1 = room.gaps
     wt = 0.12
     grey = (0.6, 0.62, 0.66)
-    static = [_box((0.5, 0.0, -0.05), (9.0, 8.0, 0.1), room.floor_c, texture="tile")]
+    static = [_box((0.5, 0.0, -0.05), (9.0, 8.0, 0.1), room.floor_c, texture="tile", role="floor")]
     static.append(_box((X0 + wt / 2, (gap0 - YR) / 2, H / 2), (wt, gap0 + YR, H), wall_c))
     static.append(_box((X0 + wt / 2, (gap1 + YL) / 2, H / 2), (wt, YL - gap1, H), wall_c))
     static.append(
@@ -624,15 +625,17 @@ def _drawer_column(
 
 
 def _refrigerator(
-    rng: np.random.Generator, cfg: SceneConfig, target: str | None, room: _Room
+    rng: np.random.Generator, cfg: SceneConfig, target: str | None, room: _Room, cab: _Cabinet
 ) -> tuple[Part, Door]:
-    """The refrigerator on the left wall, facing -y: its body and its door."""
+    """The refrigerator on the left wall, facing -y: its body and its door. It keeps
+    ``FRIDGE_CLEAR_M`` from the cabinet's front, so that a robot fits in front of it."""
     ov = _overrides(cfg, target, "refrigerator")
     YL = room.yl
     f_w = float(rng.uniform(*cfg.fridge_width))
     f_d = 0.65
     f_h = float(rng.uniform(1.65, 1.85))
     f_x = float(rng.uniform(0.9, room.x0 - f_w / 2 - 0.25))
+    f_x = min(f_x, max(0.9, cab.front_x - FRIDGE_CLEAR_M - f_w / 2))
     f_c = room.white if rng.random() < 0.7 else (0.75, 0.76, 0.78)
     body = _box((f_x, YL - f_d / 2, f_h / 2), (f_w, f_d - 0.05, f_h), f_c)
     frame = make_tf(_frame_rot(np.array([0.0, -1.0, 0.0])), (f_x, YL - f_d, 0.03))
@@ -692,6 +695,9 @@ def _furniture(rng: np.random.Generator, room: _Room) -> list[Part]:
             th + s[2] / 2,
         )
         static.append(_box(center, s, tuple(rng.uniform(0.05, 0.95, 3))))
+    for p in static:
+        p.group = "table"
+    n_table = len(static)
     sh_x = float(rng.uniform(-0.6, 0.2))
     for k in range(4):
         static.append(
@@ -699,6 +705,8 @@ def _furniture(rng: np.random.Generator, room: _Room) -> list[Part]:
         )
     for s in (-1, 1):
         static.append(_box((sh_x + s * 0.41, -YR + 0.18, 0.85), (0.02, 0.35, 1.7), wood_c))
+    for p in static[n_table:]:
+        p.group = "shelf"
     return static
 
 
@@ -719,7 +727,7 @@ def build_scene(
     drawer_static, drawers = _drawer_column(rng, cfg, target, room, cab)
     static += drawer_static
     doors += drawers
-    fridge_body, fridge = _refrigerator(rng, cfg, target, room)
+    fridge_body, fridge = _refrigerator(rng, cfg, target, room, cab)
     static.append(fridge_body)
     doors.append(fridge)
     static += _furniture(rng, room)

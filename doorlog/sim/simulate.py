@@ -24,6 +24,7 @@ from doorlog.robot.hsr import (
     HSRModel,
 )
 from doorlog.schemas import TRUTH_BOXES, TRUTH_DOORS, TRUTH_EVENTS, TRUTH_TRAJECTORY, write_table
+from doorlog.sim.clearance import keep_clear
 from doorlog.sim.config import CameraConfig, SimConfig
 from doorlog.sim.render import Renderer, SceneState, intrinsics
 from doorlog.sim.scene import SCENARIOS, Door, Scene, build_scene, pick_target
@@ -142,7 +143,7 @@ def _tf_msg(parent: str, child: str, m: np.ndarray, stamp: int, q: np.ndarray | 
 
 
 @dataclass
-class _Session:
+class ScriptedSession:
     """A simulated session: its scene, target door, timeline and what logging it needs."""
 
     scene: Scene
@@ -153,19 +154,38 @@ class _Session:
     rng: np.random.Generator  # session rng, continued by the sensor models
 
 
-def _run_session(opts: SimOptions, cfg: SimConfig) -> _Session:
-    """Build the scene and script the robot's (or the person's) session."""
+def script_session(opts: SimOptions, cfg: SimConfig) -> ScriptedSession:
+    """Build the scene and script the robot's (or the person's) session. The robot keeps clear
+    of the scene (:func:`doorlog.sim.clearance.keep_clear`): the session's scene and door are
+    the ones it was scripted in (loose furniture in its way removed, the door maybe opened
+    less), and they are what the truth tables record."""
     scene_seed = opts.seed if opts.scene_seed is None else opts.scene_seed
     target = pick_target(opts.scenario, opts.seed)
     scene = build_scene(scene_seed, cfg.scene, target)
     door = scene.door(target)
-    rng = np.random.default_rng(np.random.SeedSequence([int(opts.seed), 1]))
     model = HSRModel()
     if opts.scenario.startswith("human-demo"):
+        rng = _session_rng(opts)
         tl = human_session(scene, door, cfg, rng, moving=opts.scenario == "human-demo-moving")
-    else:
-        tl = robot_session(scene, door, cfg, rng, model)
-    return _Session(scene, door, target, tl, model, rng)
+        return ScriptedSession(scene, door, target, tl, model, rng)
+    rngs = []
+
+    def script(sc: Scene, d: Door) -> Timeline:  # each try draws the same random numbers
+        rngs.append(_session_rng(opts))
+        return robot_session(sc, d, cfg, rngs[-1], model)
+
+    drawn = door.opening
+    scene, door, tl = keep_clear(scene, door, script)
+    if cfg.scene.target_opening is not None and door.opening < drawn:
+        log.warning(
+            "target_opening %.3f: the robot would hit the scene; it opens %s by %.3f",
+            drawn, door.id, door.opening,
+        )  # fmt: skip
+    return ScriptedSession(scene, door, target, tl, model, rngs[-1])
+
+
+def _session_rng(opts: SimOptions) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(opts.seed), 1]))
 
 
 @dataclass
@@ -178,7 +198,7 @@ class _Sensors:
     wrench: np.ndarray
 
 
-def _sensor_streams(ses: _Session, cfg: SimConfig) -> _Sensors:
+def _sensor_streams(ses: ScriptedSession, cfg: SimConfig) -> _Sensors:
     """Joint noise, kinematics per tick (every link pose in odom, TF from the logged joints) and
     the wrist wrench sensor."""
     tl, model, rng = ses.tl, ses.model, ses.rng
@@ -201,7 +221,7 @@ def _sensor_streams(ses: _Session, cfg: SimConfig) -> _Sensors:
 
 
 def _frame_jobs(
-    ses: _Session, poses: list[dict[str, np.ndarray]], frame_ticks: np.ndarray, seed: int
+    ses: ScriptedSession, poses: list[dict[str, np.ndarray]], frame_ticks: np.ndarray, seed: int
 ) -> list[tuple]:
     """Render jobs ``(frame index, scene state, camera pose, noise seed)`` per camera frame."""
     tl, door = ses.tl, ses.door
@@ -272,7 +292,7 @@ def simulate(
     t_start = time.perf_counter()
     cfg = resolve_config(cfg or SimConfig(), opts)
     out = Path(out)
-    ses = _run_session(opts, cfg)
+    ses = script_session(opts, cfg)
     scene, door, tl, model = ses.scene, ses.door, ses.tl, ses.model
     n = len(tl.t)
     rate = cfg.session.control_rate
