@@ -111,11 +111,16 @@ def first_contact(spheres, tl, scene: Scene, door: Door) -> Contact | None:
 
     cols = [STATE_JOINTS.index(n) for n in ARM_JOINTS]
     ticks = np.unique(np.r_[np.arange(0, len(tl.t), CHECK_EVERY), len(tl.t) - 1])
-    static = scene_boxes(scene, door.id, 0.0)
+    closed = scene_boxes(scene, door.id, 0.0)
+    local = np.array([p.pose for p in door.parts + door.handle.parts])  # the door's, in order
     for k in ticks:
         values = np.concatenate([tl.base[k], tl.joints[k, cols]])
         q = float(tl.door_q[k])
-        boxes = static if q == 0.0 else scene_boxes(scene, door.id, q)
+        boxes = closed
+        if q != 0.0:  # only the target door moves
+            poses = closed.poses.copy()
+            poses[closed.target] = door.panel_tf(q) @ local
+            boxes = replace(closed, poses=poses)
         s = slack(spheres, spheres.centres(values), boxes)
         m, n = np.unravel_index(int(np.argmin(s)), s.shape)
         if s[m, n] < 0:
