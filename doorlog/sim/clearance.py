@@ -8,7 +8,8 @@ geometry of every part (boxes; cylinders and spheres by their bounding boxes), t
 
 - moves loose furniture (a part ``group``, e.g. the table with its objects) out of the room when
   the robot comes within ``MARGIN_M`` of it;
-- otherwise opens the door less: up to the last opening the robot kept clear at.
+- otherwise opens the door less, to 0.9 times the opening at that moment (not below
+  ``MIN_OPENING``), and scripts the session again.
 
 The check is the one the replanning bench scores against (``bench/replan.py``): the spheres on
 the hand (``HOLDING_LINKS``) are left out against the target door and only must not touch the
@@ -23,6 +24,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from doorlog.geometry.ik import ARM_JOINTS
+from doorlog.robot.hsr import STATE_JOINTS
 from doorlog.sim.parts import Part
 from doorlog.sim.scene import Door, Scene
 
@@ -88,9 +91,7 @@ def slack(spheres, centres: np.ndarray, boxes: SceneBoxes) -> np.ndarray:
     """(M, N) distance beyond what each sphere must keep from each box (negative: too close):
     ``MARGIN_M`` for the body, 0 for the hand against the rest, the hand against its own door
     not at all."""
-    d = sphere_distances(centres, spheres.radii, boxes)
-    need = np.where(spheres.holding[None], 0.0, MARGIN_M) + np.zeros((len(boxes.sizes), 1))
-    d = d - need
+    d = sphere_distances(centres, spheres.radii, boxes) - np.where(spheres.holding, 0.0, MARGIN_M)
     d[np.ix_(boxes.target, spheres.holding)] = np.inf
     return d
 
@@ -106,9 +107,6 @@ class Contact:
 
 def first_contact(spheres, tl, scene: Scene, door: Door) -> Contact | None:
     """The first checked tick of a timeline where a sphere is too close to a part."""
-    from doorlog.geometry.ik import ARM_JOINTS
-    from doorlog.robot.hsr import STATE_JOINTS
-
     cols = [STATE_JOINTS.index(n) for n in ARM_JOINTS]
     ticks = np.unique(np.r_[np.arange(0, len(tl.t), CHECK_EVERY), len(tl.t) - 1])
     closed = scene_boxes(scene, door.id, 0.0)
