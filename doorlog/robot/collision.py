@@ -110,10 +110,12 @@ def sphere_box_distance(
     centres: np.ndarray, radii: np.ndarray, box_pose: np.ndarray, size: np.ndarray
 ) -> np.ndarray:
     """Signed distance of spheres to a box (``box_pose`` 4x4 at its centre, full ``size``):
-    negative inside (the depth of the deepest point)."""
-    local = (np.asarray(centres, float) - box_pose[:3, 3]) @ box_pose[:3, :3]
-    half = np.asarray(size, float) / 2
-    q = np.abs(local) - half
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-    inside = np.minimum(q.max(axis=1), 0.0)
+    negative inside (the depth of the deepest point). Stacked boxes (``box_pose`` (M, 4, 4),
+    ``size`` (M, 3)) give (M, N)."""
+    pose = np.asarray(box_pose, float)
+    rel = np.asarray(centres, float) - pose[..., None, :3, 3]
+    local = rel @ pose[..., :3, :3]
+    q = np.abs(local) - np.asarray(size, float)[..., None, :] / 2
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+    inside = np.minimum(q.max(axis=-1), 0.0)
     return outside + inside - radii

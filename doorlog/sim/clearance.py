@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from doorlog.geometry.ik import ARM_JOINTS
+from doorlog.robot.collision import sphere_box_distance
 from doorlog.robot.hsr import STATE_JOINTS
 from doorlog.sim.parts import Part
 from doorlog.sim.scene import Door, Scene
@@ -79,12 +80,7 @@ def scene_boxes(scene: Scene, target_id: str, q: float) -> SceneBoxes:
 
 def sphere_distances(centres: np.ndarray, radii: np.ndarray, boxes: SceneBoxes) -> np.ndarray:
     """(M, N) signed distance of N spheres to M boxes (negative: the depth inside)."""
-    local = np.einsum(
-        "mnj,mji->mni", centres[None] - boxes.poses[:, None, :3, 3], boxes.poses[:, :3, :3]
-    )
-    q = np.abs(local) - boxes.sizes[:, None] / 2
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=2)
-    return outside + np.minimum(q.max(axis=2), 0.0) - radii[None]
+    return sphere_box_distance(centres, radii, boxes.poses, boxes.sizes)
 
 
 def slack(spheres, centres: np.ndarray, boxes: SceneBoxes) -> np.ndarray:
