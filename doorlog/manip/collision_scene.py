@@ -60,7 +60,7 @@ def sweep_fractions(door: DoorTSR) -> np.ndarray:
 
 def on_swept_panel(panel: DoorPanel, door: DoorTSR) -> Callable[[np.ndarray], np.ndarray]:
     """A predicate: points (odom) within the panel (inflated) anywhere along the opening."""
-    poses = [panel.at(door, float(f)) for f in sweep_fractions(door)]
+    poses = np.stack([panel.at(door, float(f)) for f in sweep_fractions(door)])
     size = panel.size + 2 * SWEEP_MARGIN_M
     signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) / 2
     corners = np.concatenate([(signs * size) @ m[:3, :3].T + m[:3, 3] for m in poses])
@@ -69,9 +69,9 @@ def on_swept_panel(panel: DoorPanel, door: DoorTSR) -> Callable[[np.ndarray], np
     def inside(points: np.ndarray) -> np.ndarray:
         hit = np.zeros(len(points), bool)
         near = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
-        zero = np.zeros(len(near))
-        for pose in poses:
-            hit[near] |= sphere_box_distance(points[near], zero, pose, size) <= 0
+        sizes = np.broadcast_to(size, (len(poses), 3))
+        d = sphere_box_distance(points[near], np.zeros(len(near)), poses, sizes)
+        hit[near] = (d <= 0).any(axis=0)
         return hit
 
     return inside
