@@ -57,3 +57,41 @@ def test_still_fronts_give_no_slide():
     # the closed front must be seen while the closed handle was
     fit = front_slide(planes(-1.0, rng), H0, N0, (500 * FRAME_NS, 501 * FRAME_NS), 0)
     assert fit.status.startswith("the closed front")
+
+
+def test_a_drawer_handle_lost_behind_the_person_borrows_its_closed_view():
+    """The handle seen closed to frame 40 (track 0: it slid 2 cm from frame 30), hidden while
+    the drawer slid out, seen again from frame 80 (track 1, the last 4 cm and at rest), a still
+    handle below (track 2) all along: track 1 is the moving handle, with track 0's closed view
+    (its rows follow that handle moved with the front's slide), so the trajectory starts at the
+    closed drawer and follows the truth, not track 1's first, open, view 21 cm out."""
+    from doorlog.manip.config import HumanDemoConfig
+    from doorlog.manip.human import moving_handle
+    from doorlog.manip.leaf import follows_leaf, leaf_trajectory
+
+    rng = np.random.default_rng(3)
+    feats = planes(-1.0, rng)
+
+    def track(t: int, k: np.ndarray, at: np.ndarray) -> pd.DataFrame:
+        xyz = at + rng.normal(0, 0.002, at.shape)
+        return pd.DataFrame({"stamp_ns": k * FRAME_NS, "x": xyz[:, 0], "y": xyz[:, 1],
+                             "z": xyz[:, 2], "track": t, "covered": False, "height": 0.05})  # fmt: skip
+
+    def handle(k: np.ndarray) -> np.ndarray:
+        return H0 - np.outer(slide_at(k), N0)
+
+    k0, k1, k2 = np.arange(0, 41), np.arange(80, 120), np.arange(120)
+    below = np.repeat([[1.95, 0.0, 0.5]], len(k2), 0)
+    obs = pd.concat([track(0, k0, handle(k0)), track(1, k1, handle(k1)), track(2, k2, below)],
+                    ignore_index=True)  # fmt: skip
+    grasps = pd.DataFrame({"stamp_ns": obs.stamp_ns, "status": "ok", "handle_x": obs.x,
+                           "handle_y": obs.y, "handle_z": obs.z, "handle_height_m": 0.05,
+                           "normal_x": 1.0, "normal_y": 0.0, "normal_z": 0.0})  # fmt: skip
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows_leaf(grasps, feats))
+    assert summary["track"] == 1 and summary["closed"]["track"] == 0
+    closed = np.array([summary["closed"][c] for c in "xyz"])
+    assert np.linalg.norm(closed - H0) < 0.005
+    out, leaf = leaf_trajectory(traj, summary, grasps, feats)
+    assert leaf["status"] == "ok" and leaf["kind"] == "slide"
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - handle(out.stamp_ns // FRAME_NS), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.01 and abs(leaf["slide_m"] - 0.25) < 0.01

@@ -391,9 +391,9 @@ def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) 
     if best is None:
         return 0, None, seen
     i, med, k = best
-    return i, (f"track {moving[i][0]} moved with the door leaf (median {med:.3f} m from the "
-               f"closed handle turned with it over {k} frames) of the {len(moving)} track(s) "
-               "seen moving"), seen  # fmt: skip
+    return i, (f"track {moving[i][0]} moved with the door leaf or drawer front (median "
+               f"{med:.3f} m from the closed handle moved with it over {k} frames) of the "
+               f"{len(moving)} track(s) seen moving"), seen  # fmt: skip
 
 
 def _still_view(t: int, before: pd.DataFrame) -> tuple[tuple[int, int], dict, np.ndarray]:
@@ -448,8 +448,8 @@ def _seen_closed(
         return s0, closed, None
     (med, k), span, view = best
     why = (f"track {view['track']}'s closed view ({view['reason']}; the moving track was first "
-           f"seen with its door open; its rows lie a median {med:.3f} m from that handle turned "
-           f"with the leaf over {k} frames)")  # fmt: skip
+           f"seen with its door open; its rows lie a median {med:.3f} m from that handle moved "
+           f"with the leaf or front over {k} frames)")  # fmt: skip
     start = min(s0, span[0])  # the fit from an earlier start is another one: not known
     return start, {**view, "reason": why}, (med, k) if start == span[0] else None
 
@@ -498,8 +498,8 @@ def _hidden_summary(best: tuple) -> tuple[pd.DataFrame, dict]:
     closed = np.array([view["x"], view["y"], view["z"]])
     traj = g.drop(columns=[c for c in OWN if c in g]).reset_index(drop=True)
     why = (f"track {t}, seen at rest, lies a median {med:.3f} m from track "
-           f"{view['track']}'s closed handle turned with the door leaf over {k} frames: the "
-           "person hid the handle while the door moved")  # fmt: skip
+           f"{view['track']}'s closed handle moved with the door leaf or drawer front over {k} "
+           "frames: the person hid the handle while the door moved")  # fmt: skip
     return traj, {
         "track": int(t),
         "n_points": int(len(traj)),

@@ -44,7 +44,8 @@ EARLIER_MIN_DEG = 5.0  # earlier_leaf: a handle first seen this far open was not
 EARLIER_RANGE_DEG = 120.0  # ... and planes up to this much less open can be the leaf
 EARLIER_GATE_M = 0.1  # ... holding the hinge line this nearly
 CHORD_GATE_M = 0.06  # the opened handle: ok grasp rows this near the leaf's prediction
-CHORD_AGREE_M = 0.05  # ... whose hinge lies this near the planes' one
+CHORD_AGREE_M = 0.03  # ... whose hinge lies this near an axis the planes allow
+PLANES_AGREE_M = 0.05  # a hinge from the planes and the turning handle: this near the planes' one
 # ... turned at least this far: the chord's hinge is off by about the handles' error (~5 mm) over
 # sin(angle / 2), under the planes' 1-2 cm from about 30 deg on
 MIN_CHORD_DEG = 30.0
@@ -243,6 +244,18 @@ def leaf_positions(fit: LeafFit, handle0: np.ndarray, angle: np.ndarray) -> np.n
     )  # fmt: skip
 
 
+def leaf_offset(fit: LeafFit, h0: np.ndarray, angle: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """(N,) distance of each of ``pos`` (N, 3) from the closed handle ``h0`` turned by its
+    ``angle`` about the fitted hinge or about the nearest axis the leaf's planes allow
+    (``DEPTH_RANGE_M`` behind its front, :func:`_family`): the fitted hinge lies on the front's
+    line, centimetres beside a thick leaf's axis, and more so the wider the door opened."""
+    g0, v = _family(fit.planes)
+    hinges = [fit.hinge] + [np.r_[g0 + d * v, fit.hinge[2]] for d in np.linspace(*DEPTH_RANGE_M, 6)]
+    pos = np.asarray(pos, float)
+    return np.min([np.linalg.norm(pos - leaf_positions(replace(fit, hinge=h), h0, angle), axis=1)
+                   for h in hinges], axis=0)  # fmt: skip
+
+
 def chord_hinge(h0: np.ndarray, h1: np.ndarray, angle: float) -> np.ndarray:
     """The vertical axis (x, y) about which a turn by ``angle`` (rad, about +z) takes the
     point ``h0`` to ``h1`` (horizontal parts): on the chord's bisector, ``cot(angle/2)/2``
@@ -262,7 +275,6 @@ def opened_handle(
     None with fewer frames."""
     final = float(np.median(fit.angle[-frames:]))
     rest = fit.stamp_ns[np.abs(fit.angle - final) <= math.radians(MONOTONE_DEG / 5)]
-    at = leaf_positions(fit, h0, np.array([final]))[0]
     from doorlog.manip.human import steady_position
 
     ok = grasps[(grasps.status == "ok") & (grasps.stamp_ns.to_numpy() >= rest.min())]
@@ -271,7 +283,8 @@ def opened_handle(
         "y": ok.handle_y.to_numpy(float), "z": ok.handle_z.to_numpy(float),
         "height": ok.handle_height_m.to_numpy(float),
     })  # fmt: skip
-    rows = rows[np.linalg.norm(rows[["x", "y", "z"]].to_numpy() - at, axis=1) <= gate]
+    at = np.full(len(rows), final)
+    rows = rows[leaf_offset(fit, h0, at, rows[["x", "y", "z"]].to_numpy()) <= gate]
     if rows.stamp_ns.nunique() < frames:
         return None
     return steady_position(rows, frames, first=False)[0], final
@@ -315,6 +328,15 @@ def leaf_result(leaf: dict, handle0: np.ndarray, base: dict) -> dict:
     }
 
 
+def _family(planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(g0, v)``: the vertical axes ``g(d) = g0 + d v`` (x, y) that pass ``d`` from every one
+    of ``planes`` (rows of inward normal and point, x y): ``n_i . g = n_i . c_i + d`` by least
+    squares."""
+    nn, cc = planes[:, :2], planes[:, 2:]
+    pinv = np.linalg.pinv(nn)
+    return pinv @ np.einsum("ij,ij->i", nn, cc), pinv @ np.ones(len(nn))
+
+
 def depth_hinge(
     fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int, tol: float = 0.03
 ) -> tuple[np.ndarray, float | None, np.ndarray]:
@@ -322,19 +344,19 @@ def depth_hinge(
     with it, from the leaf's planes and the handle seen turning with it; with such rows in
     fewer than ``frames`` frames the depth is None and the hinge the planes' meeting point.
 
-    An axis ``d`` behind the front passes ``d`` from every plane of the leaf:
-    ``n_i . g = n_i . c_i + d`` (inward normals), solved by least squares as
-    ``g(d) = g0 + d v``. An ok grasp row within ``CHORD_GATE_M`` of the planes' prediction
-    while the leaf is ``MIN_CHORD_DEG`` or more open is the closed handle ``h0`` turned about
-    ``g(d)``: ``x - R h0 = (I - R) g(d)`` gives one ``d`` per row by least squares. Their
-    median, within ``DEPTH_RANGE_M``, places the hinge; planes farther than ``tol`` from that
-    axis (less ``d``: a wall or the leaf's edge seen side-on near 90 deg) are dropped and the
-    axis found again, until none is (their angles are off too: 5-10 deg measured)."""
+    An axis ``d`` behind the front passes ``d`` from every plane of the leaf
+    (:func:`_family`: ``g(d) = g0 + d v``). An ok grasp row within ``CHORD_GATE_M`` of the
+    planes' prediction while the leaf is ``MIN_CHORD_DEG`` or more open is the closed handle
+    ``h0`` turned about ``g(d)``: ``x - R h0 = (I - R) g(d)`` gives one ``d`` per row by least
+    squares. Their median, within ``DEPTH_RANGE_M``, places the hinge; planes farther than
+    ``tol`` from that axis (less ``d``: a wall or the leaf's edge seen side-on near 90 deg) are
+    dropped and the axis found again, until none is (their angles are off too: 5-10 deg
+    measured)."""
     stamp = grasps.stamp_ns.to_numpy()
     ok = grasps[(grasps.status == "ok") & (stamp >= fit.stamp_ns[0]) & (stamp <= fit.stamp_ns[-1])]
     th = np.interp(ok.stamp_ns.to_numpy(), fit.stamp_ns, fit.angle)
     pos = ok[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
-    near = np.linalg.norm(pos - leaf_positions(fit, h0, th), axis=1) <= CHORD_GATE_M
+    near = leaf_offset(fit, h0, th, pos) <= CHORD_GATE_M
     near &= np.abs(th) >= math.radians(MIN_CHORD_DEG)
     seen = np.unique(ok.stamp_ns.to_numpy()[near]).size >= frames
     th = th[near] * fit.axis[2]
@@ -346,8 +368,7 @@ def depth_hinge(
     nn, cc = fit.planes[:, :2], fit.planes[:, 2:]
     keep = np.ones(len(nn), bool)
     for _ in range(MAX_TRIMS):
-        pinv = np.linalg.pinv(nn[keep])
-        g0, v = pinv @ np.einsum("ij,ij->i", nn[keep], cc[keep]), pinv @ np.ones(int(keep.sum()))
+        g0, v = _family(fit.planes[keep])
         d = 0.0
         if seen:
             u = v - turn(v)
@@ -361,37 +382,51 @@ def depth_hinge(
     return g0 + d * v, d if seen else None, keep
 
 
+def off_family(hinge: np.ndarray, planes: np.ndarray) -> float:
+    """How far the axis ``hinge`` (x, y) lies from every axis the leaf's ``planes`` allow: those
+    ``DEPTH_RANGE_M`` behind its front (:func:`_family`), m."""
+    g0, v = _family(planes)
+    d = np.clip((np.asarray(hinge, float)[:2] - g0) @ v / (v @ v), *DEPTH_RANGE_M)
+    return float(np.linalg.norm(hinge[:2] - (g0 + d * v)))
+
+
 def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) -> tuple:
     """``fit`` with the hinge that turns the closed handle onto the opened one (where both were
-    seen, and within ``CHORD_AGREE_M`` of the planes' hinge), and where the hinge came from.
+    seen, and within ``CHORD_AGREE_M`` of an axis the leaf's planes allow), and where the hinge
+    came from.
 
     The planes alone place the hinge on the closed front's line, but a leaf turns about an axis
     inside it, so the turned front meets that line beside the hinge (half the thickness times
     ``tan(angle/2)``: 1-2 cm too far from the handle); the handle seen at rest after the person
-    let go, with the leaf's angle there, pins the axis. Without it, the handle seen while the
-    leaf turned gives the axis's depth behind the front (:func:`depth_hinge`), and without that
-    the planes' least-squares meeting point is the hinge."""
-    opened, deep = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M), None
-    if opened is None or abs(opened[1]) < math.radians(MIN_CHORD_DEG):
-        deep = depth_hinge(fit, grasps, h0, frames)
-        hinge, leaf = deep[0], deep[2][1:]  # and the frames whose planes agree with that axis
-        why = (f"leaf planes, the axis {deep[1]:.3f} m behind (the handle turning)"
-               if deep[1] is not None else "leaf planes' meeting point (the handle not seen "
-               "turned or at rest)")  # fmt: skip
-    else:
+    let go, with the leaf's angle there, pins the axis. That axis must pass the same distance
+    (the depth, ``DEPTH_RANGE_M``) from every plane of the leaf (:func:`off_family`): a far one
+    is an opened handle seen partly or a neighbour. Without it, the handle seen while the leaf
+    turned gives the axis's depth behind the front (:func:`depth_hinge`), and without that the
+    planes' least-squares meeting point is the hinge."""
+    opened = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M)
+    deep = depth_hinge(fit, grasps, h0, frames)
+    rejected = ""
+    if opened is not None and abs(opened[1]) >= math.radians(MIN_CHORD_DEG):
         hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
-        why = "the closed and the opened handle"
-    if np.linalg.norm(hinge - fit.hinge[:2]) > CHORD_AGREE_M:
-        what = ("opened handle's" if deep is None else
-                "turning handle's" if deep[1] is not None else "planes' meeting point's")  # fmt: skip
+        off = off_family(hinge, fit.planes[deep[2]])
+        if off <= CHORD_AGREE_M:
+            centre = np.array([hinge[0], hinge[1], fit.hinge[2]])
+            radius = float(np.linalg.norm(h0[:2] - hinge))
+            return replace(fit, hinge=centre, radius=radius), "the closed and the opened handle"
+        rejected = f"; the opened handle's hinge is {off:.3f} m off the planes' axes"
+    hinge, leaf = deep[0], deep[2][1:]  # and the frames whose planes agree with that axis
+    why = (f"leaf planes, the axis {deep[1]:.3f} m behind (the handle turning)"
+           if deep[1] is not None else "leaf planes' meeting point (the handle not seen "
+           "turned or at rest)")  # fmt: skip
+    if np.linalg.norm(hinge - fit.hinge[:2]) > PLANES_AGREE_M:
+        what = "turning handle's" if deep[1] is not None else "planes' meeting point's"
         return fit, (f"leaf planes (the {what} hinge is "
-                     f"{np.linalg.norm(hinge - fit.hinge[:2]):.3f} m from theirs)")  # fmt: skip
+                     f"{np.linalg.norm(hinge - fit.hinge[:2]):.3f} m from theirs{rejected})")  # fmt: skip
     centre = np.array([hinge[0], hinge[1], fit.hinge[2]])
     radius = float(np.linalg.norm(h0[:2] - hinge))
-    if deep is not None:
-        fit = replace(fit, stamp_ns=fit.stamp_ns[leaf], angle=fit.angle[leaf],
-                      planes=fit.planes[np.r_[True, leaf]])  # fmt: skip
-    return replace(fit, hinge=centre, radius=radius), why
+    fit = replace(fit, stamp_ns=fit.stamp_ns[leaf], angle=fit.angle[leaf],
+                  planes=fit.planes[np.r_[True, leaf]])  # fmt: skip
+    return replace(fit, hinge=centre, radius=radius), why + rejected
 
 
 def earlier_leaf(
@@ -466,17 +501,27 @@ def follows_leaf(
 ) -> Callable[[pd.DataFrame, tuple[int, int], dict], tuple[float, int] | None]:
     """For :func:`doorlog.manip.human.moving_handle`: how closely a track's rows (not covered
     by a hand) follow the closed handle turned with the door leaf its closed front finds
-    (:func:`door_leaf` from the span's start): the median distance, m, and the frames, over
-    the leaf's frames; None without a leaf or rows then."""
+    (:func:`door_leaf` from the span's start), or, where no leaf turned, moved with its front's
+    slide (a drawer, :func:`doorlog.manip.slide.front_slide`): the median distance, m, and the
+    frames, over the leaf's (or slide's) frames; None without either or rows then."""
+    from doorlog.manip.slide import SlideFit, front_slide
 
-    fits: dict[tuple, LeafFit] = {}  # one leaf per closed handle and start
+    fits: dict[tuple, LeafFit | SlideFit] = {}  # one per closed handle and start
     features = features[(features["class"] != HANDLE) & (features.status == "ok")]  # its planes
 
-    def follows(rows: pd.DataFrame, span: tuple[int, int], closed: dict):
-        key = (*_xyz(closed), int(closed["stamp_ns"]), int(closed["until_ns"]), int(span[0]))
+    def fitted(closed: dict, start: int) -> LeafFit | SlideFit:
+        key = (*_xyz(closed), int(closed["stamp_ns"]), int(closed["until_ns"]), int(start))
         if key not in fits:
-            fits[key] = _closed_leaf(grasps, features, closed, span[0])[0]
-        fit = fits[key]
+            fit, held = _closed_leaf(grasps, features, closed, start)
+            if fit.status != "ok" and held is not None:  # no leaf turned: a drawer's front?
+                window = (int(closed["stamp_ns"]), int(closed["until_ns"]))
+                slid = front_slide(features, _xyz(closed), held, window, start)
+                fit = slid if slid.status == "ok" else fit
+            fits[key] = fit
+        return fits[key]
+
+    def follows(rows: pd.DataFrame, span: tuple[int, int], closed: dict):
+        fit = fitted(closed, span[0])
         if fit.status != "ok":
             return None
         from doorlog.manip.human import uncovered
@@ -487,7 +532,10 @@ def follows_leaf(
         if not len(seen):
             return None
         h0 = _xyz(closed)
-        at = leaf_positions(fit, h0, np.interp(seen.stamp_ns, fit.stamp_ns, fit.angle))
+        if isinstance(fit, SlideFit):
+            at = h0 + np.interp(seen.stamp_ns, fit.stamp_ns, fit.slide)[:, None] * fit.direction
+        else:
+            at = leaf_positions(fit, h0, np.interp(seen.stamp_ns, fit.stamp_ns, fit.angle))
         off = np.linalg.norm(seen[["x", "y", "z"]].to_numpy(float) - at, axis=1)
         return float(np.median(off)), int(seen.stamp_ns.nunique())
 
