@@ -386,8 +386,9 @@ def off_family(hinge: np.ndarray, planes: np.ndarray) -> float:
     """How far the axis ``hinge`` (x, y) lies from every axis the leaf's ``planes`` allow: those
     ``DEPTH_RANGE_M`` behind its front (:func:`_family`), m."""
     g0, v = _family(planes)
-    d = np.clip((np.asarray(hinge, float)[:2] - g0) @ v / (v @ v), *DEPTH_RANGE_M)
-    return float(np.linalg.norm(hinge[:2] - (g0 + d * v)))
+    h = np.asarray(hinge, float)[:2]
+    d = np.clip((h - g0) @ v / (v @ v), *DEPTH_RANGE_M)
+    return float(np.linalg.norm(h - (g0 + d * v)))
 
 
 def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) -> tuple:
