@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     ty = pd.concat(all_t).to_numpy()
     print("handle error by handle type (free rows): " + ", ".join(
         f"{t} {h[fr & (ty == t)].median():.2f} cm (n={int((fr & (ty == t)).sum())})"
-        for t in sorted(set(ty))))  # fmt: skip
+        for t in sorted(set(ty), key=str)))  # fmt: skip
     return 0
 
 

@@ -41,6 +41,8 @@ handle:
                            # bar); not when they run on past the grown box (a hand, an open drawer)
   grow_margin: 0.25        # m at the handle's depth: the box grown by this on every side
   grow_max_points: 40000   # grown box pixels looked at (a pixel stride keeps at most these)
+  noise_sigmas: 3.0        # grown: handle pixels stand above the panel's depth noise around the
+                           # box (median + this many robust std; far views' quantisation; 0: off)
   max_above: 0.03          # m, grown: pixels farther out than the handle (the box's median height)
                            # by this are a hand or an arm over it, not the handle (0: off)
   max_door_distance: 0.25  # m, handle outside every door box and farther from every door plane

@@ -293,3 +293,40 @@ def test_a_hand_over_a_handle_is_flagged_not_tracked():
     assert covered.tolist() == [False] * 5 + [True] * 4 + [False]
     assert (ids == 0).all()
     np.testing.assert_allclose(done, pos)
+
+
+def _quantised(depth: np.ndarray, step_px: float = 0.125, fb: float = 500.0 * 0.075) -> np.ndarray:
+    """A structured-light sensor's depth: disparity ``fb / z`` in steps of ``step_px`` pixels."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (fb / (np.round(fb / depth / step_px) * step_px)).astype(np.float32)
+
+
+def test_a_far_lever_stands_out_of_the_panels_quantised_depth():
+    from doorlog.geometry.fallbacks import surface_floor
+
+    # a lever 6 cm off a panel at about 2.6 m: the sensor's depth there comes in 2.3 cm steps
+    # (plus 8 mm noise), so the panel's own pixels reach past the 2 cm lower bound and, grouped
+    # by the closing, run over the grown box
+    c = GraspConfig()
+    off = dataclasses.replace(c, handle=dataclasses.replace(c.handle, noise_sigmas=0.0))
+    scale = 1.3  # the whole scene 30 % farther
+    for seed in (11, 12, 13):
+        depth, dets, truth = scene(
+            noise=0.008, seed=seed, handles={"lever": (0.25, 0, 0.05, 0.01, 0.06)}
+        )
+        depth, lever = _quantised(depth * scale), truth["lever"] * scale
+        f = frame_features(dets, depth, K, c)[1]
+        g = frame_features(dets, depth, K, off)[1]
+        assert f.status == OK and f.grown
+        assert np.linalg.norm(f.position_cam - lever) < 0.015  # 1 cm of it: depth_offset
+        assert g.status == OK and not g.grown  # without the floor: the box's voxels only
+    # the floor: a tilted panel at 2.6 m, 8 mm noise, depth in 2.3 cm steps: about 3 sigma
+    r = np.random.default_rng(0)
+    z = 2.6 + 0.3 * r.uniform(-0.5, 0.5, 5000)
+    far = _quantised((z + r.normal(0.0, 0.008, z.shape)).astype(np.float32)) - z
+    assert 0.015 < surface_floor(far, 3.0) < 0.05 and surface_floor(far, 0.0) == 0.0
+    # a near panel (1 mm noise) with a gap behind it and a bar's ends in front in its band:
+    # no noise, no floor above the 2 cm bound
+    near = np.concatenate([r.normal(0.0, 0.001, 800), np.full(150, -0.04), np.full(150, 0.04)])
+    assert surface_floor(near, 3.0) < 0.01
+    assert surface_floor(np.zeros(5), 3.0) == 0.0  # too few pixels: no floor

@@ -289,6 +289,51 @@ def test_the_closed_handle_skips_partial_views_and_neighbours():
     assert closed["track"] == 1 and "none seen before" in closed["reason"]
 
 
+def test_the_closed_view_leaves_out_rows_a_hand_touched():
+    rng = np.random.default_rng(6)
+    obs = observations(rng).assign(touched=False)
+    # the last 10 frames before the span: a hand grips the knob, one blob with it that stands
+    # 2 cm further out and 4 cm lower (not covered: within max_above of the handle's height)
+    first = obs[obs.track == 0].stamp_ns.sort_values().unique()
+    held = (obs.track == 0) & obs.stamp_ns.isin(first[-10:])
+    obs.loc[held, ["z", "height", "touched"]] = [H0[2] - 0.04, obs.height.max() + 0.02, True]
+    pos, used = steady_position(obs[obs.track == 0], None, first=True)
+    assert np.linalg.norm(pos - H0) < 0.005 and not set(used) & set(first[-10:])
+    # without the column the taller rows win the height test: the hand's position
+    plain = obs[obs.track == 0].drop(columns="touched")
+    assert abs(steady_position(plain, None, first=True)[0][2] - (H0[2] - 0.04)) < 0.005
+    # a handle touched in every frame keeps its rows
+    all_held = obs[obs.track == 0].assign(touched=True)
+    assert len(steady_position(all_held, None, first=True)[1]) > 0
+
+
+def test_the_closed_view_ends_where_a_hand_moved_the_handle():
+    from doorlog.manip.human import before_touch
+
+    rng = np.random.default_rng(7)
+    obs = observations(rng)
+    # from frame 35 the hand presses the lever: the track's centroid 3 cm lower, its height
+    # the same (no touched column, nothing covered): the door does not move before frame 50
+    pressed = (obs.track == 0) & (obs.stamp_ns >= 35 * FRAME_NS)
+    obs.loc[pressed, "z"] -= 0.03
+    g = obs[obs.track == 0]
+    kept = before_touch(g, 5)
+    assert kept.stamp_ns.max() == 34 * FRAME_NS
+    moving = obs[obs.track == 1]
+    span = (int(45 * FRAME_NS), int(125 * FRAME_NS))
+    closed = closed_handle(obs, moving, span, HumanDemoConfig())
+    assert closed["track"] == 0 and closed["until_ns"] < 35 * FRAME_NS
+    assert np.linalg.norm([closed["x"], closed["y"], closed["z"]] - H0) < 0.005
+    # partial views every other frame (4 cm aside) are no touch: nothing is cut
+    part = obs[obs.track == 0].copy()
+    part.loc[part.stamp_ns // FRAME_NS % 2 == 1, "y"] += 0.04
+    assert len(before_touch(part[part.stamp_ns < 35 * FRAME_NS], 5)) == 35
+    # a move within the first frames leaves too few: all rows are kept
+    assert len(before_touch(g[g.stamp_ns >= 32 * FRAME_NS], 5)) == len(
+        g[g.stamp_ns >= 32 * FRAME_NS]
+    )
+
+
 def test_chord_hinge_is_the_rotation_centre():
     rng = np.random.default_rng(5)
     for _ in range(20):

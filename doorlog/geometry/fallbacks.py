@@ -163,6 +163,23 @@ def _occluded_ends(
     return axis, length, int(sum(hits))
 
 
+def surface_floor(height: np.ndarray, sigmas: float, band: float = 0.05) -> float:
+    """Height above the door plane below which its own depth noise lies, from ``height`` (the
+    grown box's pixels around a handle box): their median plus ``sigmas`` robust standard
+    deviations (1.4826 x the median absolute deviation: gaps, edges and the handle's own ends
+    around a near box are no noise), over those within ``band`` of the plane (what stands
+    farther out is no door surface).
+    A far panel's depth is quantised in steps of centimetres (``z^2 / (f b)`` of a disparity
+    step), so its pixels reach past a fixed ``handle.min_height`` and, grouped, run over the
+    whole panel. 0 when ``sigmas`` is 0 or too few pixels lie in the band."""
+    h = height[np.isfinite(height)]
+    h = h[np.abs(h) <= band]
+    if sigmas <= 0 or len(h) < 20:
+        return 0.0
+    med = float(np.median(h))
+    return med + sigmas * 1.4826 * float(np.median(np.abs(h - med)))
+
+
 def grown_handle(
     det: Detection,
     plane_n: np.ndarray,
@@ -182,14 +199,21 @@ def grown_handle(
     box's points) when no component reaches into the box, when they run to a side of the
     grown box inside the image (the handle goes on, or they are an open drawer, a door edge) or
     are longer than ``fallbacks.proposal_max_length``. The ends a hand hides are counted
-    (:func:`_occluded_ends`)."""
+    (:func:`_occluded_ends`). The components are grouped from the pixels above the panel's own
+    depth noise around the box where that reaches above ``min_height``
+    (:func:`surface_floor`, ``handle.noise_sigmas``: a far panel's quantised depth, whose
+    pixels the closing would join over the whole panel and between neighbouring handles); the
+    handle is then their pixels above ``min_height`` within the closing's reach (the bases of
+    a bar)."""
     hc = cfg.handle
     a = _around(det, depth, k, hc.grow_margin, hc.grow_max_points)
     if a is None:
         return None
     with np.errstate(invalid="ignore"):
         height = plane_d - a.grid @ plane_n
-        mask = (height >= hc.min_height) & (height <= hc.max_height)
+        band = (height >= hc.min_height) & (height <= hc.max_height)
+        low = max(hc.min_height, surface_floor(height[~a.in_box], hc.noise_sigmas))
+        mask = band & (height >= low)
         near = np.zeros(mask.shape, bool)
         if hc.max_above > 0 and (a.in_box & mask).any():
             near = height > float(np.percentile(height[a.in_box & mask], 20)) + hc.max_above
@@ -197,10 +221,12 @@ def grown_handle(
     if near.any():  # a hand over the handle (not a flying pixel), and the fingers around it
         near = cv2.morphologyEx(near.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         kn = np.ones((2 * max(1, round(px * 0.015)) + 1,) * 2, np.uint8)
-        mask &= ~cv2.dilate(near, kn).astype(bool)
+        hand = cv2.dilate(near, kn).astype(bool)
+        mask &= ~hand
+        band &= ~hand
         near = near.astype(bool)
-    kw = 2 * max(2, round(px * 0.015)) + 1
-    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((kw, kw), np.uint8))
+    kw = np.ones((2 * max(2, round(px * 0.015)) + 1,) * 2, np.uint8)
+    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, kw)
     lab = cv2.connectedComponents(closed, connectivity=8)[1]
     ids = np.unique(lab[a.in_box & mask])
     ids = ids[ids > 0]
@@ -215,7 +241,10 @@ def grown_handle(
     sides = (seg[0, :].any(), seg[-1, :].any(), seg[:, 0].any(), seg[:, -1].any())
     if any(s and i for s, i in zip(sides, inside, strict=True)):
         return None
-    seg &= mask
+    if low > hc.min_height:  # the handle's pixels nearer the panel, by the grouped ones
+        seg = cv2.dilate(seg.astype(np.uint8), kw).astype(bool) & band
+    else:
+        seg &= mask
     p = a.grid[seg]
     if len(p) < hc.min_points:
         return None

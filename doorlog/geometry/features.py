@@ -144,19 +144,20 @@ def _handle_points(
     height = plane_d - feat.points @ plane_n  # > 0 in front of the plane
     sel = (height >= hc.min_height) & (height <= hc.max_height)
     feat.n_handle = int(sel.sum())
-    if feat.n_handle < hc.min_points:
+    pts = feat.points[sel]
+    # the whole handle from every pixel, also where the voxel grid kept too few of a small or
+    # far one (a knob's few voxels average with the panel's behind it)
+    whole = grown_handle(feat.det, plane_n, plane_d, *image, cfg) if hc.grow and image else None
+    if whole is None and feat.n_handle < hc.min_points:
         feat.status = f"no handle points off the door plane ({feat.n_handle} < {hc.min_points})"
         feat.position_cam = _NAN3.copy()
         return
-    pts = feat.points[sel]
-    if hc.grow and image is not None:
-        whole = grown_handle(feat.det, plane_n, plane_d, *image, cfg)
-        if whole is not None and whole.cut and hc.reject_cut:
+    if whole is not None:
+        if whole.cut and hc.reject_cut:
             feat.status = "handle cut by the image border (its points run to the border)"
-        if whole is not None:
-            pts, feat.grown, feat.n_handle = whole.points, True, len(whole.points)
-            feat.axis_cam, feat.length = whole.axis, whole.length
-            feat.occluded_ends, feat.touched = whole.occluded_ends, whole.touched
+        pts, feat.grown, feat.n_handle = whole.points, True, len(whole.points)
+        feat.axis_cam, feat.length = whole.axis, whole.length
+        feat.occluded_ends, feat.touched = whole.occluded_ends, whole.touched
     c = pts.mean(axis=0)
     feat.height = float(plane_d - c @ plane_n)
     # the camera sees the front of the grip only: its centroid lies behind the visible points

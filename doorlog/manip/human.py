@@ -215,10 +215,12 @@ def motion_span(
 
 STAYED_M = 0.03  # a track seen this near its closed position after the motion did not move
 XYZ = ["x", "y", "z"]
-OWN = ("track", "covered", "height")  # observation columns the trajectory does not keep
+OWN = ("track", "covered", "height", "touched")  # observation columns the trajectory drops
 FLICKER = 3  # steady_position: frames looked at per frame used
 HEIGHT_TOL_M = 0.01  # ... rows this far below the whole handle's height are a part of it
 HIDDEN_FOLLOW_M = 0.06  # _hidden_motion: a still handle this near where the leaf took one
+TOUCH_M = 0.02  # before_touch: a still handle's track this far from its first place was touched
+TOUCH_RUN = 3  # ... in this many frames in a row
 
 
 def steady_position(
@@ -231,7 +233,14 @@ def steady_position(
     A handle seen whole stands furthest from its door; a view of part of it (a lever's rose, a
     bar cut by the box) sits closer and centimetres off. With ``height`` (the grasp stage's
     ``handle_height_m``), of the ``FLICKER`` x ``frames`` first (last) frames only the rows
-    within ``HEIGHT_TOL_M`` of their 90th percentile height count."""
+    within ``HEIGHT_TOL_M`` of their 90th percentile height count. With ``touched`` (something
+    nearer by the handle: a hand reaching it, pressing a lever, gripping a knob, whose points
+    merge with the handle's and stand out further), only the untouched rows when they hold
+    ``frames`` frames (``FLICKER`` without ``frames``)."""
+    if "touched" in rows:
+        free = rows[~rows["touched"].to_numpy(bool)]
+        if free.stamp_ns.nunique() >= (FLICKER if frames is None else frames):
+            rows = free
     stamps = np.unique(rows.stamp_ns.to_numpy())
     frames = len(stamps) if frames is None else frames
     pick = stamps[: FLICKER * frames] if first else stamps[-FLICKER * frames :]
@@ -242,6 +251,26 @@ def steady_position(
     stamps = np.unique(sel.stamp_ns.to_numpy())
     used = stamps[:frames] if first else stamps[-frames:]
     return np.median(sel[sel.stamp_ns.isin(used)][XYZ].to_numpy(float), axis=0), used
+
+
+def before_touch(rows: pd.DataFrame, keep: int) -> pd.DataFrame:
+    """The rows of a still handle's track (``stamp_ns, x, y, z``) before it first left its
+    first frames' place: per frame the median position, and from the first of ``TOUCH_RUN``
+    frames in a row farther than ``TOUCH_M`` from the median of its first ``FLICKER`` x
+    ``keep`` frames on, the rows are left out. The hand that reaches a handle, presses its lever
+    or grips its knob merges with it, and the track's centroid moves centimetres before the
+    door does; partial views of the handle alone flicker. All the rows when fewer than ``keep``
+    frames would remain."""
+    by = rows.groupby("stamp_ns")[XYZ].median()  # in time order
+    stamps, per = by.index.to_numpy(), by.to_numpy(float)
+    if len(stamps) <= keep:
+        return rows
+    ref = np.median(per[: FLICKER * keep], axis=0)
+    far = np.linalg.norm(per - ref, axis=1) > TOUCH_M
+    run = np.convolve(far.astype(int), np.ones(TOUCH_RUN, int), "valid") == TOUCH_RUN
+    if not run.any() or int(np.argmax(run)) < keep:
+        return rows
+    return rows[rows.stamp_ns.to_numpy() < stamps[int(np.argmax(run))]]
 
 
 def uncovered(rows: pd.DataFrame) -> pd.DataFrame:
@@ -290,7 +319,7 @@ def closed_handle(
     for t, rows in before.groupby("track"):
         if rows.stamp_ns.nunique() < cfg.closed_frames:
             continue  # a glimpse is not a view of the closed handle
-        pos, frames = steady_position(rows, None, first=True)
+        pos, frames = steady_position(before_touch(rows, cfg.closed_frames), None, first=True)
         if not _stayed(after, pos, cfg):
             found.append((int(frames[0]), int(t), pos, frames))
     if found:
@@ -396,10 +425,12 @@ def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) 
                f"{len(moving)} track(s) seen moving"), seen  # fmt: skip
 
 
-def _still_view(t: int, before: pd.DataFrame) -> tuple[tuple[int, int], dict, np.ndarray]:
-    """(span, closed handle, position) of track ``t`` seen closed in the rows ``before``: the
-    span is the last frame it was seen there."""
-    pos, frames = steady_position(before, None, first=True)
+def _still_view(
+    t: int, before: pd.DataFrame, keep: int
+) -> tuple[tuple[int, int], dict, np.ndarray]:
+    """(span, closed handle, position) of track ``t`` seen closed in the rows ``before`` (until
+    a hand touched it, :func:`before_touch`): the span is the last frame it was seen there."""
+    pos, frames = steady_position(before_touch(before, keep), None, first=True)
     return (int(frames[-1]), int(frames[-1])), {
         "x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2]),
         "stamp_ns": int(frames[0]), "until_ns": int(frames[-1]), "track": int(t),
@@ -422,7 +453,7 @@ def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -
         before = before[before.stamp_ns.to_numpy() < s0]
         if moved or before.stamp_ns.nunique() < cfg.closed_frames:
             continue
-        span, view, pos = _still_view(t, before)
+        span, view, pos = _still_view(t, before, cfg.closed_frames)
         if not _stayed(after, pos, cfg):
             out[t] = (span, view)
     return out
@@ -478,7 +509,7 @@ def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows:
             if np.unique(cs[k:][there]).size >= cfg.closed_frames:
                 continue  # its own track goes on where it was: it did not move
             if (c, k) not in views:
-                views[(c, k)] = _still_view(c, cg.iloc[:k])
+                views[(c, k)] = _still_view(c, cg.iloc[:k], cfg.closed_frames)
             span, view, pos = views[(c, k)]
             if _stayed(after, pos, cfg):
                 continue  # still seen at its place: it did not move

@@ -282,6 +282,7 @@ def opened_handle(
         "stamp_ns": ok.stamp_ns.to_numpy(), "x": ok.handle_x.to_numpy(float),
         "y": ok.handle_y.to_numpy(float), "z": ok.handle_z.to_numpy(float),
         "height": ok.handle_height_m.to_numpy(float),
+        "touched": ok["touched"].fillna(False).to_numpy(bool) if "touched" in ok else False,
     })  # fmt: skip
     at = np.full(len(rows), final)
     rows = rows[leaf_offset(fit, h0, at, rows[["x", "y", "z"]].to_numpy()) <= gate]

@@ -83,7 +83,7 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
     """Per-frame handle centroids in odom from the grasp stage's ``grasps.parquet``, with their
     track (``handle_id``) and handle frame orientation (``handle_q*``: it turns with the leaf);
     rows a hand covers (``covered``: the hand's points, on the track of the handle it holds)
-    too, for the motion only."""
+    too, for the motion only; ``touched``: something nearer lay by the handle (a hand)."""
     if not grasps.is_file():
         raise DoorlogError(
             f"{grasps}: no grasp-stage output (run `doorlog grasp LOG --out DIR` first)"
@@ -100,6 +100,7 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
             **{c: g[c].to_numpy(float) for c in HANDLE_Q},
             "covered": g.status.eq(COVERED).to_numpy(bool),
             "height": g.handle_height_m.to_numpy(float),
+            "touched": g.touched.fillna(False).to_numpy(bool),
         }
     )
 
