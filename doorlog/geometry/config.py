@@ -63,8 +63,9 @@ class HandleConfig:
     grow: bool = True  # the handle's points grown beyond its box to the whole handle (fallbacks)
     grow_margin: float = 0.25  # m at the handle's depth, the box grown by this on every side
     grow_max_points: int = 40000  # grown box pixels looked at (a pixel stride keeps at most these)
-    # grown: handle pixels lie above the panel's depth noise around the box, its median plus this
-    # many standard deviations, where that exceeds min_height (far views; 0: off)
+    # grown: handles are grouped from the pixels above the panel's depth noise around the box,
+    # its median plus this many robust standard deviations, where that exceeds min_height (a far
+    # panel's quantised depth; 0: off)
     noise_sigmas: float = 3.0
     max_above: float = (
         0.03  # m, grown: pixels farther out than the handle by this are a hand (0: off)
