@@ -273,6 +273,17 @@ def before_touch(rows: pd.DataFrame, keep: int) -> pd.DataFrame:
     return rows[rows.stamp_ns.to_numpy() < stamps[int(np.argmax(run))]]
 
 
+def grasp_positions(g: pd.DataFrame) -> pd.DataFrame:
+    """``stamp_ns, x, y, z, height, touched`` of grasp-stage rows (``grasps.parquet``
+    columns; ``touched`` False where the table has none)."""
+    return pd.DataFrame({
+        "stamp_ns": g.stamp_ns.to_numpy(np.int64), "x": g.handle_x.to_numpy(float),
+        "y": g.handle_y.to_numpy(float), "z": g.handle_z.to_numpy(float),
+        "height": g.handle_height_m.to_numpy(float),
+        "touched": g["touched"].fillna(False).to_numpy(bool) if "touched" in g else False,
+    })  # fmt: skip
+
+
 def uncovered(rows: pd.DataFrame) -> pd.DataFrame:
     """The rows no hand covers (all of them without a ``covered`` column)."""
     return rows[~rows.covered] if "covered" in rows else rows

@@ -275,15 +275,11 @@ def opened_handle(
     None with fewer frames."""
     final = float(np.median(fit.angle[-frames:]))
     rest = fit.stamp_ns[np.abs(fit.angle - final) <= math.radians(MONOTONE_DEG / 5)]
-    from doorlog.manip.human import steady_position
+    from doorlog.manip.human import grasp_positions, steady_position
 
-    ok = grasps[(grasps.status == "ok") & (grasps.stamp_ns.to_numpy() >= rest.min())]
-    rows = pd.DataFrame({
-        "stamp_ns": ok.stamp_ns.to_numpy(), "x": ok.handle_x.to_numpy(float),
-        "y": ok.handle_y.to_numpy(float), "z": ok.handle_z.to_numpy(float),
-        "height": ok.handle_height_m.to_numpy(float),
-        "touched": ok["touched"].fillna(False).to_numpy(bool) if "touched" in ok else False,
-    })  # fmt: skip
+    rows = grasp_positions(
+        grasps[(grasps.status == "ok") & (grasps.stamp_ns.to_numpy() >= rest.min())]
+    )
     at = np.full(len(rows), final)
     rows = rows[leaf_offset(fit, h0, at, rows[["x", "y", "z"]].to_numpy()) <= gate]
     if rows.stamp_ns.nunique() < frames:

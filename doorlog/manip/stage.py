@@ -12,7 +12,7 @@ from doorlog.config import LogConfig
 from doorlog.errors import DoorlogError
 from doorlog.io import open_log
 from doorlog.manip.config import ManipConfig
-from doorlog.manip.human import moving_handle
+from doorlog.manip.human import grasp_positions, moving_handle
 from doorlog.manip.session import analyse_session
 from doorlog.outputs import ArticulationResult, TrajectorySummary, write_output
 from doorlog.schemas import (
@@ -90,18 +90,10 @@ def handle_observations(grasps: Path) -> pd.DataFrame:
         )
     g = read_table(grasps, GRASPS)
     g = g[g.status.isin([OK, COVERED])]
-    return pd.DataFrame(
-        {
-            "stamp_ns": g.stamp_ns.to_numpy(np.int64),
-            "x": g.handle_x.to_numpy(),
-            "y": g.handle_y.to_numpy(),
-            "z": g.handle_z.to_numpy(),
-            "track": g.handle_id.fillna(-1).to_numpy(np.int64),
-            **{c: g[c].to_numpy(float) for c in HANDLE_Q},
-            "covered": g.status.eq(COVERED).to_numpy(bool),
-            "height": g.handle_height_m.to_numpy(float),
-            "touched": g.touched.fillna(False).to_numpy(bool),
-        }
+    return grasp_positions(g).assign(
+        track=g.handle_id.fillna(-1).to_numpy(np.int64),
+        **{c: g[c].to_numpy(float) for c in HANDLE_Q},
+        covered=g.status.eq(COVERED).to_numpy(bool),
     )
 
 
