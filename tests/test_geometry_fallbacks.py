@@ -330,3 +330,19 @@ def test_a_far_lever_stands_out_of_the_panels_quantised_depth():
     near = np.concatenate([r.normal(0.0, 0.001, 800), np.full(150, -0.04), np.full(150, 0.04)])
     assert surface_floor(near, 3.0) < 0.01
     assert surface_floor(np.zeros(5), 3.0) == 0.0  # too few pixels: no floor
+
+
+def test_a_neighbouring_knob_grazing_a_loose_box_is_not_grown_into_it():
+    from doorlog.geometry.detections import Detection
+
+    # two cabinet knobs 10 cm apart (6 cm wide, 5 cm off the door: a 4 cm gap between them);
+    # the detector's box on the first runs 3 px onto the second
+    knobs = {"a": (0.1, 0.1, 0.03, 0.03, 0.05), "b": (0.2, 0.1, 0.03, 0.03, 0.05)}
+    for seed in (21, 22, 23):
+        depth, dets, truth = scene(seed=seed, handles=knobs)
+        door, a, b = dets
+        loose = Detection(0, "handle", 0.9, a.x1, a.y1, b.x1 + 2 + 3, a.y2, "a")
+        f = frame_features([door, loose], depth, K, _grow(True))[1]
+        assert f.status == OK and f.grown
+        assert np.linalg.norm(f.position_cam - truth["a"]) < 0.015  # not between the two
+        assert f.length < 0.09  # one knob, not both (16 cm)

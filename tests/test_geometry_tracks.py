@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from doorlog.geometry.tracks import associate
+from doorlog.geometry.tracks import associate, duplicates
 
 GATE = 0.1
 
@@ -128,3 +128,18 @@ def test_a_track_that_never_grew_to_a_whole_handle_needs_more_frames():
     short = _tracked(6, {0: 3, 1: 3})  # a 6-frame log: at most half of it is asked for
     _unconfirmed(short, np.zeros(len(short), bool), GraspConfig())
     assert (short.status[short.stamp_ns.index >= 6] == "ok").all()
+
+
+def test_two_knobs_side_by_side_are_no_pieces_of_one_bar():
+    # two knobs 10 cm apart whose loose boxes (a little wider than tall) touch in line
+    stamps = np.array([1, 1])
+    pos = np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]])
+    rank = np.array([0.65, 0.6])
+    boxes = np.array([[331.0, 233.0, 353.0, 246.0], [316.0, 233.0, 336.0, 246.0]])
+    valid = np.ones(2, bool)
+    assert duplicates(stamps, pos, rank, valid, 0.04, boxes).tolist() == [-1, 0]
+    both = np.array([True, True])
+    assert duplicates(stamps, pos, rank, valid, 0.04, boxes, compact=both).tolist() == [-1, -1]
+    # one of them elongated (a piece of a bar), or a hand by it: pieces of one bar as before
+    one = np.array([True, False])
+    assert duplicates(stamps, pos, rank, valid, 0.04, boxes, compact=one).tolist() == [-1, 0]

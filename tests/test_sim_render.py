@@ -140,20 +140,36 @@ def test_structured_light_noise(setup):
     assert 0.005 < 1 - valid.mean() < 0.4  # some dropouts, not too many
     err = noisy.depth_mm[valid].astype(float) - clean.depth_mm[valid]
     z = clean.depth_mm[valid] / 1000.0
-    near, far = z < 1.5, z > 2.5
-    assert near.sum() > 100 and far.sum() > 100
-    assert np.abs(err[far]).mean() > np.abs(err[near]).mean()  # noise grows with distance
+    near = z < 1.5
+    # the same door from farther back: its depth noise grows with distance
+    h = scene.door("room_door").handle_frame()
+    a = h[:3, 2]
+    base = np.array([*(h[:2, 3] - a[:2] * 3.0), math.atan2(a[1], a[0])])
+    pan, tilt = look_at(base, 0.0, h[:3, 3])
+    back = HSRModel().frame_pose(
+        {"head_pan_joint": pan, "head_tilt_joint": tilt},
+        "head_rgbd_sensor_rgb_frame",
+        BasePose(*base),
+    )
+    clean_b = renderer.render(state, back, None)
+    noisy_b = renderer.render(state, back, np.random.default_rng(0))
+    valid_b = (noisy_b.depth_mm > 0) & (clean_b.depth_mm > 0)
+    err_b = noisy_b.depth_mm[valid_b].astype(float) - clean_b.depth_mm[valid_b]
+    far = clean_b.depth_mm[valid_b] / 1000.0 > 2.5
+    assert near.sum() > 10_000 and far.sum() > 10_000
+    assert np.abs(err_b[far]).mean() > np.abs(err[near]).mean()  # noise grows with distance
     assert np.abs(np.median(err)) < 3.0
-    # edges drop out more often than flat areas
-    zt = clean.depth_true
-    jump = np.zeros_like(valid)
+    # edges (in the view from farther back) drop out more often than flat areas
+    zt = clean_b.depth_true
+    jump = np.zeros_like(valid_b)
     jump[:, 1:] = np.abs(np.diff(zt, axis=1)) > 0.2
-    drop = noisy.depth_mm == 0
+    drop = noisy_b.depth_mm == 0
+    assert jump.sum() > 100
     assert drop[jump].mean() > 3 * drop[~jump].mean()
     # out-of-range is invalid; images are the expected types
     assert noisy.rgb.dtype == np.uint8 and noisy.rgb.shape == (480, 640, 3)
     assert noisy.depth_mm.dtype == np.uint16
-    assert (noisy.depth_mm[np.isinf(zt)] == 0).all()
+    assert (noisy_b.depth_mm[np.isinf(zt)] == 0).all()
 
 
 @pytest.mark.parametrize("dark", [1.0, 0.0])

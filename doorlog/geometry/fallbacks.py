@@ -163,6 +163,10 @@ def _occluded_ends(
     return axis, length, int(sum(hits))
 
 
+MIN_INSIDE = 0.5  # a component (not the box's main one) with less of itself in the box only
+# grazes it: a neighbouring knob 4 cm away whose edge a loose box takes in
+
+
 def surface_floor(height: np.ndarray, sigmas: float, band: float = 0.05) -> float:
     """Height above the door plane below which its own depth noise lies, from ``height`` (the
     grown box's pixels around a handle box): their median plus ``sigmas`` robust standard
@@ -188,23 +192,24 @@ def grown_handle(
     k: np.ndarray,
     cfg: GraspConfig,
 ) -> GrownHandle | None:
-    """The whole handle whose box is ``det``, on a door plane ``n . p = d`` (``n`` away from
-    the camera). The pixels ``handle.min_height``-``max_height`` in front of the plane, and at
-    most ``handle.max_above`` in front of the handle itself (the lowest fifth of the box's
-    band pixels' heights: what lies farther out is a hand or an arm over it), over the box grown by
-    ``handle.grow_margin`` on every side, are grouped into components (a closing about 3 cm
-    wide bridges depth dropouts, as on a dark bar); the components that reach into the box are
-    the handle. Every pixel (up to ``handle.grow_max_points``), not a voxel grid: a dark bar
-    keeps a fifth of its depth, and the centroid of a few voxels jumps along it. None (keep the
-    box's points) when no component reaches into the box, when they run to a side of the
-    grown box inside the image (the handle goes on, or they are an open drawer, a door edge) or
-    are longer than ``fallbacks.proposal_max_length``. The ends a hand hides are counted
+    """The whole handle whose box is ``det``, on a door plane ``n . p = d`` (``n`` away from the
+    camera). The pixels ``handle.min_height``-``max_height`` in front of the plane, and at most
+    ``handle.max_above`` in front of the handle itself (the lowest fifth of the box's band
+    pixels' heights: what lies farther out is a hand or an arm over it), over the box grown by
+    ``handle.grow_margin`` on every side, are grouped into components (a closing about 3 cm wide
+    bridges depth dropouts, as on a dark bar); the components that reach into the box are the
+    handle: the one with most pixels in it, and others with at least ``MIN_INSIDE`` of their
+    pixels in it (not a neighbour's edge that a loose box takes in). Every pixel (up to
+    ``handle.grow_max_points``), not a voxel grid: a dark bar keeps a fifth of its depth, and
+    the centroid of a few voxels jumps along it. None (keep the box's points) when no component
+    reaches into the box, when they run to a side of the grown box inside the image (the handle
+    goes on, or they are an open drawer, a door edge) or are longer than
+    ``fallbacks.proposal_max_length``. The ends a hand hides are counted
     (:func:`_occluded_ends`). The components are grouped from the pixels above the panel's own
-    depth noise around the box where that reaches above ``min_height``
-    (:func:`surface_floor`, ``handle.noise_sigmas``: a far panel's quantised depth, whose
-    pixels the closing would join over the whole panel and between neighbouring handles); the
-    handle is then their pixels above ``min_height`` within the closing's reach (the bases of
-    a bar)."""
+    depth noise around the box where that reaches above ``min_height`` (:func:`surface_floor`,
+    ``handle.noise_sigmas``: a far panel's quantised depth, whose pixels the closing would join
+    over the whole panel and between neighbouring handles); the handle is then their pixels
+    above ``min_height`` within the closing's reach (the bases of a bar)."""
     hc = cfg.handle
     a = _around(det, depth, k, hc.grow_margin, hc.grow_max_points)
     if a is None:
@@ -228,10 +233,12 @@ def grown_handle(
     kw = np.ones((2 * max(2, round(px * 0.015)) + 1,) * 2, np.uint8)
     closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, kw)
     lab = cv2.connectedComponents(closed, connectivity=8)[1]
-    ids = np.unique(lab[a.in_box & mask])
-    ids = ids[ids > 0]
+    ids, inside_px = np.unique(lab[a.in_box & mask], return_counts=True)
+    inside_px, ids = inside_px[ids > 0], ids[ids > 0]
     if not len(ids):
         return None
+    share = inside_px / np.bincount(lab[mask])[ids]  # of each component's pixels, in the box
+    ids = ids[(inside_px == inside_px.max()) | (share >= MIN_INSIDE)]
     seg = np.isin(lab, ids)
     # the grown box's sides: inside the image a segment there goes on beyond it; at the image
     # border the handle is cut by it (its visible part's centroid is not the handle's)

@@ -393,6 +393,11 @@ def assign_tracks(
         features[["stamp_ns", "det_index", "x1", "y1", "x2", "y2", "handle_grown"]], how="left"
     )
     xyxy = per_row[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    compact = (
+        per_row["handle_grown"].fillna(False).to_numpy(bool)
+        & (grasps["occluded_ends"].fillna(0).to_numpy() == -1)
+        & ~grasps["touched"].fillna(False).to_numpy(bool)
+    )
     dup = duplicates(
         grasps["stamp_ns"].to_numpy(),
         pos,
@@ -401,6 +406,7 @@ def assign_tracks(
         cfg.tracks.duplicate_radius,
         xyxy,
         cfg.tracks.gate,
+        compact,
     )
     is_dup = dup >= 0
     if is_dup.any():

@@ -54,13 +54,17 @@ def duplicates(
     radius: float,
     boxes: np.ndarray | None = None,
     gate: float = 0.1,
+    compact: np.ndarray | None = None,
 ) -> np.ndarray:
     """Index of the row each ``valid`` row duplicates (-1: none): within one frame, a handle
     closer than ``radius`` to a better-ranked one (higher ``rank``) is the same physical handle
     seen by two boxes; so is one within ``2 gate`` whose image box (``boxes``, xyxy) lies
     mostly (over half of the smaller box) on the other's, or in line with it as another piece of
-    one bar (:func:`pieces_of_one_bar`): boxes on parts of a long bar."""
+    one bar (:func:`pieces_of_one_bar`): boxes on parts of a long bar. Two rows both
+    ``compact`` (seen whole, no hand by them, not elongated: two knobs side by side, whose
+    boxes are a little wider than tall) are no pieces of one bar."""
     out = np.full(len(stamps), -1, dtype=np.int64)
+    whole = np.zeros(len(stamps), bool) if compact is None else np.asarray(compact, bool)
     order = np.argsort(stamps, kind="stable")
     bounds = np.flatnonzero(np.diff(stamps[order])) + 1
     for group in np.split(order, bounds):
@@ -78,7 +82,8 @@ def duplicates(
                     boxes is not None
                     and d < 2 * gate
                     and (
-                        _covered(boxes[r], boxes[k]) > 0.5 or pieces_of_one_bar(boxes[r], boxes[k])
+                        _covered(boxes[r], boxes[k]) > 0.5
+                        or (not (whole[r] and whole[k]) and pieces_of_one_bar(boxes[r], boxes[k]))
                     )
                 )
             ]

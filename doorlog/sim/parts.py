@@ -12,7 +12,8 @@ class Part:
     """A primitive: ``box`` (size = sx, sy, sz), ``cylinder`` (radius, length along local z) or
     ``sphere`` (radius). ``pose`` places it in its body frame. ``role``: static, floor, panel (door front,
     in the door's box), body (moves with the door, not in its box), handle, grip (the handle part
-    that is grasped; defines the handle centroid), lever (grip that turns when unlatching).
+    that is grasped; defines the handle centroid), lever (grip that turns when unlatching),
+    lever_neck (turns with the lever, hidden behind it, not part of the grip: the spindle).
     ``group`` names loose furniture (the parts that move together, e.g. a table and its objects);
     empty for the room's structure and the doors."""
 
@@ -24,3 +25,6 @@ class Part:
     texture: str = "plain"  # plain | wood | tile | checker | fabric
     role: str = "static"
     group: str = ""
+
+
+LEVER_ROLES = ("lever", "lever_neck")  # parts turned by the lever angle

@@ -16,6 +16,7 @@ import numpy as np
 
 from doorlog.sim.config import CameraConfig, DepthNoiseConfig, RGBNoiseConfig
 from doorlog.sim.geometry import part_mesh
+from doorlog.sim.parts import LEVER_ROLES
 from doorlog.sim.scene import Part, Scene
 
 STATIC, EXTRA = -1, -2
@@ -143,7 +144,7 @@ class Renderer:
         panel = d.panel_tf(q)
         lev = panel @ d.lever_tf(lever)
         items = [(p, panel, 2 * i if p.role == "panel" else STATIC) for p in d.parts]
-        items += [(p, lev if p.role == "lever" else panel, 2 * i + 1) for p in d.handle.parts]
+        items += [(p, lev if p.role in LEVER_ROLES else panel, 2 * i + 1) for p in d.handle.parts]
         pack = self._pack(items)
         verts = pack[0]
         panel_v = np.concatenate(

@@ -198,7 +198,7 @@ def _handle_parts(h: Handle, color, material) -> None:
                 make_tf(cyl_x, (so / 2, y, z)),
                 color,
                 material,
-                role="lever",
+                role="lever_neck",
             )
         )
         sgn = -1.0 if h.length < 0 else 1.0
