@@ -519,7 +519,7 @@ width height thickness | float64 | panel size
 panel_x panel_y panel_z | float64 | panel centre, closed
 handle_type | string | `lever`, `knob` or `bar`
 handle_orientation | string | `horizontal` or `vertical` (the grasp roll)
-handle_x handle_y handle_z | float64 | handle centroid, closed: area-weighted centroid of the grip surfaces (lever bar, knob ball, bar)
+handle_x handle_y handle_z | float64 | handle centroid, closed: area-weighted centroid of the grip surfaces (lever bar, knob ball, bar; not a lever's spindle, a knob's neck or a bar's posts)
 normal_x normal_y normal_z | float64 | door normal, closed, pointing into the door
 handle_dark | bool | black handle (depth drops out on it) rather than metal (specular)
 unlatch | string | mechanism: `lever` (turn one way), `knob` (either way), `magnet` (pull past a breakaway force), `none`
