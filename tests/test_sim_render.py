@@ -197,3 +197,20 @@ def test_dark_and_specular_handles_drop_out(dark):
     ].mean()
     # black handles lose most of their depth; metal ones lose it where they face the sensor
     assert drop_h > (0.5 if dark else 0.15) and drop_h > 5 * drop_w
+
+
+def test_a_levers_truth_centroid_is_its_bar_not_its_spindle():
+    # the grip centroid (the truth's handle point, and where the simulated hands grasp) is the
+    # lever bar's centre; the spindle behind it turns with the lever but is no part of the grip
+    from doorlog.sim.parts import LEVER_ROLES
+
+    levers = [d for s in range(12) for d in build_scene(s).doors if d.handle.type == "lever"]
+    assert levers
+    for d in levers:
+        roles = {p.role for p in d.handle.parts}
+        assert {"lever", "lever_neck"} <= roles and set(LEVER_ROLES) <= roles
+        bar = next(p for p in d.handle.parts if p.role == "lever" and p.shape == "box")
+        np.testing.assert_allclose(d.grip_centroid_local(), bar.pose[:3, 3], atol=1e-9)
+        turned = (d.lever_tf(0.5) @ np.append(bar.pose[:3, 3], 1.0))[:3]
+        d.__dict__.pop("_grip_c", None)
+        np.testing.assert_allclose(d.grip_centroid_local(0.5), turned, atol=1e-9)
