@@ -161,3 +161,31 @@ def test_a_track_that_reappears_farther_on_after_a_gap_is_kept_whole():
     sparse = np.arange(0, len(xyz), 15)  # every 1.5 s
     keep = clean_track(xyz[sparse], 0.02, 0.06, stamps[sparse], 0.1, 3.0, MIN_RUN)
     assert keep.sum() < len(sparse)
+
+
+def test_a_knob_flickering_onto_its_neighbour_is_no_moving_handle():
+    """A knob seen alone (its centre) and, in some frames, grown together with the neighbouring
+    knob (the pair's centre, 5 cm aside): the early frames mostly alone, the late ones mostly
+    merged, so the smoothed path gets 5 cm from its start. It hops there and back from frame
+    to frame: a flicker, not a motion; the door that opened is the moving handle."""
+    rng = np.random.default_rng(11)
+    alone, merged = np.array([2.45, 0.785, 0.733]), np.array([2.457, 0.735, 0.733])
+    early = np.arange(30) % 6 == 3  # merged in one early frame of 6 ...
+    late = np.arange(35) % 8 != 5  # ... and in 7 late ones of 8 (seen 8 s later)
+    spots = np.r_[np.where(early[:, None], merged, alone), np.where(late[:, None], merged, alone)]
+    spots = spots + rng.normal(0.0, 0.002, spots.shape)
+    knob = pd.concat([rows(spots[:30], 5, 0), rows(spots[30:], 5, 110)])
+    _, flick = moving_handle(knob)
+    assert not flick["moved"] and flick["candidates"][0]["flicker_hops"] >= 2
+    assert flick["status"].startswith("no handle moved") and "track 5 got" in flick["status"]
+    assert flick["candidates"][0]["displacement_m"] > 0.05  # it did get that far: no stillness
+    door = rows(np.r_[arc(0, 0, 20), arc(0, 1.0, 60, seed=12), arc(1.0, 1.0, 20, seed=13)], 1, 20)
+    traj, summ = moving_handle(pd.concat([knob, door]))
+    assert summ["moved"] and summ["track"] == 1 and summ["n_moving_tracks"] == 1
+    model, axis_deg, hinge_m = _hinge_error(traj)
+    assert model == "revolute" and axis_deg < 5.0 and hinge_m < 0.03
+    # a door handle pulled 5 cm and more away is not a flicker, however noisy its start
+    pulled = rows(np.r_[still(alone, 30, 0.004, 14), alone + np.linspace(0, 0.12, 40)[:, None]
+                        * [0, -1, 0] + rng.normal(0, 0.004, (40, 3))], 6)  # fmt: skip
+    _, summ = moving_handle(pulled)
+    assert summ["moved"] and summ["candidates"][0]["flicker_hops"] == 0

@@ -31,6 +31,16 @@ def test_zero_length_file(tmp_path, cli):
     _one_line_error(*cli("info", p))
 
 
+def test_garbage_after_the_mcap_magic_is_a_truncated_log_not_a_crash(tmp_path, cli):
+    # the bytes after the magic read as a record whose length is petabytes: no attempt to read it
+    p = tmp_path / "garbage.mcap"
+    p.write_bytes(b"\x89MCAP0\r\n" + b"not really a log" * 8)
+    code, out, err = cli("frames", p, "--out", tmp_path / "f.parquet")
+    _one_line_error(code, out, err)
+    assert "truncated record at byte 8" in err and "no RGB image topic" in err
+    assert not (tmp_path / "f.parquet").exists()
+
+
 def test_directory_without_metadata(tmp_path, cli):
     _one_line_error(*cli("info", tmp_path))
 

@@ -9,6 +9,7 @@ is walked the same way. :class:`~doorlog.io.reader.LogReader` drops exact duplic
 from __future__ import annotations
 
 import io
+import os
 import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -121,6 +122,7 @@ class McapReader(LogReader):
     def _records(self) -> Iterator[Any]:
         """Schema, Channel and Message records in file order, as far as the file is intact."""
         with self.path.open("rb") as f:
+            size = os.fstat(f.fileno()).st_size
             if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
                 raise LogFormatError(f"{self.path}: not an MCAP file")
             offset = len(MCAP_MAGIC)
@@ -133,7 +135,8 @@ class McapReader(LogReader):
                     self.warn(f"truncated record header at byte {offset}")
                     return
                 opcode, length = _PREFIX.unpack(prefix)
-                body = f.read(length)
+                # a corrupt length can claim more than the file holds: read only what is there
+                body = f.read(min(length, size - offset - _PREFIX.size))
                 if opcode == Opcode.FOOTER:
                     return
                 if len(body) < length:

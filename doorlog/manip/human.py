@@ -86,6 +86,36 @@ def track_motion(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> tuple[fl
     return float(np.linalg.norm(smooth - smooth[0], axis=1).max()), noise
 
 
+def flicker_hops(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> int:
+    """How often one track hops straight between where it was first seen and the farthest point
+    of its smoothed path, from one frame to the next (at most ``RUN_GAP_S`` apart): the fewer
+    of the hops out and the hops back.
+
+    A frame is at the start below a quarter of the way (along the line from the start to that
+    point), at the end beyond three quarters. A handle that moved passes the middle, and does not
+    jump back; a detection that flickers between two fixed spots (a knob alone, then grown
+    together with its neighbour) jumps out and back again and again. 0 with fewer than
+    ``window`` frames.
+    """
+    sm = _smoothed(stamp_ns, xyz, window)
+    if sm is None:
+        return 0
+    _, per_frame, smooth = sm
+    frames = np.unique(np.asarray(stamp_ns)).astype(np.int64)
+    away = np.linalg.norm(smooth - smooth[0], axis=1)
+    far = float(away.max())
+    if not far > 0:
+        return 0
+    u = (smooth[int(np.argmax(away))] - smooth[0]) / far
+    s = (per_frame - smooth[0]) @ u / far
+    spot = np.where(s < 0.25, 0, np.where(s > 0.75, 1, -1))
+    near = np.diff(frames) <= RUN_GAP_S * 1e9
+    a, b = spot[:-1], spot[1:]
+    out = int(((a == 0) & (b == 1) & near).sum())
+    back = int(((a == 1) & (b == 0) & near).sum())
+    return min(out, back)
+
+
 def off_path(stamp_ns: np.ndarray, xyz: np.ndarray, window: int, limit: float) -> np.ndarray:
     """Rows farther than ``limit`` from the running median of their track centred on their
     frame (a jump onto the hand or a neighbour for a frame or two); none with fewer frames,
@@ -375,16 +405,21 @@ def _tracks(obs: pd.DataFrame, cfg: HumanDemoConfig) -> pd.DataFrame:
     return obs.assign(track=ids)
 
 
+FLICKER_HOPS = 2  # a track that hops out and back this often flickers between two spots
+
+
 def _motions(obs: pd.DataFrame, cfg: HumanDemoConfig) -> list[tuple]:
-    """Per track, farthest first: (id, frames, displacement, noise, moving, rows)."""
+    """Per track, farthest first: (id, frames, displacement, noise, moving, rows, flicker
+    hops (:func:`flicker_hops`))."""
     rows = []
     for t, g in obs.groupby("track"):
         n = int(g.stamp_ns.nunique())
-        moved, noise = track_motion(
-            g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), cfg.median_frames
-        )
+        st, xyz = g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float)
+        moved, noise = track_motion(st, xyz, cfg.median_frames)
         need = max(cfg.min_displacement_m, cfg.noise_factor * noise)
-        rows.append((int(t), n, moved, noise, n >= cfg.min_track_frames and moved >= need, g))
+        far = n >= cfg.min_track_frames and moved >= need
+        flick = flicker_hops(st, xyz, cfg.median_frames) if far else 0
+        rows.append((int(t), n, moved, noise, far and flick < FLICKER_HOPS, g, flick))
     return sorted(rows, key=lambda r: -r[2])
 
 
@@ -459,7 +494,7 @@ def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -
     seen = uncovered(obs)
     after = seen[seen.stamp_ns.to_numpy() >= s0]
     out = {}
-    for t, _, _, _, moved, g in rows:
+    for t, _, _, _, moved, g, _ in rows:
         before = uncovered(g)
         before = before[before.stamp_ns.to_numpy() < s0]
         if moved or before.stamp_ns.nunique() < cfg.closed_frames:
@@ -505,7 +540,7 @@ def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows:
     rest with its door open. The nearest such pair; None without."""
     seen = uncovered(obs)
     tracks = {}
-    for t, _, _, noise, _, g in rows:
+    for t, _, _, noise, _, g, _ in rows:
         g = uncovered(g).sort_values("stamp_ns", kind="stable")
         if g.stamp_ns.nunique() >= cfg.closed_frames:
             tracks[t] = (g, g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), noise)
@@ -571,10 +606,16 @@ def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
         default=None,
     )
     moved_m, noise_m = (k[2], k[3]) if k else (0.0, 0.0)
+    flickers = [r for r in rows if r[6] >= FLICKER_HOPS]
+    why = "".join(
+        f"; track {r[0]} got {r[2]:.3f} m away but hopped between two spots {r[6]} times "
+        "(a flicker, not a motion)"
+        for r in flickers[:2]
+    )
     return {
         "status": f"no handle moved {cfg.min_displacement_m:g} m and {cfg.noise_factor:g} x "
         f"its noise in {cfg.min_track_frames} frames or more (closest: {moved_m:.3f} m, noise "
-        f"{noise_m:.3f} m)",
+        f"{noise_m:.3f} m){why}",
         "moved": False,
         "n_points": 0,
         "displacement_m": float(moved_m),
@@ -595,7 +636,7 @@ def moving_handle(
 
     Returns (trajectory, summary): ``moved`` (a handle was seen moving: a human demonstration),
     ``n_tracks``, ``n_moving_tracks``, ``candidates`` (the tracks that moved farthest: id,
-    frames, displacement and noise, moving or not), the chosen ``track`` with its
+    frames, displacement and noise, moving or not, flicker hops), the chosen ``track`` with its
     ``displacement_m``, ``noise_m`` (:func:`track_motion`; when none moved: of the track that
     came closest), ``extent_m``, the fitted ``span_start_ns``/``span_end_ns`` and a ``reason``.
     """
@@ -623,7 +664,14 @@ def moving_handle(
         "n_tracks": len(rows),
         "n_moving_tracks": len(moving),
         "candidates": [
-            {"track": r[0], "frames": r[1], "displacement_m": r[2], "noise_m": r[3], "moving": r[4]}
+            {
+                "track": r[0],
+                "frames": r[1],
+                "displacement_m": r[2],
+                "noise_m": r[3],
+                "moving": r[4],
+                "flicker_hops": r[6],
+            }
             for r in rows[:5]
         ],
         **base,
@@ -643,7 +691,7 @@ def moving_handle(
     if not moving:
         summary.update(_nothing_moved(rows, cfg))
         return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
-    t, n, moved_m, noise_m, _, g = moving[pick]
+    t, n, moved_m, noise_m, _, g, _ = moving[pick]
     g = g.sort_values("stamp_ns")
     s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
     inside = (g.stamp_ns >= s0) & (g.stamp_ns <= s1)
