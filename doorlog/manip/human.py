@@ -597,6 +597,12 @@ def _hidden_summary(best: tuple) -> tuple[pd.DataFrame, dict]:
     }
 
 
+def _candidate(r: tuple) -> dict:
+    """A row of :func:`_motions` as the summary's ``candidates`` give it."""
+    keys = ("track", "frames", "displacement_m", "noise_m", "moving")
+    return {**dict(zip(keys, r[:5], strict=True)), "flicker_hops": r[6]}
+
+
 def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
     """The summary's fields when no track moved: the status, with the track that came closest
     (the largest displacement over what it needed)."""
@@ -663,17 +669,7 @@ def moving_handle(
         "moved": True,
         "n_tracks": len(rows),
         "n_moving_tracks": len(moving),
-        "candidates": [
-            {
-                "track": r[0],
-                "frames": r[1],
-                "displacement_m": r[2],
-                "noise_m": r[3],
-                "moving": r[4],
-                "flicker_hops": r[6],
-            }
-            for r in rows[:5]
-        ],
+        "candidates": [_candidate(r) for r in rows[:5]],
         **base,
     }
     views = _views(moving, rows, obs, cfg, follows) if follows and moving else {}
