@@ -23,6 +23,7 @@ False and the trajectory empty).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -49,11 +50,18 @@ def euclidean_clusters(
     return connected_components(graph, directed=False)[1]
 
 
-def _smoothed(
-    stamp_ns: np.ndarray, xyz: np.ndarray, window: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(frame of each row, per-frame mean positions, the running median over ``window``
-    frames around each frame) of one track in time order; None with fewer frames."""
+class Smoothed(NamedTuple):
+    """One track, one position per frame in time order (:func:`_smoothed`)."""
+
+    frames: np.ndarray  # the frames' stamps, ns
+    inverse: np.ndarray  # the frame of each row
+    per_frame: np.ndarray  # (F, 3) per-frame mean positions
+    smooth: np.ndarray  # (F, 3) the running median around each frame
+
+
+def _smoothed(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> Smoothed | None:
+    """One track's positions per frame and their running median over ``window`` frames around
+    each frame; None with fewer frames."""
     frames, inverse = np.unique(np.asarray(stamp_ns), return_inverse=True)
     inverse = inverse.reshape(-1)
     window = max(int(window), 1)
@@ -64,7 +72,7 @@ def _smoothed(
     per_frame /= np.bincount(inverse, minlength=len(frames))[:, None]
     smooth = np.median(np.lib.stride_tricks.sliding_window_view(per_frame, window, axis=0), axis=-1)
     around = np.clip(np.arange(len(frames)) - window // 2, 0, len(smooth) - 1)
-    return inverse, per_frame, smooth[around]
+    return Smoothed(frames.astype(np.int64), inverse, per_frame, smooth[around])
 
 
 def track_motion(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> tuple[float, float]:
@@ -78,12 +86,14 @@ def track_motion(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> tuple[fl
     that flickers between two spots in a quarter of the frames or more has a noise as large as
     the flicker). (0, 0) with fewer than ``window`` frames.
     """
-    sm = _smoothed(stamp_ns, xyz, window)
+    return _motion(_smoothed(stamp_ns, xyz, window))
+
+
+def _motion(sm: Smoothed | None) -> tuple[float, float]:
     if sm is None:
         return 0.0, 0.0
-    _, per_frame, smooth = sm
-    noise = float(np.percentile(np.linalg.norm(per_frame - smooth, axis=1), 75))
-    return float(np.linalg.norm(smooth - smooth[0], axis=1).max()), noise
+    noise = float(np.percentile(np.linalg.norm(sm.per_frame - sm.smooth, axis=1), 75))
+    return float(np.linalg.norm(sm.smooth - sm.smooth[0], axis=1).max()), noise
 
 
 def flicker_hops(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> int:
@@ -97,11 +107,13 @@ def flicker_hops(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> int:
     together with its neighbour) jumps out and back again and again. 0 with fewer than
     ``window`` frames.
     """
-    sm = _smoothed(stamp_ns, xyz, window)
+    return _hops(_smoothed(stamp_ns, xyz, window))
+
+
+def _hops(sm: Smoothed | None) -> int:
     if sm is None:
         return 0
-    _, per_frame, smooth = sm
-    frames = np.unique(np.asarray(stamp_ns)).astype(np.int64)
+    per_frame, smooth = sm.per_frame, sm.smooth
     away = np.linalg.norm(smooth - smooth[0], axis=1)
     far = float(away.max())
     if not far > 0:
@@ -109,7 +121,7 @@ def flicker_hops(stamp_ns: np.ndarray, xyz: np.ndarray, window: int) -> int:
     u = (smooth[int(np.argmax(away))] - smooth[0]) / far
     s = (per_frame - smooth[0]) @ u / far
     spot = np.where(s < 0.25, 0, np.where(s > 0.75, 1, -1))
-    near = np.diff(frames) <= RUN_GAP_S * 1e9
+    near = np.diff(sm.frames) <= RUN_GAP_S * 1e9
     a, b = spot[:-1], spot[1:]
     out = int(((a == 0) & (b == 1) & near).sum())
     back = int(((a == 1) & (b == 0) & near).sum())
@@ -124,7 +136,7 @@ def off_path(stamp_ns: np.ndarray, xyz: np.ndarray, window: int, limit: float) -
     sm = _smoothed(stamp_ns, xyz, window)
     if sm is None or not limit > 0:
         return np.zeros(len(xyz), bool)
-    inverse, per_frame, smooth = sm
+    _, inverse, per_frame, smooth = sm
     half = max(int(window), 1) // 2
     inner = (inverse >= half) & (inverse < len(per_frame) - half)
     return inner & (np.linalg.norm(np.asarray(xyz, float) - smooth[inverse], axis=1) > limit)
@@ -408,19 +420,30 @@ def _tracks(obs: pd.DataFrame, cfg: HumanDemoConfig) -> pd.DataFrame:
 FLICKER_HOPS = 2  # a track that hops out and back this often flickers between two spots
 
 
-def _motions(obs: pd.DataFrame, cfg: HumanDemoConfig) -> list[tuple]:
-    """Per track, farthest first: (id, frames, displacement, noise, moving, rows, flicker
-    hops (:func:`flicker_hops`))."""
+class Motion(NamedTuple):
+    """How one track moved (:func:`_motions`)."""
+
+    track: int
+    frames: int
+    displacement: float  # m (:func:`track_motion`)
+    noise: float  # m
+    moving: bool
+    rows: pd.DataFrame
+    hops: int  # :func:`flicker_hops` (0 for a track that did not get far enough)
+
+
+def _motions(obs: pd.DataFrame, cfg: HumanDemoConfig) -> list[Motion]:
+    """Per track, farthest first."""
     rows = []
     for t, g in obs.groupby("track"):
         n = int(g.stamp_ns.nunique())
-        st, xyz = g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float)
-        moved, noise = track_motion(st, xyz, cfg.median_frames)
+        sm = _smoothed(g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), cfg.median_frames)
+        moved, noise = _motion(sm)
         need = max(cfg.min_displacement_m, cfg.noise_factor * noise)
         far = n >= cfg.min_track_frames and moved >= need
-        flick = flicker_hops(st, xyz, cfg.median_frames) if far else 0
-        rows.append((int(t), n, moved, noise, far and flick < FLICKER_HOPS, g, flick))
-    return sorted(rows, key=lambda r: -r[2])
+        hops = _hops(sm) if far else 0
+        rows.append(Motion(int(t), n, moved, noise, far and hops < FLICKER_HOPS, g, hops))
+    return sorted(rows, key=lambda r: -r.displacement)
 
 
 Follows = Callable[[pd.DataFrame, tuple[int, int], dict], "tuple[float, int] | None"]
@@ -435,9 +458,9 @@ def _views(
     span from that view's start."""
     own = {}
     for r in moving[: cfg.leaf_candidates]:
-        g = r[5].sort_values("stamp_ns")
-        span = motion_span(g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), r[3], cfg)
-        own[r[0]] = (span, closed_handle(obs, g, span, cfg), g)
+        g = r.rows.sort_values("stamp_ns")
+        span = motion_span(g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), r.noise, cfg)
+        own[r.track] = (span, closed_handle(obs, g, span, cfg), g)
     out = {}
     for t, (span, closed, g) in own.items():
         got = None
@@ -456,11 +479,11 @@ def _by_leaf(moving: list, views: dict, cfg: HumanDemoConfig, follows: Follows) 
     ``leaf_follow_m`` over 2 frames or more; (0, None, ...) when none does."""
     best, seen = None, {}
     for i, r in enumerate(moving[: cfg.leaf_candidates]):
-        span, closed, got = views[r[0]]
-        got = got or follows(r[5].sort_values("stamp_ns"), span, closed)
+        span, closed, got = views[r.track]
+        got = got or follows(r.rows.sort_values("stamp_ns"), span, closed)
         if got is None:
             continue
-        seen[r[0]] = got
+        seen[r.track] = got
         if got[1] >= 2 and got[0] <= cfg.leaf_follow_m and (best is None or got[0] < best[1]):
             best = (i, got[0], got[1])
     if best is None:
@@ -597,10 +620,10 @@ def _hidden_summary(best: tuple) -> tuple[pd.DataFrame, dict]:
     }
 
 
-def _candidate(r: tuple) -> dict:
+def _candidate(r: Motion) -> dict:
     """A row of :func:`_motions` as the summary's ``candidates`` give it."""
-    keys = ("track", "frames", "displacement_m", "noise_m", "moving")
-    return {**dict(zip(keys, r[:5], strict=True)), "flicker_hops": r[6]}
+    return {"track": r.track, "frames": r.frames, "displacement_m": r.displacement,
+            "noise_m": r.noise, "moving": r.moving, "flicker_hops": r.hops}  # fmt: skip
 
 
 def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
@@ -608,14 +631,16 @@ def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
     (the largest displacement over what it needed)."""
     k = max(
         rows,
-        key=lambda r: r[2] / max(cfg.min_displacement_m, cfg.noise_factor * r[3], 1e-9),
+        key=lambda r: (
+            r.displacement / max(cfg.min_displacement_m, cfg.noise_factor * r.noise, 1e-9)
+        ),
         default=None,
     )
-    moved_m, noise_m = (k[2], k[3]) if k else (0.0, 0.0)
-    flickers = [r for r in rows if r[6] >= FLICKER_HOPS]
+    moved_m, noise_m = (k.displacement, k.noise) if k else (0.0, 0.0)
+    flickers = [r for r in rows if r.hops >= FLICKER_HOPS]
     why = "".join(
-        f"; track {r[0]} got {r[2]:.3f} m away but hopped between two spots {r[6]} times "
-        "(a flicker, not a motion)"
+        f"; track {r.track} got {r.displacement:.3f} m away but hopped between two spots "
+        f"{r.hops} times (a flicker, not a motion)"
         for r in flickers[:2]
     )
     return {
@@ -663,7 +688,7 @@ def moving_handle(
         }
     obs = _tracks(obs, cfg)
     rows = _motions(obs, cfg)
-    moving = [r for r in rows if r[4]]
+    moving = [r for r in rows if r.moving]
     summary = {
         "status": "ok",
         "moved": True,
@@ -679,9 +704,9 @@ def moving_handle(
             c["leaf_follow_m"], c["leaf_follow_frames"] = seen[c["track"]]
     # a track that moved with the leaf only as loosely as a hand pulls a handle (or none did):
     # a handle seen closed and at rest where the leaf took it, nearer, wins
-    loose = why is None or seen[moving[pick][0]][0] > HIDDEN_FOLLOW_M
+    loose = why is None or seen[moving[pick].track][0] > HIDDEN_FOLLOW_M
     hidden = _hidden_motion(rows, obs, cfg, follows) if follows and loose else None
-    if hidden is not None and (why is None or hidden[4][0] < seen[moving[pick][0]][0]):
+    if hidden is not None and (why is None or hidden[4][0] < seen[moving[pick].track][0]):
         traj, fields = _hidden_summary(hidden)
         return traj, {**summary, **fields}
     if not moving:
