@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from doorlog.geometry.grasp import rot_z
-from doorlog.manip.leaf import _refined, chord_hinge, leaf_hinge, off_family
+from doorlog.manip.leaf import _refined, chord_hinge, leaf_hinge, off_family, rest_angle
 
 FRAME_NS = 100_000_000
 N0 = np.array([1.0, 0.0, 0.0])  # the front's inward normal (the front at x = 2)
@@ -20,15 +20,17 @@ FACE = np.array([2.0, 0.65, 1.0])  # a point of the front the camera sees
 K = np.arange(200)
 
 
-def leaf(depth: float, open_deg: float, seed: int = 0):
+def leaf(depth: float, open_deg: float, seed: int = 0, tilted=None):
     """(axis, angles per frame, the fit of the leaf's planes): the pulled leaf turns about an
-    axis ``depth`` behind its front, closed to frame 50, ``open_deg`` from frame 120 on."""
+    axis ``depth`` behind its front, closed to frame 50, ``open_deg`` from frame 120 on; the
+    planes of frames ``tilted`` (a mask of ``K``) turned 4-7 deg further about the axis."""
     rng = np.random.default_rng(seed)
     axis = np.array([2.0 + depth, 0.9, 1.0])
     u = np.clip((K - 50) / 70, 0.0, 1.0)
     th = math.radians(open_deg) * (3 * u**2 - 2 * u**3)
     rows = []
-    for k, a in zip(K, th, strict=True):
+    tilt = np.zeros(len(K)) if tilted is None else np.where(tilted, np.radians(4 + 3 * (K % 2)), 0)
+    for k, a in zip(K, th + tilt, strict=True):
         n = rot_z(math.radians(rng.normal(0, 0.5))) @ rot_z(-a) @ N0
         c = axis + rot_z(-a) @ (FACE - axis) + rng.normal(0, 0.005, 3)
         rows.append({"stamp_ns": k * FRAME_NS, "normal_odom_x": n[0], "normal_odom_y": n[1],
@@ -73,6 +75,37 @@ def test_an_opened_handle_off_the_leafs_axes_is_not_the_chord():
     refined, why = _refined(fit, rest, H0, 5)
     assert why.startswith("leaf planes, the axis") and "opened handle's hinge is" in why
     assert np.linalg.norm(refined.hinge[:2] - axis[:2]) < 0.01
+
+
+def test_an_edge_on_leafs_tilted_planes_at_rest_do_not_move_the_chord():
+    """A leaf opened 85 deg is seen nearly edge-on: at rest 40 % of its planes, the last frames
+    among them, come out turned 4-7 deg further (still through the axis, so they agree on the
+    hinge). The last frames' median angle is over 3 deg too far, which puts the chord's hinge
+    over 1 cm off; the median since the leaf came to rest is the rest angle, and the hinge and
+    radius come out within 5 mm."""
+    tilted = (K >= 120) & (np.isin(K % 5, (1, 3)) | (K >= 195))
+    axis, th, fit = leaf(0.01, 85, tilted=tilted)
+    assert fit.status == "ok"
+    assert math.degrees(np.median(fit.angle[-5:]) - th[-1]) > 3.0
+    assert abs(math.degrees(rest_angle(fit.angle, 5) - th[-1])) < 1.0
+    refined, why = _refined(fit, at_rest(axis, th), H0, 5)
+    assert why == "the closed and the opened handle"
+    assert np.linalg.norm(refined.hinge[:2] - axis[:2]) < 0.005
+    assert abs(refined.radius - np.linalg.norm((H0 - axis)[:2])) < 0.005
+    stale = chord_hinge(H0, at_rest(axis, th)[["handle_x", "handle_y"]].median().to_numpy(),
+                        float(np.median(fit.angle[-5:])) * fit.axis[2])  # fmt: skip
+    assert np.linalg.norm(stale - axis[:2]) > 0.01
+
+
+def test_a_leaf_still_opening_at_its_last_frames_keeps_their_angle():
+    """A leaf last seen still opening (the view lost before it came to rest) has no rest: the
+    median since it came within 5 deg of its end would lag the end by about 2 deg, so its
+    last frames' median stands; at rest with noise the median of the rest is taken."""
+    rng = np.random.default_rng(3)
+    ramp = np.radians(np.linspace(20, 76, 60) + rng.normal(0, 0.3, 60))
+    assert rest_angle(ramp, 5) == np.median(ramp[-5:])
+    rest = np.concatenate([ramp, np.radians(77 + rng.normal(0, 0.5, 80))])
+    assert abs(math.degrees(rest_angle(rest, 5)) - 77) < 0.3
 
 
 def test_off_family_is_zero_on_the_axis_and_grows_off_it():

@@ -265,15 +265,30 @@ def chord_hinge(h0: np.ndarray, h1: np.ndarray, angle: float) -> np.ndarray:
     return (a + b) / 2 + np.array([-c[1], c[0]]) / (2 * math.tan(angle / 2))
 
 
+def rest_angle(angle: np.ndarray, frames: int) -> float:
+    """The leaf's angle at rest (``angle`` in time order, rad): the median of its angles since
+    it first came within ``MONOTONE_DEG`` / 2 of its last ``3 * frames`` frames' median. A leaf
+    opened far is seen nearly edge-on, a narrow strip whose plane tilts a few degrees in some
+    frames (mostly one way); the last few frames alone can be those. A leaf still opening
+    there (those angles' rank correlation with time ``MIN_MONOTONIC`` or more: it was not seen
+    at rest) keeps its last ``frames`` frames' median."""
+    last = float(np.median(angle[-3 * frames :]))
+    since = int(np.argmax(np.abs(angle - last) <= math.radians(MONOTONE_DEG / 2)))
+    rest = angle[since:]
+    if len(rest) < 3 or spearmanr(np.arange(len(rest)), rest).statistic >= MIN_MONOTONIC:
+        return float(np.median(angle[-frames:]))
+    return float(np.median(rest))
+
+
 def opened_handle(
     grasps: pd.DataFrame, fit: LeafFit, h0: np.ndarray, frames: int, gate: float
 ) -> tuple[np.ndarray, float] | None:
-    """The handle where the leaf came to rest, and the leaf's angle there: the last ``frames``
-    frames (:func:`doorlog.manip.human.steady_position`) of ok grasp rows within ``gate`` of
-    the closed handle turned to the leaf's final angle, after the leaf got within
-    ``MONOTONE_DEG`` / 5 of it (the person lets go and leaves; a hand on the handle covers it).
-    None with fewer frames."""
-    final = float(np.median(fit.angle[-frames:]))
+    """The handle where the leaf came to rest, and the leaf's angle there
+    (:func:`rest_angle`): the last ``frames`` frames
+    (:func:`doorlog.manip.human.steady_position`) of ok grasp rows within ``gate`` of the closed
+    handle turned to that angle, after the leaf got within ``MONOTONE_DEG`` / 5 of it (the
+    person lets go and leaves; a hand on the handle covers it). None with fewer frames."""
+    final = rest_angle(fit.angle, frames)
     rest = fit.stamp_ns[np.abs(fit.angle - final) <= math.radians(MONOTONE_DEG / 5)]
     from doorlog.manip.human import grasp_positions, steady_position
 
