@@ -106,6 +106,8 @@ def test_a_leaf_still_opening_at_its_last_frames_keeps_their_angle():
     assert rest_angle(ramp, 5) == np.median(ramp[-5:])
     rest = np.concatenate([ramp, np.radians(77 + rng.normal(0, 0.5, 80))])
     assert abs(math.degrees(rest_angle(rest, 5)) - 77) < 0.3
+    flat = np.concatenate([ramp, np.full(20, math.radians(77))])
+    assert rest_angle(flat, 5) == math.radians(77)  # constant: no correlation, no warning
 
 
 def test_off_family_is_zero_on_the_axis_and_grows_off_it():

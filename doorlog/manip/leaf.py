@@ -275,6 +275,8 @@ def rest_angle(angle: np.ndarray, frames: int) -> float:
     last = float(np.median(angle[-3 * frames :]))
     since = int(np.argmax(np.abs(angle - last) <= math.radians(MONOTONE_DEG / 2)))
     rest = angle[since:]
+    if np.ptp(rest) == 0:  # one plane seen again and again (no rank correlation to take)
+        return float(rest[0])
     if len(rest) < 3 or spearmanr(np.arange(len(rest)), rest).statistic >= MIN_MONOTONIC:
         return float(np.median(angle[-frames:]))
     return float(np.median(rest))
