@@ -23,6 +23,7 @@ IN_VIEW_PX = 50  # visible pixels of a handle the detector can be asked to find
 # 20 cm or more apart; the person's hand biases the right one by 4-8 cm; trajectory.rms_m says how
 # well it was followed)
 MOVING_HANDLE_M = 0.15
+ICP_SOURCE = "human_demo_icp"  # a trajectory in the first camera frame (a log without TF)
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -221,6 +222,42 @@ def trajectory_scores(traj: pd.DataFrame, truth: pd.DataFrame) -> dict:
     return out
 
 
+def first_camera(folder: Path, boxes: pd.DataFrame) -> np.ndarray | None:
+    """The true camera pose (4 x 4, in odom) at the log's first RGB-D frame with intrinsics
+    (``frames.parquet``): the frame a recording without TF is expressed in
+    (:func:`doorlog.manip.egomotion.camera_motion`). From the truth row nearest that stamp (a
+    frame with nothing in view has none); None without frames or truth rows."""
+    from doorlog.util.geometry import matrix_from_pose
+
+    frames = table_or_none(folder, "frames.parquet")
+    if frames is None or not len(boxes):
+        return None
+    frames = frames[np.isfinite(frames.fx.to_numpy(float))]
+    if not len(frames):
+        return None
+    t0 = int(frames.stamp_ns.min())
+    r = boxes.iloc[int(np.argmin(np.abs(boxes.stamp_ns.to_numpy(np.int64) - t0)))]
+    return matrix_from_pose(
+        np.array([r.cam_x, r.cam_y, r.cam_z]), np.array([r.cam_qx, r.cam_qy, r.cam_qz, r.cam_qw])
+    )
+
+
+def in_frame(
+    cam0: np.ndarray, truth_traj: pd.DataFrame, door: pd.Series
+) -> tuple[pd.DataFrame, pd.Series]:
+    """The true handle trajectory and door (hinge origin and axis) moved from odom into the
+    frame ``cam0`` (its pose in odom)."""
+    inv = np.linalg.inv(cam0)
+    xyz = truth_traj[["handle_x", "handle_y", "handle_z"]].to_numpy(float)
+    xyz = xyz @ inv[:3, :3].T + inv[:3, 3]
+    traj = truth_traj.assign(handle_x=xyz[:, 0], handle_y=xyz[:, 1], handle_z=xyz[:, 2])
+    o = inv[:3, :3] @ np.array([door.origin_x, door.origin_y, door.origin_z]) + inv[:3, 3]
+    a = inv[:3, :3] @ np.array([door.axis_x, door.axis_y, door.axis_z])
+    door = door.copy()
+    door[["origin_x", "origin_y", "origin_z", "axis_x", "axis_y", "axis_z"]] = [*o, *a]
+    return traj, door
+
+
 def unlatch_scores(unl: pd.Series, events: pd.DataFrame, door: pd.Series) -> dict:
     e = events[events.event == "unlatched"]
     true_mech = (
@@ -269,6 +306,14 @@ def score_folder(folder: Path, log: Path | None) -> dict:
     if unl is not None and door.is_target and truth_traj.actor.iloc[0] == "robot":
         scores["unlatch"] = unlatch_scores(unl.iloc[0], events, door)
     traj = table_or_none(folder, "trajectory.parquet")
+    if traj is not None and len(traj) and traj.source.iloc[0] == ICP_SOURCE:
+        # no TF: the trajectory and the fit are in the first camera frame; so is the truth here
+        cam0 = first_camera(folder, boxes)
+        if cam0 is None:
+            scores.setdefault("notes", []).append("no first camera pose: scored in odom")
+        else:
+            truth_traj, door = in_frame(cam0, truth_traj, door)
+            scores["frame"] = "first camera frame (truth aligned at its true pose)"
     if traj is not None:
         scores["trajectory"] = trajectory_scores(traj, truth_traj)
     art = ArticulationResult.load_or_none(folder)
