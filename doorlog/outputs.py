@@ -215,6 +215,9 @@ class ArticulationResult(_Output):
         return d
 
 
+HUMAN_DEMO_ICP = "human_demo_icp"  # a trajectory in the first camera frame (a log without TF)
+
+
 @dataclass
 class TrajectorySummary(_Output):
     """``trajectory_summary.json``: where the handle trajectory came from (``source``:
@@ -230,7 +233,7 @@ class TrajectorySummary(_Output):
     reason: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
-    SOURCES: ClassVar[tuple[str, ...]] = ("robot_fk", "human_demo", "human_demo_icp", "none")
+    SOURCES: ClassVar[tuple[str, ...]] = ("robot_fk", "human_demo", HUMAN_DEMO_ICP, "none")
 
     def _check(self, where: str) -> None:
         if self.source not in self.SOURCES:

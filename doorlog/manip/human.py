@@ -136,7 +136,7 @@ def off_path(stamp_ns: np.ndarray, xyz: np.ndarray, window: int, limit: float) -
     sm = _smoothed(stamp_ns, xyz, window)
     if sm is None or not limit > 0:
         return np.zeros(len(xyz), bool)
-    _, inverse, per_frame, smooth = sm
+    inverse, per_frame, smooth = sm.inverse, sm.per_frame, sm.smooth
     half = max(int(window), 1) // 2
     inner = (inverse >= half) & (inverse < len(per_frame) - half)
     return inner & (np.linalg.norm(np.asarray(xyz, float) - smooth[inverse], axis=1) > limit)
@@ -508,7 +508,7 @@ def _still_view(
     }, pos  # fmt: skip
 
 
-def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -> dict:
+def _still_views(rows: list[Motion], obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -> dict:
     """{track: (span, closed handle)} of the tracks that did not move but were seen before
     ``s0`` (the span start of a moving track first seen with its door open) in
     ``closed_frames`` frames or more, with nothing at their place (within ``STAYED_M`` in
@@ -517,7 +517,8 @@ def _still_views(rows: list, obs: pd.DataFrame, s0: int, cfg: HumanDemoConfig) -
     seen = uncovered(obs)
     after = seen[seen.stamp_ns.to_numpy() >= s0]
     out = {}
-    for t, _, _, _, moved, g, _ in rows:
+    for r in rows:
+        t, moved, g = r.track, r.moving, r.rows
         before = uncovered(g)
         before = before[before.stamp_ns.to_numpy() < s0]
         if moved or before.stamp_ns.nunique() < cfg.closed_frames:
@@ -554,7 +555,7 @@ def _seen_closed(
     return start, {**view, "reason": why}, (med, k) if start == span[0] else None
 
 
-def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows):
+def _hidden_motion(rows: list[Motion], obs: pd.DataFrame, cfg: HumanDemoConfig, follows: Follows):
     """(track, its rows, its noise, closed view, (median distance, frames)) of a handle the
     person hid for the whole motion: a track seen from some time on in ``closed_frames`` frames or more, within
     ``HIDDEN_FOLLOW_M`` (median) of where the door leaf took the closed view of a track seen
@@ -563,10 +564,10 @@ def _hidden_motion(rows: list, obs: pd.DataFrame, cfg: HumanDemoConfig, follows:
     rest with its door open. The nearest such pair; None without."""
     seen = uncovered(obs)
     tracks = {}
-    for t, _, _, noise, _, g, _ in rows:
-        g = uncovered(g).sort_values("stamp_ns", kind="stable")
+    for r in rows:
+        g = uncovered(r.rows).sort_values("stamp_ns", kind="stable")
         if g.stamp_ns.nunique() >= cfg.closed_frames:
-            tracks[t] = (g, g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), noise)
+            tracks[r.track] = (g, g.stamp_ns.to_numpy(), g[XYZ].to_numpy(float), r.noise)
     views, best = {}, None  # views: {(track, rows before): _still_view}
     for t, (g, own, _, noise) in tracks.items():
         after = seen[seen.stamp_ns.to_numpy() >= own[0]]
@@ -712,7 +713,9 @@ def moving_handle(
     if not moving:
         summary.update(_nothing_moved(rows, cfg))
         return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
-    t, n, moved_m, noise_m, _, g, _ = moving[pick]
+    chosen = moving[pick]
+    t, n, moved_m, noise_m, g = (chosen.track, chosen.frames, chosen.displacement,
+                                 chosen.noise, chosen.rows)  # fmt: skip
     g = g.sort_values("stamp_ns")
     s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
     inside = (g.stamp_ns >= s0) & (g.stamp_ns <= s1)

@@ -14,7 +14,7 @@ from doorlog.io import open_log
 from doorlog.manip.config import ManipConfig
 from doorlog.manip.human import grasp_positions, moving_handle
 from doorlog.manip.session import analyse_session
-from doorlog.outputs import ArticulationResult, TrajectorySummary, write_output
+from doorlog.outputs import HUMAN_DEMO_ICP, ArticulationResult, TrajectorySummary, write_output
 from doorlog.schemas import (
     COMPLIANCE,
     FEATURES,
@@ -157,7 +157,7 @@ def trajectory_from(
         cam = camera_observations(features)
         if len(cam):
             obs, n = in_first_camera_frame(log, cam, cfg, log_cfg)
-            source, frame = "human_demo_icp", "first camera frame (KISS-ICP)"
+            source, frame = HUMAN_DEMO_ICP, "first camera frame (KISS-ICP)"
             warnings.append(
                 f"no TF: handle positions in the first camera frame by KISS-ICP on {n} depth frames"
             )

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 
 from doorlog.detect.classes import CLASS_NAMES
-from doorlog.outputs import ArticulationResult
+from doorlog.outputs import HUMAN_DEMO_ICP, ArticulationResult
 from doorlog.report.tables import table_or_none
 from doorlog.schemas import TRUTH_DOORS, TRUTH_EVENTS, TRUTH_TRAJECTORY, read_table
 
@@ -23,7 +23,6 @@ IN_VIEW_PX = 50  # visible pixels of a handle the detector can be asked to find
 # 20 cm or more apart; the person's hand biases the right one by 4-8 cm; trajectory.rms_m says how
 # well it was followed)
 MOVING_HANDLE_M = 0.15
-ICP_SOURCE = "human_demo_icp"  # a trajectory in the first camera frame (a log without TF)
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -306,7 +305,7 @@ def score_folder(folder: Path, log: Path | None) -> dict:
     if unl is not None and door.is_target and truth_traj.actor.iloc[0] == "robot":
         scores["unlatch"] = unlatch_scores(unl.iloc[0], events, door)
     traj = table_or_none(folder, "trajectory.parquet")
-    if traj is not None and len(traj) and traj.source.iloc[0] == ICP_SOURCE:
+    if traj is not None and len(traj) and traj.source.iloc[0] == HUMAN_DEMO_ICP:
         # no TF: the trajectory and the fit are in the first camera frame; so is the truth here
         cam0 = first_camera(folder, boxes)
         if cam0 is None:
