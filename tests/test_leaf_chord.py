@@ -11,7 +11,14 @@ import numpy as np
 import pandas as pd
 
 from doorlog.geometry.grasp import rot_z
-from doorlog.manip.leaf import _refined, chord_hinge, leaf_hinge, off_family, rest_angle
+from doorlog.manip.leaf import (
+    _refined,
+    bisector_hinge,
+    chord_hinge,
+    leaf_hinge,
+    off_family,
+    rest_angle,
+)
 
 FRAME_NS = 100_000_000
 N0 = np.array([1.0, 0.0, 0.0])  # the front's inward normal (the front at x = 2)
@@ -20,16 +27,18 @@ FACE = np.array([2.0, 0.65, 1.0])  # a point of the front the camera sees
 K = np.arange(200)
 
 
-def leaf(depth: float, open_deg: float, seed: int = 0, tilted=None):
+def leaf(depth: float, open_deg: float, seed: int = 0, tilted=None, tilt_deg=None):
     """(axis, angles per frame, the fit of the leaf's planes): the pulled leaf turns about an
     axis ``depth`` behind its front, closed to frame 50, ``open_deg`` from frame 120 on; the
-    planes of frames ``tilted`` (a mask of ``K``) turned 4-7 deg further about the axis."""
+    planes of frames ``tilted`` (a mask of ``K``) turned 4-7 deg further about the axis (by
+    ``tilt_deg`` when given)."""
     rng = np.random.default_rng(seed)
     axis = np.array([2.0 + depth, 0.9, 1.0])
     u = np.clip((K - 50) / 70, 0.0, 1.0)
     th = math.radians(open_deg) * (3 * u**2 - 2 * u**3)
     rows = []
-    tilt = np.zeros(len(K)) if tilted is None else np.where(tilted, np.radians(4 + 3 * (K % 2)), 0)
+    turn = np.radians(4 + 3 * (K % 2)) if tilt_deg is None else np.radians(tilt_deg)
+    tilt = np.zeros(len(K)) if tilted is None else np.where(tilted, turn, 0)
     for k, a in zip(K, th + tilt, strict=True):
         n = rot_z(math.radians(rng.normal(0, 0.5))) @ rot_z(-a) @ N0
         c = axis + rot_z(-a) @ (FACE - axis) + rng.normal(0, 0.005, 3)
@@ -95,6 +104,31 @@ def test_an_edge_on_leafs_tilted_planes_at_rest_do_not_move_the_chord():
     stale = chord_hinge(H0, at_rest(axis, th)[["handle_x", "handle_y"]].median().to_numpy(),
                         float(np.median(fit.angle[-5:])) * fit.axis[2])  # fmt: skip
     assert np.linalg.norm(stale - axis[:2]) > 0.01
+
+
+def test_the_bisector_places_the_axis_without_the_angle_at_rest():
+    """A leaf opened 75 deg, seen edge-on at rest: its planes there come out 3 deg short (every
+    frame from 110 on). The chord's hinge with that angle is 1.5 cm or more off the axis; the
+    chord's bisector crosses the planes' axes 2 cm behind the front, at the axis; the hinge,
+    the middle of the two, has half the chord's error."""
+    axis, th, fit = leaf(0.02, 75, tilted=K >= 110, tilt_deg=-3.0)
+    rest = at_rest(axis, th)
+    h1 = rest[["handle_x", "handle_y"]].median().to_numpy()
+    short = rest_angle(fit.angle, 5)
+    assert abs(math.degrees(short - th[-1]) + 3.0) < 0.5
+    chord = chord_hinge(H0, h1, short * fit.axis[2])
+    assert np.linalg.norm(chord - axis[:2]) > 0.015
+    met = bisector_hinge(H0, h1, fit.planes)
+    assert met is not None and np.linalg.norm(met[0] - axis[:2]) < 0.005
+    assert abs(met[1] - 0.02) < 0.005
+    refined, why = _refined(fit, rest, H0, 5)
+    assert why == "the closed and the opened handle"
+    err = np.linalg.norm(refined.hinge[:2] - axis[:2])
+    assert err < 0.6 * np.linalg.norm(chord - axis[:2])
+    # the bisector is where the chord's hinge is for any angle
+    for a in np.radians([40.0, 75.0, 110.0]):
+        c = chord_hinge(H0, h1, -a)
+        assert abs(np.linalg.norm(c - H0[:2]) - np.linalg.norm(c - h1)) < 1e-9
 
 
 def test_a_leaf_still_opening_at_its_last_frames_keeps_their_angle():

@@ -14,7 +14,14 @@ import pandas as pd
 from doorlog.geometry.grasp import rot_z
 from doorlog.manip.config import HumanDemoConfig
 from doorlog.manip.human import closed_handle, moving_handle, steady_position
-from doorlog.manip.leaf import LeafFit, chord_hinge, depth_hinge, follows_leaf, leaf_trajectory
+from doorlog.manip.leaf import (
+    LeafFit,
+    chord_hinge,
+    depth_hinge,
+    follows_leaf,
+    leaf_trajectory,
+    turned_leaf,
+)
 from doorlog.schemas import TRAJECTORY
 
 FRAME_NS = 100_000_000  # 10 Hz
@@ -230,6 +237,53 @@ def test_a_handle_hidden_for_the_whole_motion_is_found_closed_and_at_rest():
     # without a turning leaf the two stay apart: nothing moved
     wall = feats[feats.normal_odom_y.abs() > 0.9]
     assert not moving_handle(obs, HumanDemoConfig(), follows_leaf(g, wall))[1]["moved"]
+
+
+def test_a_handle_never_seen_moving_on_a_leaf_that_turned_is_the_moving_handle():
+    """The detector loses the handle once its door moves (a dark knob on the turning leaf):
+    the handle is seen closed (track 0, to frame 45), never moving nor at rest, the neighbour
+    all along; the leaf is seen turning. With ``turned_leaf`` the closed handle turned with the
+    leaf is the trajectory; without it, or without a turning leaf, nothing moved."""
+    rng = np.random.default_rng(8)
+    obs, feats = observations(rng), features(rng)
+    obs = obs[obs.track.isin([0, 3]) & ((obs.track != 0) | (obs.stamp_ns < 45 * FRAME_NS))]
+    g = grasps(obs)
+    follows = follows_leaf(g, feats)
+    assert not moving_handle(obs, HumanDemoConfig(), follows)[1]["moved"]
+    traj, summary = moving_handle(obs, HumanDemoConfig(), follows, turned_leaf(g, feats))
+    assert summary["moved"] and summary["unseen"] and summary["track"] == 0 and not len(traj)
+    assert summary["closed"]["track"] == 0 and "not seen moving" in summary["reason"]
+    closed = summary["closed"]
+    assert np.linalg.norm([closed["x"], closed["y"], closed["z"]] - H0) < 0.005
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    assert leaf["status"] == "ok" and leaf["hinge_from"].startswith("leaf planes")
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.03 and len(out) > 50
+    assert abs(leaf["max_angle_deg"] - 70) < 2 and out.observed_x.isna().all()
+    TRAJECTORY.to_arrow(TRAJECTORY.complete(out.assign(source="human_demo")))  # writable
+    # the neighbour, still seen at its place to the end, is never the one: only the wall, no
+    # leaf turns, and nothing moved
+    wall = feats[feats.normal_odom_y.abs() > 0.9]
+    got = moving_handle(obs, HumanDemoConfig(), follows_leaf(g, wall), turned_leaf(g, wall))
+    assert not got[1]["moved"]
+
+
+def test_a_mover_on_a_turned_leaf_wins_when_no_track_follows_one():
+    """No track follows a leaf (the hand's points 8 cm off, beyond a 5 cm ``leaf_follow_m``),
+    a false track 1 m away moved farthest: the track whose closed view (track 0's) is on the
+    leaf that turned is the moving handle, not the farthest mover."""
+    rng = np.random.default_rng(9)
+    obs, feats = observations(rng, far=True), features(rng)
+    obs = obs[(obs.track != 2) & ((obs.track != 0) | (obs.stamp_ns < 45 * FRAME_NS))]
+    g = grasps(obs)
+    cfg = HumanDemoConfig(leaf_follow_m=0.05)
+    assert moving_handle(obs, cfg, follows_leaf(g, feats))[1]["track"] == 4  # the farthest
+    traj, summary = moving_handle(obs, cfg, follows_leaf(g, feats), turned_leaf(g, feats))
+    assert summary["track"] == 1 and "leaf of its closed handle turned" in summary["reason"]
+    assert summary["closed"]["track"] == 0 and not summary.get("unseen")
+    out, leaf = leaf_trajectory(traj, summary, g, feats)
+    err = np.linalg.norm(out[["x", "y", "z"]].to_numpy() - truth_at(out.stamp_ns), axis=1)
+    assert leaf["status"] == "ok" and np.sqrt(np.mean(err**2)) < 0.03
 
 
 def test_a_handle_seen_closed_and_at_rest_wins_over_a_loose_follower():

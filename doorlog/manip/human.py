@@ -22,8 +22,9 @@ False and the trajectory empty).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -193,7 +194,10 @@ def link_fragments(
     """Track ids with fragments of one handle joined: a track that starts at most
     ``link_gap_s`` after another ended, its first positions (median of 3) within
     ``track_gate_m + link_speed_m_s * gap`` of that one's last, continues it (the nearest such
-    end; each track continues at most one). Tracks that overlap in time are never joined."""
+    end; each track continues at most one). Tracks that overlap in time are never joined, and
+    a track that starts where another one goes on (:func:`_double`) continues none: it is a
+    second track of that handle (its detections split between two ids), not the one that
+    ended, e.g. a neighbour's handle lost under the hand that opens it."""
     out = ids.copy()
     tracks = sorted(set(ids[ids >= 0].tolist()), key=lambda t: stamps[ids == t].min())
     ends: dict[int, tuple[int, np.ndarray]] = {}  # open chain ends: track -> (stamp, position)
@@ -203,7 +207,8 @@ def link_fragments(
         rows = rows[np.argsort(stamps[rows], kind="stable")]
         t0, first = stamps[rows[0]], np.median(xyz[rows[:3]], axis=0)
         best, best_d = None, np.inf
-        for c, (t1, last) in ends.items():
+        double = _double(stamps, xyz, ids, t, t0, first)
+        for c, (t1, last) in ({} if double else ends).items():
             gap_s = (t0 - t1) / 1e9
             if not 0 < gap_s <= cfg.link_gap_s:
                 continue
@@ -220,6 +225,23 @@ def link_fragments(
             root = chain[root]
         out[ids == t] = root
     return out
+
+
+DOUBLE_M = 0.03  # _double: a track that starts this near one going on is a second track of it
+
+
+def _double(
+    stamps: np.ndarray, xyz: np.ndarray, ids: np.ndarray, t: int, t0: int, first: np.ndarray
+) -> bool:
+    """Whether another track, seen on from ``t0`` (track ``t``'s first stamp), lies within
+    ``DOUBLE_M`` of ``first`` (its median over its rows within ``RUN_GAP_S`` of ``t0``)."""
+    window = (np.abs(stamps - t0) <= RUN_GAP_S * 1e9) & (ids >= 0) & (ids != t)
+    for k in np.unique(ids[window]):
+        if stamps[ids == k].max() < t0:
+            continue  # ended before: a track it may continue
+        if np.linalg.norm(np.median(xyz[window & (ids == k)], axis=0) - first) <= DOUBLE_M:
+            return True
+    return False
 
 
 def motion_span(
@@ -257,9 +279,11 @@ def motion_span(
 
 STAYED_M = 0.03  # a track seen this near its closed position after the motion did not move
 XYZ = ["x", "y", "z"]
-OWN = ("track", "covered", "height", "touched")  # observation columns the trajectory drops
+# observation columns the trajectory drops
+OWN = ("track", "covered", "height", "length", "elongated", "touched")
 FLICKER = 3  # steady_position: frames looked at per frame used
 HEIGHT_TOL_M = 0.01  # ... rows this far below the whole handle's height are a part of it
+LENGTH_TOL_M = 0.02  # ... rows this much shorter than the whole handle's length are a part of it
 HIDDEN_FOLLOW_M = 0.06  # _hidden_motion: a still handle this near where the leaf took one
 TOUCH_M = 0.02  # before_touch: a still handle's track this far from its first place was touched
 TOUCH_RUN = 3  # ... in this many frames in a row
@@ -269,30 +293,50 @@ def steady_position(
     rows: pd.DataFrame, frames: int | None, first: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     """The median position of a still handle over its first (or last) ``frames`` frames of
-    ``rows`` (``stamp_ns, x, y, z``, optionally ``height``; None: all of them), and those
-    frames' stamps.
+    ``rows`` (``stamp_ns, x, y, z``, optionally ``height`` and ``length``; None: all of them),
+    and those frames' stamps.
 
     A handle seen whole stands furthest from its door; a view of part of it (a lever's rose, a
-    bar cut by the box) sits closer and centimetres off. With ``height`` (the grasp stage's
-    ``handle_height_m``), of the ``FLICKER`` x ``frames`` first (last) frames only the rows
-    within ``HEIGHT_TOL_M`` of their 90th percentile height count. With ``touched`` (something
-    nearer by the handle: a hand reaching it, pressing a lever, gripping a knob, whose points
-    merge with the handle's and stand out further), only the untouched rows when they hold
-    ``frames`` frames (``FLICKER`` without ``frames``)."""
+    bar cut by the box) sits closer and centimetres off. With ``length`` (the visible length of
+    a grown handle) and ``elongated`` (a handle with ends), of the ``FLICKER`` x ``frames`` first
+    (last) frames of a handle elongated in most of them only the rows within ``LENGTH_TOL_M`` of
+    their 90th percentile length count, when they hold ``frames`` frames (``FLICKER`` without
+    ``frames``): a bar seen in part, in a box of part of it, has its centroid off along the bar
+    by up to half its length. With ``height`` (the grasp
+    stage's ``handle_height_m``), of those only the rows within ``HEIGHT_TOL_M`` of their 90th
+    percentile height count. With ``touched`` (something nearer by the handle: a hand reaching
+    it, pressing a lever, gripping a knob, whose points merge with the handle's and stand out
+    further), only the untouched rows when they hold ``frames`` frames (``FLICKER`` without
+    ``frames``)."""
+    need = FLICKER if frames is None else frames
     if "touched" in rows:
         free = rows[~rows["touched"].to_numpy(bool)]
-        if free.stamp_ns.nunique() >= (FLICKER if frames is None else frames):
+        if free.stamp_ns.nunique() >= need:
             rows = free
     stamps = np.unique(rows.stamp_ns.to_numpy())
     frames = len(stamps) if frames is None else frames
     pick = stamps[: FLICKER * frames] if first else stamps[-FLICKER * frames :]
-    sel = rows[rows.stamp_ns.isin(pick)]
+    sel = _longest(rows[rows.stamp_ns.isin(pick)], need)
     h = sel["height"].to_numpy(float) if "height" in sel else np.full(len(sel), np.nan)
     if np.isfinite(h).any():
         sel = sel[h >= np.nanpercentile(h, 90) - HEIGHT_TOL_M]
     stamps = np.unique(sel.stamp_ns.to_numpy())
     used = stamps[:frames] if first else stamps[-frames:]
     return np.median(sel[sel.stamp_ns.isin(used)][XYZ].to_numpy(float), axis=0), used
+
+
+def _longest(sel: pd.DataFrame, frames: int) -> pd.DataFrame:
+    """The rows of ``sel``, most of them views of an elongated handle (``elongated``), within
+    ``LENGTH_TOL_M`` of their 90th percentile ``length`` (the views of the whole of it) when
+    they hold ``frames`` frames; else all of them."""
+    if "length" not in sel or "elongated" not in sel or not len(sel):
+        return sel
+    elongated = sel["elongated"].to_numpy(bool)
+    length = np.where(elongated, sel["length"].to_numpy(float), np.nan)
+    if elongated.mean() < 0.5 or not np.isfinite(length).any():
+        return sel  # a knob, or a handle seen too short to have ends in most views
+    whole = sel[length >= np.nanpercentile(length, 90) - LENGTH_TOL_M]
+    return whole if whole.stamp_ns.nunique() >= frames else sel
 
 
 def before_touch(rows: pd.DataFrame, keep: int) -> pd.DataFrame:
@@ -316,12 +360,17 @@ def before_touch(rows: pd.DataFrame, keep: int) -> pd.DataFrame:
 
 
 def grasp_positions(g: pd.DataFrame) -> pd.DataFrame:
-    """``stamp_ns, x, y, z, height, touched`` of grasp-stage rows (``grasps.parquet``
-    columns; ``touched`` False where the table has none)."""
+    """``stamp_ns, x, y, z, height, length, elongated, touched`` of grasp-stage rows
+    (``grasps.parquet`` columns; ``length``: ``handle_length_m``, NaN for a handle not grown;
+    ``elongated``: a handle with ends, ``occluded_ends`` >= 0; ``touched`` False where the
+    table has none)."""
+    ends = g["occluded_ends"].fillna(-1).to_numpy() if "occluded_ends" in g else -1
+    length = g["handle_length_m"] if "handle_length_m" in g else pd.Series(np.nan, g.index)
     return pd.DataFrame({
         "stamp_ns": g.stamp_ns.to_numpy(np.int64), "x": g.handle_x.to_numpy(float),
         "y": g.handle_y.to_numpy(float), "z": g.handle_z.to_numpy(float),
-        "height": g.handle_height_m.to_numpy(float),
+        "height": g.handle_height_m.to_numpy(float), "length": length.to_numpy(float),
+        "elongated": np.broadcast_to(np.asarray(ends) >= 0, (len(g),)),
         "touched": g["touched"].fillna(False).to_numpy(bool) if "touched" in g else False,
     })  # fmt: skip
 
@@ -621,6 +670,79 @@ def _hidden_summary(best: tuple) -> tuple[pd.DataFrame, dict]:
     }
 
 
+Turned = Callable[[tuple[int, int], dict], Any]  # doorlog.manip.leaf.turned_leaf: a Turn or None
+
+
+def _turned_mover(
+    moving: list[Motion], views: dict, cfg: HumanDemoConfig, turned: Turned
+) -> tuple[int, str | None]:
+    """(index into ``moving``, reason) of the moving track whose closed view's door leaf
+    turned farthest (``turned``): its rows did not follow the leaf (a hand's points, a track
+    lost early), but the leaf carried its closed handle; (0, None) when no leaf turned."""
+    best = None
+    for i, r in enumerate(moving[: cfg.leaf_candidates]):
+        if r.track not in views:
+            continue
+        span, closed, _ = views[r.track]
+        turn = turned(span, closed)
+        if turn is not None and (best is None or turn.angle > best[1].angle):
+            best = (i, turn)
+    if best is None:
+        return 0, None
+    i, turn = best
+    return i, (f"track {moving[i].track} moved ({moving[i].displacement:.3f} m) and the door "
+               f"leaf of its closed handle turned {math.degrees(turn.angle):.1f} deg over "
+               f"{turn.frames} frames (its rows did not follow the leaf)")  # fmt: skip
+
+
+def _unseen_motion(rows: list[Motion], obs: pd.DataFrame, cfg: HumanDemoConfig, turned: Turned):
+    """(track, its noise, closed view, :class:`~doorlog.manip.leaf.Turn`) of a handle seen
+    closed and never seen moving whose door leaf turned: a track that did not move, seen in
+    ``closed_frames`` frames or more (until a hand touched it, :func:`_still_view`), nothing at
+    its place (within ``STAYED_M`` in ``closed_frames`` frames) after its last frame, and a
+    leaf turning from its last closed frame on (``turned``). The detector lost the handle once
+    its door moved (a dark knob on the turning leaf) while the leaf stayed in view. The one
+    whose leaf turned farthest; None without."""
+    seen = uncovered(obs)
+    best = None
+    for r in rows:
+        g = uncovered(r.rows).sort_values("stamp_ns", kind="stable")
+        if r.moving or g.stamp_ns.nunique() < cfg.closed_frames:
+            continue
+        span, view, pos = _still_view(r.track, g, cfg.closed_frames)
+        if _stayed(seen[seen.stamp_ns.to_numpy() > int(r.rows.stamp_ns.max())], pos, cfg):
+            continue  # seen at its place again: it did not move
+        turn = turned(span, view)
+        if turn is not None and (best is None or turn.angle > best[3].angle):
+            best = (r.track, r.noise, view, turn)
+    return best
+
+
+def _unseen_summary(best: tuple, columns: list[str]) -> tuple[pd.DataFrame, dict]:
+    """:func:`moving_handle`'s (empty) trajectory and summary fields for an
+    :func:`_unseen_motion` handle: its positions are the closed handle turned with the leaf
+    (``unseen``: :func:`doorlog.manip.leaf.leaf_trajectory` makes them)."""
+    t, noise, view, turn = best
+    why = (f"track {t}, seen closed, was not seen again, and its door leaf turned "
+           f"{math.degrees(turn.angle):.1f} deg over {turn.frames} frames: the handle was not "
+           "seen moving (the detector lost it on the turning leaf)")  # fmt: skip
+    return pd.DataFrame(columns=[c for c in columns if c not in OWN]), {
+        "track": int(t),
+        "n_points": 0,
+        "displacement_m": float(2 * turn.radius * math.sin(turn.angle / 2)),
+        "noise_m": float(noise),
+        "extent_m": 0.0,
+        "span_start_ns": int(view["until_ns"]),
+        "span_end_ns": int(turn.end_ns),
+        "trimmed": 0,
+        "covered": 0,
+        "spikes": 0,
+        "closed": {**view, "reason": f"track {t}'s frames before a hand touched it ({why})"},
+        "unseen": True,
+        "reason": why,
+    }
+
+
 def _candidate(r: Motion) -> dict:
     """A row of :func:`_motions` as the summary's ``candidates`` give it."""
     return {"track": r.track, "frames": r.frames, "displacement_m": r.displacement,
@@ -655,8 +777,46 @@ def _nothing_moved(rows: list, cfg: HumanDemoConfig) -> dict:
     }
 
 
+def _chosen(
+    chosen: Motion, views: dict, obs: pd.DataFrame, cfg: HumanDemoConfig
+) -> tuple[pd.DataFrame, dict]:
+    """:func:`moving_handle`'s trajectory and summary fields for the ``chosen`` moving track:
+    its rows over its span (:func:`motion_span`), those a hand covers and the spikes
+    (:func:`off_path`) left out, and its closed handle (from ``views`` when it has one)."""
+    t, noise_m, g = chosen.track, chosen.noise, chosen.rows.sort_values("stamp_ns")
+    s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
+    inside = (g.stamp_ns >= s0) & (g.stamp_ns <= s1)
+    covered = g.covered if "covered" in g else pd.Series(False, index=g.index)
+    # the hand's points moved with the handle, but are not its trajectory
+    traj = g[inside & ~covered].drop(columns=[c for c in OWN if c in g])
+    limit = max(cfg.noise_factor * noise_m, cfg.spike_m) if cfg.spike_m > 0 else 0.0
+    spikes = off_path(
+        traj.stamp_ns.to_numpy(), traj[["x", "y", "z"]].to_numpy(float), cfg.median_frames, limit
+    )
+    traj = traj[~spikes].reset_index(drop=True)
+    closed = views[t][1] if t in views else closed_handle(obs, g, (s0, s1), cfg)
+    s0 = views[t][0][0] if t in views else s0  # from a borrowed closed view's start
+    xyz = traj[["x", "y", "z"]].to_numpy()
+    return traj, {
+        "track": t,
+        "n_points": int(len(traj)),
+        "displacement_m": float(chosen.displacement),
+        "noise_m": float(noise_m),
+        "extent_m": float(np.linalg.norm(np.ptp(xyz, axis=0))) if len(traj) else 0.0,
+        "span_start_ns": s0,
+        "span_end_ns": s1,
+        "trimmed": int((~inside).sum()),
+        "covered": int((inside & covered).sum()),
+        "spikes": int(spikes.sum()),
+        "closed": closed,
+    }
+
+
 def moving_handle(
-    obs: pd.DataFrame, cfg: HumanDemoConfig | None = None, follows: Follows | None = None
+    obs: pd.DataFrame,
+    cfg: HumanDemoConfig | None = None,
+    follows: Follows | None = None,
+    turned: Turned | None = None,
 ) -> tuple[pd.DataFrame, dict]:
     """The moving handle's observations (rows of ``obs`` with ``stamp_ns, x, y, z`` and
     optionally ``track``) in time order, over the span it moved (:func:`motion_span`).
@@ -664,7 +824,11 @@ def moving_handle(
     With ``follows`` (track rows, span, closed handle -> (median distance of the rows from
     where the door leaf puts the closed handle, frames), or None without a leaf; e.g.
     :func:`doorlog.manip.leaf.follows_leaf`), the moving track that follows its leaf best
-    (:func:`_by_leaf`) is chosen, else the one that moved farthest.
+    (:func:`_by_leaf`) is chosen, else the one that moved farthest. With ``turned`` (span,
+    closed handle -> how far its leaf turned, :func:`doorlog.manip.leaf.turned_leaf`), when no
+    track was seen moving with a leaf, a handle seen closed whose leaf turned
+    (:func:`_unseen_motion`) is the moving handle: no rows (``unseen``), its positions come from
+    the leaf.
 
     Returns (trajectory, summary): ``moved`` (a handle was seen moving: a human demonstration),
     ``n_tracks``, ``n_moving_tracks``, ``candidates`` (the tracks that moved farthest: id,
@@ -710,41 +874,20 @@ def moving_handle(
     if hidden is not None and (why is None or hidden[4][0] < seen[moving[pick].track][0]):
         traj, fields = _hidden_summary(hidden)
         return traj, {**summary, **fields}
+    # no track moved with a leaf: one that moved from a closed view whose leaf turned, else a
+    # handle seen closed, never seen moving, on a leaf that turned
+    if turned and why is None:
+        pick, why = _turned_mover(moving, views, cfg, turned)
+        unseen = _unseen_motion(rows, obs, cfg, turned) if why is None else None
+        if unseen is not None:
+            traj, fields = _unseen_summary(unseen, list(obs.columns))
+            return traj, {**summary, **fields}
     if not moving:
         summary.update(_nothing_moved(rows, cfg))
         return obs.iloc[0:0].drop(columns=[c for c in OWN if c in obs]), summary
-    chosen = moving[pick]
-    t, n, moved_m, noise_m, g = (chosen.track, chosen.frames, chosen.displacement,
-                                 chosen.noise, chosen.rows)  # fmt: skip
-    g = g.sort_values("stamp_ns")
-    s0, s1 = motion_span(g.stamp_ns.to_numpy(), g[["x", "y", "z"]].to_numpy(float), noise_m, cfg)
-    inside = (g.stamp_ns >= s0) & (g.stamp_ns <= s1)
-    covered = g.covered if "covered" in g else pd.Series(False, index=g.index)
-    # the hand's points moved with the handle, but are not its trajectory
-    traj = g[inside & ~covered].drop(columns=[c for c in OWN if c in g])
-    limit = max(cfg.noise_factor * noise_m, cfg.spike_m) if cfg.spike_m > 0 else 0.0
-    spikes = off_path(
-        traj.stamp_ns.to_numpy(), traj[["x", "y", "z"]].to_numpy(float), cfg.median_frames, limit
+    traj, fields = _chosen(moving[pick], views, obs, cfg)
+    fields["reason"] = why or (
+        f"track {fields['track']} moved farthest ({moving[pick].displacement:.3f} m over "
+        f"{moving[pick].frames} frames) of the {len(moving)} track(s) seen moving"
     )
-    traj = traj[~spikes].reset_index(drop=True)
-    closed = views[t][1] if t in views else closed_handle(obs, g, (s0, s1), cfg)
-    s0 = views[t][0][0] if t in views else s0  # from a borrowed closed view's start
-    summary.update(
-        track=t,
-        n_points=int(len(traj)),
-        displacement_m=float(moved_m),
-        noise_m=float(noise_m),
-        extent_m=float(np.linalg.norm(np.ptp(traj[["x", "y", "z"]].to_numpy(), axis=0)))
-        if len(traj)
-        else 0.0,
-        span_start_ns=s0,
-        span_end_ns=s1,
-        trimmed=int((~inside).sum()),
-        covered=int((inside & covered).sum()),
-        spikes=int(spikes.sum()),
-        closed=closed,
-        reason=why
-        or f"track {t} moved farthest ({moved_m:.3f} m over {n} frames) of the "
-        f"{len(moving)} track(s) seen moving",
-    )
-    return traj, summary
+    return traj, {**summary, **fields}

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -265,6 +266,24 @@ def chord_hinge(h0: np.ndarray, h1: np.ndarray, angle: float) -> np.ndarray:
     return (a + b) / 2 + np.array([-c[1], c[0]]) / (2 * math.tan(angle / 2))
 
 
+def bisector_hinge(
+    h0: np.ndarray, h1: np.ndarray, planes: np.ndarray
+) -> tuple[np.ndarray, float] | None:
+    """(x, y, depth) of the axis on the chord's bisector (as far from the closed handle ``h0``
+    as from the opened one ``h1``, horizontal parts) that passes the same distance, its depth,
+    from every one of the leaf's ``planes`` (:func:`_family`); None when the two lines do not
+    cross. Unlike :func:`chord_hinge` it needs no angle: the leaf's angle at rest, seen
+    edge-on, comes out 2-3 deg short at 65-85 deg in some sessions."""
+    g0, v = _family(planes)
+    a, b = np.asarray(h0, float)[:2], np.asarray(h1, float)[:2]
+    c = b - a
+    m = np.column_stack([v, -np.array([-c[1], c[0]])])
+    if abs(np.linalg.det(m)) < 1e-12:
+        return None
+    depth, _ = np.linalg.solve(m, (a + b) / 2 - g0)
+    return g0 + depth * v, float(depth)
+
+
 def rest_angle(angle: np.ndarray, frames: int) -> float:
     """The leaf's angle at rest (``angle`` in time order, rad): the median of its angles since
     it first came within ``MONOTONE_DEG`` / 2 of its last ``3 * frames`` frames' median. A leaf
@@ -415,7 +434,9 @@ def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) ->
     ``tan(angle/2)``: 1-2 cm too far from the handle); the handle seen at rest after the person
     let go, with the leaf's angle there, pins the axis. That axis must pass the same distance
     (the depth, ``DEPTH_RANGE_M``) from every plane of the leaf (:func:`off_family`): a far one
-    is an opened handle seen partly or a neighbour. Without it, the handle seen while the leaf
+    is an opened handle seen partly or a neighbour. The axis is then the middle of that one and
+    the one the chord's bisector crosses the planes' axes at (:func:`bisector_hinge`), when
+    that lies in ``DEPTH_RANGE_M``: one errs with the angle at rest, the other with the planes. Without it, the handle seen while the leaf
     turned gives the axis's depth behind the front (:func:`depth_hinge`), and without that the
     planes' least-squares meeting point is the hinge."""
     opened = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M)
@@ -425,6 +446,11 @@ def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) ->
         hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
         off = off_family(hinge, fit.planes[deep[2]])
         if off <= CHORD_AGREE_M:
+            # two places on the chord's bisector, from the angle at rest and from the planes'
+            # depth: their middle (errors of either kind halved)
+            met = bisector_hinge(h0, opened[0], fit.planes[deep[2]])
+            if met is not None and DEPTH_RANGE_M[0] <= met[1] <= DEPTH_RANGE_M[1]:
+                hinge = (hinge + met[0]) / 2
             centre = np.array([hinge[0], hinge[1], fit.hinge[2]])
             radius = float(np.linalg.norm(h0[:2] - hinge))
             return replace(fit, hinge=centre, radius=radius), "the closed and the opened handle"
@@ -557,6 +583,33 @@ def follows_leaf(
     return follows
 
 
+class Turn(NamedTuple):
+    """How far a closed handle's door leaf turned (:func:`turned_leaf`)."""
+
+    angle: float  # rad, the span of the leaf's angles
+    frames: int  # the leaf's frames
+    radius: float  # m, the closed handle from the hinge
+    end_ns: int  # the leaf's last frame
+
+
+def turned_leaf(
+    grasps: pd.DataFrame, features: pd.DataFrame
+) -> Callable[[tuple[int, int], dict], Turn | None]:
+    """For :func:`doorlog.manip.human.moving_handle`: the :class:`Turn` of the door leaf that
+    the closed handle ``closed`` (a view, :func:`doorlog.manip.human.closed_handle`) is on,
+    from the span's start on (:func:`door_leaf`); None where no leaf turned about one hinge
+    (a slide is no turn: a drawer's handle is seen moving, its front is not a leaf)."""
+    features = features[(features["class"] != HANDLE) & (features.status == "ok")]
+
+    def turned(span: tuple[int, int], closed: dict) -> Turn | None:
+        fit, _ = _closed_leaf(grasps, features, closed, span[0])
+        if fit.status != "ok":
+            return None
+        return Turn(float(np.ptp(fit.angle)), len(fit.angle), fit.radius, int(fit.stamp_ns[-1]))
+
+    return turned
+
+
 def _slid(
     traj: pd.DataFrame,
     closed: dict,
@@ -633,7 +686,7 @@ def leaf_trajectory(
     gives none) and ``{"status", ...}``: the hinge, axis, radius, frames and span of angles
     the positions came from."""
     closed = summary.get("closed")
-    if not closed or not len(traj):
+    if not closed or not (len(traj) or summary.get("unseen")):
         return traj, {"status": "no closed handle"}
     h0 = _xyz(closed)
     s0, s1 = int(summary["span_start_ns"]), int(summary["span_end_ns"])

@@ -164,12 +164,12 @@ def trajectory_from(
     use_leaf = source == "human_demo" and cfg.human.leaf and features is not None
     use_leaf = use_leaf and features.is_file() and grasps.is_file()
     tables = (read_table(grasps, GRASPS), read_table(features, FEATURES)) if use_leaf else None
-    follows = None
+    follows = turned = None
     if tables is not None:
-        from doorlog.manip.leaf import follows_leaf, leaf_trajectory
+        from doorlog.manip.leaf import follows_leaf, leaf_trajectory, turned_leaf
 
-        follows = follows_leaf(*tables)
-    traj, summary = moving_handle(obs, cfg.human, follows)
+        follows, turned = follows_leaf(*tables), turned_leaf(*tables)
+    traj, summary = moving_handle(obs, cfg.human, follows, turned)
     if not summary["moved"]:
         summary = {
             "source": "none",
