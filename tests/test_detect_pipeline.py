@@ -448,3 +448,27 @@ def test_boxes_in_the_letterbox_padding_are_dropped():
     assert det.classes.tolist() == [1]
     x0, y0 = pts[mid] - [0, 16]
     np.testing.assert_allclose(det.boxes[0], [x0 - 3, y0 - 3, x0 + 3, y0 + 3], atol=1e-5)
+
+
+def test_rgb_input_gives_the_detections_of_its_bgr_copy(trained):
+    """``predict_rgb`` (a log's frames as they are) is the detector on their BGR copies, and the
+    batch holds exactly x / 255 of every letterboxed pixel."""
+    import cv2
+
+    from doorlog.detect.data import letterbox
+    from doorlog.detect.infer import Predictor, preprocess
+
+    root, data, _ = trained
+    bgr = [cv2.imread(str(data / "images" / f"img{i}.png")) for i in range(3)]
+    rgb = [np.ascontiguousarray(im[..., ::-1]) for im in bgr]
+    batch, meta = preprocess(rgb, 64, rgb=True)
+    for i, im in enumerate(bgr):
+        lb, r, pad = letterbox(im, 64)
+        want = (lb[:, :, ::-1].transpose(2, 0, 1) / 255.0).astype(np.float32)
+        np.testing.assert_array_equal(batch[i], want)
+        assert meta[i] == (r, *pad)
+    assert np.array_equal(preprocess(bgr, 64)[0], batch)
+    pred = Predictor.from_weights(root / "w.pt", conf=0.0, max_det=1000)
+    for a, b in zip(pred(bgr), pred.predict_rgb(rgb), strict=True):
+        assert np.array_equal(a.boxes, b.boxes) and np.array_equal(a.scores, b.scores)
+        assert np.array_equal(a.classes, b.classes)

@@ -79,15 +79,20 @@ def model_from_checkpoint(
     return model, cfg
 
 
+# uint8 -> [0, 1]: x / 255.0 rounded to float32, looked up instead of divided per pixel
+_UNIT = (np.arange(256) / 255.0).astype(np.float32)
+
+
 def preprocess(
-    images: list[np.ndarray], size: int
+    images: list[np.ndarray], size: int, rgb: bool = False
 ) -> tuple[np.ndarray, list[tuple[float, int, int]]]:
-    """BGR images -> ``(N, 3, size, size)`` float32 RGB in [0, 1] and per image (scale, pad x, pad y)."""
+    """BGR (``rgb``: RGB) images -> ``(N, 3, size, size)`` float32 RGB in [0, 1] and per image
+    (scale, pad x, pad y)."""
     batch = np.empty((len(images), 3, size, size), np.float32)
     meta = []
     for i, im in enumerate(images):
-        lb, r, (px, py) = letterbox(im, size)
-        batch[i] = lb[:, :, ::-1].transpose(2, 0, 1) / 255.0
+        lb, r, (px, py) = letterbox(im, size)  # channel by channel: the order does not matter
+        np.take(_UNIT, (lb if rgb else lb[:, :, ::-1]).transpose(2, 0, 1), out=batch[i])
         meta.append((r, px, py))
     return batch, meta
 
@@ -225,9 +230,17 @@ class Predictor:
             return self.model(torch.from_numpy(batch)).numpy()
 
     def __call__(self, images: list[np.ndarray]) -> list[Detections]:
+        """Detections on BGR images (OpenCV's order)."""
+        return self._detect(images, rgb=False)
+
+    def predict_rgb(self, images: list[np.ndarray]) -> list[Detections]:
+        """Detections on RGB images (a log's order): the same as on their BGR copies."""
+        return self._detect(images, rgb=True)
+
+    def _detect(self, images: list[np.ndarray], rgb: bool) -> list[Detections]:
         if not images:
             return []
-        batch, meta = preprocess(images, self.img_size)
+        batch, meta = preprocess(images, self.img_size, rgb)
         raw = self.raw(batch)
         flipped = self.raw(np.ascontiguousarray(batch[..., ::-1])) if self.tta else None
         shapes = [im.shape[:2] for im in images]

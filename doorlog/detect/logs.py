@@ -50,6 +50,7 @@ def detect_log(
     from doorlog.detect.classes import CLASS_NAMES, canonical_name, check_model_classes
     from doorlog.errors import DecodeError
     from doorlog.io import open_log, pick_topic
+    from doorlog.io.frames import rgb_of
     from doorlog.io.prefetch import prefetch
 
     if stride < 1:
@@ -68,10 +69,13 @@ def detect_log(
             if warn:
                 warn(w)
     rows: list[tuple] = []
+    # a Predictor takes the log's RGB as it is (no BGR copy of every frame); others get BGR
+    on_rgb = getattr(detector, "predict_rgb", None)
+    run = on_rgb or detector
 
     def flush(stamps: list[int], imgs: list[np.ndarray]) -> None:
         start = len(rows)
-        for t, d in zip(stamps, detector(imgs), strict=True):
+        for t, d in zip(stamps, run(imgs), strict=True):
             for (x1, y1, x2, y2), s, c in zip(d.boxes, d.scores, d.classes, strict=True):
                 if s >= conf and int(c) < len(names) and names[int(c)] in CLASS_NAMES:
                     rows.append(
@@ -98,14 +102,14 @@ def detect_log(
                 if i % stride:
                     continue
                 try:
-                    bgr = _bgr(msg.data)
+                    img = rgb_of(msg.data) if on_rgb else _bgr(msg.data)
                 except DecodeError as exc:
                     raise DecodeError(f"{log}: {topic}: {exc}") from exc
-                yield msg.data.header.stamp_ns, bgr
+                yield msg.data.header.stamp_ns, img
 
-        for stamp, bgr in prefetch(frames(), depth=2 * batch):
+        for stamp, img in prefetch(frames(), depth=2 * batch):
             stamps.append(stamp)
-            imgs.append(bgr)
+            imgs.append(img)
             if len(imgs) >= batch:
                 flush(stamps, imgs)
                 stamps, imgs = [], []
