@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -436,19 +436,21 @@ def _refined(fit: LeafFit, grasps: pd.DataFrame, h0: np.ndarray, frames: int) ->
     (the depth, ``DEPTH_RANGE_M``) from every plane of the leaf (:func:`off_family`): a far one
     is an opened handle seen partly or a neighbour. The axis is then the middle of that one and
     the one the chord's bisector crosses the planes' axes at (:func:`bisector_hinge`), when
-    that lies in ``DEPTH_RANGE_M``: one errs with the angle at rest, the other with the planes. Without it, the handle seen while the leaf
-    turned gives the axis's depth behind the front (:func:`depth_hinge`), and without that the
-    planes' least-squares meeting point is the hinge."""
+    that lies in ``DEPTH_RANGE_M``: one errs with the angle at rest, the other with the planes.
+    Without the opened handle, the handle seen while the leaf turned gives the axis's depth
+    behind the front (:func:`depth_hinge`), and without that the planes' least-squares meeting
+    point is the hinge."""
     opened = opened_handle(grasps, fit, h0, frames, CHORD_GATE_M)
     deep = depth_hinge(fit, grasps, h0, frames)
     rejected = ""
     if opened is not None and abs(opened[1]) >= math.radians(MIN_CHORD_DEG):
         hinge = chord_hinge(h0, opened[0], opened[1] * fit.axis[2])
-        off = off_family(hinge, fit.planes[deep[2]])
+        agreeing = fit.planes[deep[2]]
+        off = off_family(hinge, agreeing)
         if off <= CHORD_AGREE_M:
             # two places on the chord's bisector, from the angle at rest and from the planes'
             # depth: their middle (errors of either kind halved)
-            met = bisector_hinge(h0, opened[0], fit.planes[deep[2]])
+            met = bisector_hinge(h0, opened[0], agreeing)
             if met is not None and DEPTH_RANGE_M[0] <= met[1] <= DEPTH_RANGE_M[1]:
                 hinge = (hinge + met[0]) / 2
             centre = np.array([hinge[0], hinge[1], fit.hinge[2]])
@@ -537,32 +539,60 @@ def _closed_leaf(
     return door_leaf(grasps, features, closed, from_ns, normal), normal
 
 
+class LeafFits:
+    """The door leaf of each closed view (:func:`_closed_leaf`) from each start, fitted once per
+    session and shared by :func:`follows_leaf` and :func:`turned_leaf`; where no leaf turned,
+    the closed front's slide (a drawer, :func:`doorlog.manip.slide.front_slide`) for
+    :meth:`motion`."""
+
+    def __init__(self, grasps: pd.DataFrame, features: pd.DataFrame) -> None:
+        self.grasps = grasps
+        self.features = features[(features["class"] != HANDLE) & (features.status == "ok")]
+        self._leaves: dict[tuple, tuple[LeafFit, np.ndarray | None]] = {}
+        self._motions: dict[tuple, Any] = {}
+
+    @staticmethod
+    def _key(closed: dict, start: int) -> tuple:
+        return (*_xyz(closed), int(closed["stamp_ns"]), int(closed["until_ns"]), int(start))
+
+    def leaf(self, closed: dict, start: int) -> tuple[LeafFit, np.ndarray | None]:
+        """:func:`_closed_leaf`: the leaf and the closed front's normal (None without one)."""
+        key = self._key(closed, start)
+        if key not in self._leaves:
+            self._leaves[key] = _closed_leaf(self.grasps, self.features, closed, start)
+        return self._leaves[key]
+
+    def motion(self, closed: dict, start: int):
+        """The leaf when it turned, else the front's slide when it slid, else the leaf (its
+        status says why not)."""
+        from doorlog.manip.slide import front_slide
+
+        key = self._key(closed, start)
+        if key not in self._motions:
+            fit, held = self.leaf(closed, start)
+            if fit.status != "ok" and held is not None:  # no leaf turned: a drawer's front?
+                window = (int(closed["stamp_ns"]), int(closed["until_ns"]))
+                slid = front_slide(self.features, _xyz(closed), held, window, start)
+                fit = slid if slid.status == "ok" else fit
+            self._motions[key] = fit
+        return self._motions[key]
+
+
 def follows_leaf(
-    grasps: pd.DataFrame, features: pd.DataFrame
+    grasps: pd.DataFrame, features: pd.DataFrame, fits: LeafFits | None = None
 ) -> Callable[[pd.DataFrame, tuple[int, int], dict], tuple[float, int] | None]:
     """For :func:`doorlog.manip.human.moving_handle`: how closely a track's rows (not covered
     by a hand) follow the closed handle turned with the door leaf its closed front finds
     (:func:`door_leaf` from the span's start), or, where no leaf turned, moved with its front's
     slide (a drawer, :func:`doorlog.manip.slide.front_slide`): the median distance, m, and the
-    frames, over the leaf's (or slide's) frames; None without either or rows then."""
-    from doorlog.manip.slide import SlideFit, front_slide
+    frames, over the leaf's (or slide's) frames; None without either or rows then. ``fits``:
+    the session's :class:`LeafFits`, shared with :func:`turned_leaf`."""
+    from doorlog.manip.slide import SlideFit
 
-    fits: dict[tuple, LeafFit | SlideFit] = {}  # one per closed handle and start
-    features = features[(features["class"] != HANDLE) & (features.status == "ok")]  # its planes
-
-    def fitted(closed: dict, start: int) -> LeafFit | SlideFit:
-        key = (*_xyz(closed), int(closed["stamp_ns"]), int(closed["until_ns"]), int(start))
-        if key not in fits:
-            fit, held = _closed_leaf(grasps, features, closed, start)
-            if fit.status != "ok" and held is not None:  # no leaf turned: a drawer's front?
-                window = (int(closed["stamp_ns"]), int(closed["until_ns"]))
-                slid = front_slide(features, _xyz(closed), held, window, start)
-                fit = slid if slid.status == "ok" else fit
-            fits[key] = fit
-        return fits[key]
+    fits = fits or LeafFits(grasps, features)
 
     def follows(rows: pd.DataFrame, span: tuple[int, int], closed: dict):
-        fit = fitted(closed, span[0])
+        fit = fits.motion(closed, span[0])
         if fit.status != "ok":
             return None
         from doorlog.manip.human import uncovered
@@ -593,16 +623,17 @@ class Turn(NamedTuple):
 
 
 def turned_leaf(
-    grasps: pd.DataFrame, features: pd.DataFrame
+    grasps: pd.DataFrame, features: pd.DataFrame, fits: LeafFits | None = None
 ) -> Callable[[tuple[int, int], dict], Turn | None]:
     """For :func:`doorlog.manip.human.moving_handle`: the :class:`Turn` of the door leaf that
     the closed handle ``closed`` (a view, :func:`doorlog.manip.human.closed_handle`) is on,
     from the span's start on (:func:`door_leaf`); None where no leaf turned about one hinge
-    (a slide is no turn: a drawer's handle is seen moving, its front is not a leaf)."""
-    features = features[(features["class"] != HANDLE) & (features.status == "ok")]
+    (a slide is no turn: a drawer's handle is seen moving, its front is not a leaf).
+    ``fits``: the session's :class:`LeafFits`, shared with :func:`follows_leaf`."""
+    fits = fits or LeafFits(grasps, features)
 
     def turned(span: tuple[int, int], closed: dict) -> Turn | None:
-        fit, _ = _closed_leaf(grasps, features, closed, span[0])
+        fit, _ = fits.leaf(closed, span[0])
         if fit.status != "ok":
             return None
         return Turn(float(np.ptp(fit.angle)), len(fit.angle), fit.radius, int(fit.stamp_ns[-1]))

@@ -166,9 +166,10 @@ def trajectory_from(
     tables = (read_table(grasps, GRASPS), read_table(features, FEATURES)) if use_leaf else None
     follows = turned = None
     if tables is not None:
-        from doorlog.manip.leaf import follows_leaf, leaf_trajectory, turned_leaf
+        from doorlog.manip.leaf import LeafFits, follows_leaf, leaf_trajectory, turned_leaf
 
-        follows, turned = follows_leaf(*tables), turned_leaf(*tables)
+        fits = LeafFits(*tables)  # one fit per closed view and start, for both
+        follows, turned = follows_leaf(*tables, fits), turned_leaf(*tables, fits)
     traj, summary = moving_handle(obs, cfg.human, follows, turned)
     if not summary["moved"]:
         summary = {
