@@ -8,7 +8,9 @@
    every frame. Linearity: the longest session's wall time against (its length / 30 s) times the
    30 s figure.
 3. With ``--baseline REV``: steps 1 and 2 (30 s session only) with the code of git revision REV
-   too, in this same run, and every table of the two 30 s runs compared (timing columns aside).
+   too, in this same run, alternating (``--repeats`` times each), each code's 30 s run on the
+   session its own main job simulated, and every table of the two 30 s runs compared (timing
+   columns aside).
 4. ``doorlog batch`` over ``--logs`` simulated 30 s logs with 1 and 2 local workers and 2 Ray
    workers: logs per minute, the speed-up, and whether every executor gives identical tables.
 
@@ -41,8 +43,12 @@ BATCH_SCENARIOS = ["cabinet-left", "drawer", "cabinet-right", "refrigerator", "r
                    "human-demo", "cabinet-left", "drawer"]  # fmt: skip
 
 
+LAST_CPU = [0.0]
+
+
 def timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int]:
-    """(wall seconds, peak RSS in MB, exit status) of one process."""
+    """(wall seconds, peak RSS in MB, exit status) of one process; its CPU seconds (user + system,
+    children included) go to ``LAST_CPU``."""
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     assert p.stderr is not None
@@ -51,6 +57,7 @@ def timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int]:
     err = p.stderr.read().decode(errors="replace")
     p.stderr.close()
     p.returncode = os.waitstatus_to_exitcode(status)
+    LAST_CPU[0] = usage.ru_utime + usage.ru_stime
     if p.returncode:
         print(f"  exit {p.returncode}: {err.strip().splitlines()[-1:]}", flush=True)
     return wall, usage.ru_maxrss / 1024, p.returncode
@@ -111,8 +118,8 @@ def single(code: Path | None, log: Path, out: Path, duration: float, label: str)
     wall, rss, rc = timed(cmd, env)
     stages = stage_seconds(out)
     print(
-        f"{label}: {duration:.0f} s session in {wall:.1f} s wall, peak RSS {rss:.0f} MB, "
-        f"real-time factor {duration / wall:.2f}x (exit {rc})",
+        f"{label}: {duration:.0f} s session in {wall:.1f} s wall ({LAST_CPU[0]:.1f} s CPU), "
+        f"peak RSS {rss:.0f} MB, real-time factor {duration / wall:.2f}x (exit {rc})",
         flush=True,
     )
     print("  " + ", ".join(f"{k} {v:.2f}" for k, v in stages.items()), flush=True)
@@ -194,14 +201,20 @@ def main() -> None:
             codes = {base: export(args.baseline, work), **codes}
         walls: dict[tuple[str, float], float] = {}  # the median of the repeats
         seen: dict[tuple[str, float], list[float]] = {}
-        for label, code in codes.items():
-            cmd, env = doorlog(code, "run", "--out", work / f"main-{label}")
-            wall, rss, rc = timed(cmd, env)
-            print(f"{label}: README main job (simulation included) {wall:.1f} s wall, "
-                  f"peak RSS {rss:.0f} MB (exit {rc})", flush=True)  # fmt: skip
-        default_log = work / "main-head" / "session.mcap"
+        mains: dict[str, list[float]] = {}
+        for _ in range(args.repeats):
+            for label, code in codes.items():  # alternating, so both see the same load
+                shutil.rmtree(work / f"main-{label}", ignore_errors=True)
+                cmd, env = doorlog(code, "run", "--out", work / f"main-{label}")
+                wall, rss, rc = timed(cmd, env)
+                mains.setdefault(label, []).append(wall)
+                print(f"{label}: README main job (simulation included) {wall:.1f} s wall "
+                      f"({LAST_CPU[0]:.1f} s CPU), peak RSS {rss:.0f} MB (exit {rc})", flush=True)  # fmt: skip
+        for label, ws in mains.items():
+            if len(ws) > 1:
+                print(f"{label}: README main job over {len(ws)} runs: median "
+                      f"{sorted(ws)[len(ws) // 2]:.1f} s, [{min(ws):.1f}, {max(ws):.1f}]")  # fmt: skip
         for d in durations:
-            log = default_log
             if d != 30:
                 log = work / f"session-{d:.0f}s.mcap"
                 if log.is_file():
@@ -217,6 +230,8 @@ def main() -> None:
                         continue
                     out = work / f"run-{label}-{d:.0f}"
                     shutil.rmtree(out, ignore_errors=True)
+                    if d == 30:  # each code on the session its own main job wrote
+                        log = work / f"main-{label}" / "session.mcap"
                     seen.setdefault((label, d), []).append(single(code, log, out, d, label))
             for (label, dd), ws in seen.items():
                 walls[label, dd] = sorted(ws)[len(ws) // 2]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -11,6 +12,15 @@ from doorlog.cli.jsonout import JsonOpt, emit
 from doorlog.errors import ConfigError
 
 log = logging.getLogger(__name__)
+
+CompressionOpt = Annotated[
+    str,
+    typer.Option(
+        "--compression",
+        help="Chunk compression: lz4 (fast to write and read), zstd (about 30 % smaller, 2x "
+        "slower to read), none.",
+    ),
+]
 
 
 def parse_start(text: str) -> int:
@@ -75,6 +85,7 @@ def register(app: typer.Typer) -> None:
         no_tf: bool = typer.Option(
             False, "--no-tf", help=("Leave out /tf and /tf_static (a hand-held-like recording).")
         ),
+        compression: CompressionOpt = "lz4",
         start: str | None = typer.Option(
             None,
             "--start",
@@ -112,6 +123,7 @@ def register(app: typer.Typer) -> None:
             pointcloud=pointcloud,
             tf=not no_tf,
             start_ns=None if start is None else parse_start(start),
+            compression=compression,
         )
         import signal
 

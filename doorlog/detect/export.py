@@ -79,6 +79,8 @@ class OnnxBackend:
                     threads = onnx_threads()
                 so.intra_op_num_threads = threads  # 0: all cores
                 so.inter_op_num_threads = 1
+                if not onnx_spinning():  # idle threads sleep instead of burning a core
+                    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
                 try:
                     self.sess = ort.InferenceSession(
                         str(path), so, providers=["CPUExecutionProvider"]
@@ -150,14 +152,19 @@ def onnx_threads() -> int:
     return os.cpu_count() or 1
 
 
+def onnx_spinning() -> bool:
+    """Whether onnxruntime's idle intra-op threads spin (``DOORLOG_ONNX_SPIN=1``) instead of
+    sleeping (the default). Spinning buys little latency and takes a core from whatever runs
+    beside the detector (the grasp stage, other workers); the outputs do not depend on it."""
+    return os.environ.get("DOORLOG_ONNX_SPIN", "").strip() == "1"
+
+
 def onnx_available() -> bool:
-    """True when both ``onnx`` (export) and ``onnxruntime`` (inference) are installed."""
-    try:
-        import onnx  # noqa: F401
-        import onnxruntime  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """True when both ``onnx`` (export) and ``onnxruntime`` (inference) are installed; looked up,
+    not imported (``import onnx`` alone takes about 0.7 s)."""
+    from importlib.util import find_spec
+
+    return all(find_spec(m) is not None for m in ("onnx", "onnxruntime"))
 
 
 def cached_onnx(weights: str | Path, img_size: int | None = None) -> Path:

@@ -69,6 +69,7 @@ class SimOptions:
     tf: bool = True
     workers: int | None = None  # render processes (None: 2 when there are many frames)
     start_ns: int | None = None  # first stamp (None: :func:`session_start_ns`)
+    compression: str = "lz4"  # the log's chunk compression (see COMPRESSIONS)
 
 
 @dataclass
@@ -92,6 +93,8 @@ def resolve_config(cfg: SimConfig, opts: SimOptions) -> SimConfig:
         raise ConfigError(
             f"unknown scenario {opts.scenario!r} (choose from {', '.join(SCENARIOS)})"
         )
+    if opts.compression not in ("lz4", "zstd", "none"):
+        raise ConfigError(f"unknown compression {opts.compression!r} (choose from lz4, zstd, none)")
     cam = cfg.camera
     if opts.width or opts.height:
         w = opts.width or round(cam.width * (opts.height / cam.height))
@@ -287,7 +290,7 @@ def simulate(
 ) -> SimResult:
     """Simulate a session and write ``out`` (MCAP) and its truth tables atomically."""
     from doorlog.io import msgs
-    from doorlog.io.writer import McapLogWriter
+    from doorlog.io.writer import COMPRESSIONS, McapLogWriter
 
     t_start = time.perf_counter()
     cfg = resolve_config(cfg or SimConfig(), opts)
@@ -332,7 +335,8 @@ def simulate(
 
         bar = tqdm(total=len(frame_ticks), unit="frame", desc=f"simulate {opts.scenario}")
     paths = truth_paths(out)
-    with _FrameSource(renderer, jobs, workers) as frames, McapLogWriter(out) as w:
+    writer = McapLogWriter(out, compression=COMPRESSIONS[opts.compression])
+    with _FrameSource(renderer, jobs, workers) as frames, writer as w:
         w.write(TOPIC_DESCRIPTION, "std_msgs/msg/String", msgs.string(model.urdf), int(stamps[0]))
         if opts.tf:
             p0 = poses[0]
