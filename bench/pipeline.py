@@ -18,7 +18,7 @@ Targets (issue "Throughput"): the 30 s session in at most 15 s, the main job in 
 5-minute session within 1.2x of 10x the 30 s figure and under 1 GB peak RSS, 2 workers at least
 1.7x the throughput of 1.
 Usage: ``.venv/bin/python bench/pipeline.py [--durations 30,120,300] [--logs 8] [--skip-batch]
-[--baseline REV] [--repeats N] [--work DIR]`` (a session already in ``--work`` is reused).
+[--only-batch] [--baseline REV] [--repeats N] [--work DIR]`` (a session already in ``--work`` is reused).
 """
 
 from __future__ import annotations
@@ -92,7 +92,8 @@ def _clean(obj):
 
 def differences(a: Path, b: Path) -> list[str]:
     """Output files of run folder ``a`` that differ in ``b``: every Parquet table (timing columns
-    aside) and JSON file (timing keys aside); the recording and plots are not compared."""
+    aside) and JSON file (timing keys, and the log's path in ``info.json``, aside); the recording
+    and plots are not compared."""
     bad = []
     for pa in sorted(a.iterdir()):
         pb = b / pa.name
@@ -101,7 +102,10 @@ def differences(a: Path, b: Path) -> list[str]:
         if not pb.exists():
             bad.append(f"{pa.name} missing")
         elif pa.suffix == ".json":
-            if _clean(json.loads(pa.read_text())) != _clean(json.loads(pb.read_text())):
+            x, y = (_clean(json.loads(p.read_text())) for p in (pa, pb))
+            if pa.name == "info.json":  # each code read the session its own main job wrote
+                x, y = ({k: v for k, v in d.items() if k != "path"} for d in (x, y))
+            if x != y:
                 bad.append(pa.name)
         else:
             x, y = (pd.read_parquet(p) for p in (pa, pb))
@@ -152,18 +156,28 @@ def batch(work: Path, n: int) -> None:
     for name, executor, workers in [("local x1", "local", 1), ("local x2", "local", 2),
                                     ("ray x2", "ray", 2)]:  # fmt: skip
         out = work / f"batch-{executor}-{workers}"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu()
         summary = run_batch([logs_dir], out, executor=executor, workers=workers)
-        times[name] = time.perf_counter() - t0
+        times[name], cpu = time.perf_counter() - t0, _cpu() - c0
         ok = int((summary[summary.stage == "(log)"].status == "ok").sum())
+        used = ("" if executor == "ray" else  # Ray's workers are not this process's children
+                f", {cpu:.0f} CPU s = {cpu / n:.1f} per log, {cpu / times[name]:.2f} cores busy")  # fmt: skip
         print(f"batch {name}: {times[name]:.1f} s for {n} logs "
-              f"({n / times[name] * 60:.1f} logs/min, {ok} ok)", flush=True)  # fmt: skip
+              f"({n / times[name] * 60:.1f} logs/min, {ok} ok{used})", flush=True)  # fmt: skip
     print(f"speed-up 2 local workers vs 1: {times['local x1'] / times['local x2']:.2f}x, "
           f"Ray x2 vs local x1: {times['local x1'] / times['ray x2']:.2f}x (target >= 1.7x)")  # fmt: skip
     for other in ("local-2", "ray-2"):
         bad = [p.name for p in sorted((work / "batch-local-1" / "datasets").iterdir())
                if not _same_dataset(p, work / f"batch-{other}" / "datasets" / p.name)]  # fmt: skip
         print(f"batch {other} tables identical to local x1: {not bad} {bad or ''}")
+
+
+def _cpu() -> float:
+    """CPU seconds (user + system) of this process and its finished children."""
+    import resource
+
+    a, b = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
 def _same_dataset(a: Path, b: Path) -> bool:
@@ -183,6 +197,7 @@ def main() -> None:
     ap.add_argument("--durations", default="30,120,300", help="session lengths, seconds")
     ap.add_argument("--logs", type=int, default=8, help="logs in the batch")
     ap.add_argument("--skip-batch", action="store_true")
+    ap.add_argument("--only-batch", action="store_true", help="the batch part alone")
     ap.add_argument("--baseline", help="git revision (or a folder of exported code) to time too")
     ap.add_argument("--repeats", type=int, default=1, help="runs of the 30 s session per code")
     ap.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
@@ -194,6 +209,13 @@ def main() -> None:
     from doorlog.detect.export import predictor_for
 
     predictor_for(None)  # the ONNX export of the shipped model is cached once per machine
+    if args.only_batch:
+        try:
+            batch(work, args.logs)
+        finally:
+            if args.work is None:
+                shutil.rmtree(work, ignore_errors=True)
+        return
     try:
         codes: dict[str, Path | None] = {"head": None}
         base = Path(args.baseline).name if args.baseline else ""
