@@ -42,6 +42,7 @@ from doorlog.pipeline.codehash import code_digest
 from doorlog.pipeline.lock import STATE_DIR, folder_lock
 from doorlog.pipeline.registry import LOG, STAGES, StageContext, StageSpec
 from doorlog.util.atomic import atomic_path
+from doorlog.util.memory import trim
 
 log = logging.getLogger(__name__)
 MANIFEST = "run.json"
@@ -402,6 +403,7 @@ def _run_locked(
                 )
             else:
                 ok, dt, reason = _execute(spec, ctx)
+            trim()  # what the stage freed goes back to the OS, not into the next one's peak
             if not ok:
                 _remove(out, spec.outputs)
                 unavailable.update(spec.outputs)
