@@ -43,12 +43,9 @@ BATCH_SCENARIOS = ["cabinet-left", "drawer", "cabinet-right", "refrigerator", "r
                    "human-demo", "cabinet-left", "drawer"]  # fmt: skip
 
 
-LAST_CPU = [0.0]
-
-
-def timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int]:
-    """(wall seconds, peak RSS in MB, exit status) of one process; its CPU seconds (user + system,
-    children included) go to ``LAST_CPU``."""
+def timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float, float, int]:
+    """(wall seconds, CPU seconds (user + system, children included), peak RSS in MB, exit
+    status) of one process."""
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     assert p.stderr is not None
@@ -57,10 +54,9 @@ def timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int]:
     err = p.stderr.read().decode(errors="replace")
     p.stderr.close()
     p.returncode = os.waitstatus_to_exitcode(status)
-    LAST_CPU[0] = usage.ru_utime + usage.ru_stime
     if p.returncode:
         print(f"  exit {p.returncode}: {err.strip().splitlines()[-1:]}", flush=True)
-    return wall, usage.ru_maxrss / 1024, p.returncode
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, p.returncode
 
 
 def doorlog(code: Path | None, *args: str | Path) -> tuple[list[str], dict[str, str]]:
@@ -119,10 +115,10 @@ def differences(a: Path, b: Path) -> list[str]:
 
 def single(code: Path | None, log: Path, out: Path, duration: float, label: str) -> float:
     cmd, env = doorlog(code, "run", log, "--out", out)
-    wall, rss, rc = timed(cmd, env)
+    wall, cpu, rss, rc = timed(cmd, env)
     stages = stage_seconds(out)
     print(
-        f"{label}: {duration:.0f} s session in {wall:.1f} s wall ({LAST_CPU[0]:.1f} s CPU), "
+        f"{label}: {duration:.0f} s session in {wall:.1f} s wall ({cpu:.1f} s CPU), "
         f"peak RSS {rss:.0f} MB, real-time factor {duration / wall:.2f}x (exit {rc})",
         flush=True,
     )
@@ -172,6 +168,14 @@ def batch(work: Path, n: int) -> None:
         print(f"batch {other} tables identical to local x1: {not bad} {bad or ''}")
 
 
+def _median(ws: list[float]) -> float:
+    return sorted(ws)[len(ws) // 2]
+
+
+def _spread(ws: list[float]) -> str:
+    return f"over {len(ws)} runs: median {_median(ws):.1f} s, [{min(ws):.1f}, {max(ws):.1f}]"
+
+
 def _cpu() -> float:
     """CPU seconds (user + system) of this process and its finished children."""
     import resource
@@ -209,14 +213,10 @@ def main() -> None:
     from doorlog.detect.export import predictor_for
 
     predictor_for(None)  # the ONNX export of the shipped model is cached once per machine
-    if args.only_batch:
-        try:
-            batch(work, args.logs)
-        finally:
-            if args.work is None:
-                shutil.rmtree(work, ignore_errors=True)
-        return
     try:
+        if args.only_batch:
+            batch(work, args.logs)
+            return
         codes: dict[str, Path | None] = {"head": None}
         base = Path(args.baseline).name if args.baseline else ""
         if args.baseline:
@@ -228,14 +228,13 @@ def main() -> None:
             for label, code in codes.items():  # alternating, so both see the same load
                 shutil.rmtree(work / f"main-{label}", ignore_errors=True)
                 cmd, env = doorlog(code, "run", "--out", work / f"main-{label}")
-                wall, rss, rc = timed(cmd, env)
+                wall, cpu, rss, rc = timed(cmd, env)
                 mains.setdefault(label, []).append(wall)
                 print(f"{label}: README main job (simulation included) {wall:.1f} s wall "
-                      f"({LAST_CPU[0]:.1f} s CPU), peak RSS {rss:.0f} MB (exit {rc})", flush=True)  # fmt: skip
+                      f"({cpu:.1f} s CPU), peak RSS {rss:.0f} MB (exit {rc})", flush=True)  # fmt: skip
         for label, ws in mains.items():
             if len(ws) > 1:
-                print(f"{label}: README main job over {len(ws)} runs: median "
-                      f"{sorted(ws)[len(ws) // 2]:.1f} s, [{min(ws):.1f}, {max(ws):.1f}]")  # fmt: skip
+                print(f"{label}: README main job {_spread(ws)}")
         for d in durations:
             if d != 30:
                 log = work / f"session-{d:.0f}s.mcap"
@@ -256,10 +255,9 @@ def main() -> None:
                         log = work / f"main-{label}" / "session.mcap"
                     seen.setdefault((label, d), []).append(single(code, log, out, d, label))
             for (label, dd), ws in seen.items():
-                walls[label, dd] = sorted(ws)[len(ws) // 2]
+                walls[label, dd] = _median(ws)
                 if dd == d and len(ws) > 1:
-                    print(f"{label}: {d:.0f} s session over {len(ws)} runs: median "
-                          f"{sorted(ws)[len(ws) // 2]:.1f} s, [{min(ws):.1f}, {max(ws):.1f}]")  # fmt: skip
+                    print(f"{label}: {d:.0f} s session {_spread(ws)}")
             if d == 30 and base:
                 bad = differences(work / f"run-{base}-30", work / "run-head-30")
                 print(f"tables of {base} and head equal: {not bad} {bad or ''}")

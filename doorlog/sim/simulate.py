@@ -93,8 +93,12 @@ def resolve_config(cfg: SimConfig, opts: SimOptions) -> SimConfig:
         raise ConfigError(
             f"unknown scenario {opts.scenario!r} (choose from {', '.join(SCENARIOS)})"
         )
-    if opts.compression not in ("lz4", "zstd", "none"):
-        raise ConfigError(f"unknown compression {opts.compression!r} (choose from lz4, zstd, none)")
+    from doorlog.io.writer import COMPRESSIONS
+
+    if opts.compression not in COMPRESSIONS:
+        raise ConfigError(
+            f"unknown compression {opts.compression!r} (choose from {', '.join(COMPRESSIONS)})"
+        )
     cam = cfg.camera
     if opts.width or opts.height:
         w = opts.width or round(cam.width * (opts.height / cam.height))
