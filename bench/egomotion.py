@@ -3,7 +3,8 @@
 For each log that has TF, the camera poses from depth alone (what a recording without TF gets)
 are compared with the log's own TF camera poses, both taken relative to the first frame: frames
 per second of the ego-motion, the path length, the final position error and the drift (final
-error over path length, %), and the largest position error over the session.
+error over path length, %), and the largest position error over the session; then the median of
+the weakest geometric constraint and the spans where the stage says ego-motion degenerated.
 
 Run: ``.venv/bin/python bench/egomotion.py LOG.mcap [LOG.mcap ...]``
 (e.g. ``doorlog simulate human-demo-moving --scene-seed 91000`` and a robot scenario).
@@ -62,6 +63,8 @@ def one_log(log: Path, cfg: EgoMotionConfig, log_cfg: LogConfig) -> dict:
         "final_err_m": final,
         "drift_pct": 100 * ratio,
         "max_err_m": float(err.max()),
+        "weakest": float(np.median(em.constraint)) if len(em.constraint) else np.nan,
+        "degenerate": [str(d) for d in em.degenerate],
     }
 
 
@@ -89,6 +92,9 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{r['log']:44s} {r['error']}")
             continue
         print(f"{r['log']:44s} " + " ".join(f"{r[k]:11.3f}" for k in keys))
+        print(f"  weakest constraint (median over frames) {r['weakest']:.3f}")
+        for d in r["degenerate"]:
+            print(f"  degenerate: {d}")
     ok = [r for r in rows if "error" not in r]
     if ok:
         d = np.array([r["drift_pct"] for r in ok])

@@ -42,6 +42,14 @@ egomotion:
   voxel_m: 0.05
   initial_threshold_m: 0.3
   min_motion_m: 0.01
+  # where it degenerates (trajectory_summary.json egomotion, and a warning per span):
+  min_points: 500          # fewer valid depth points in range: the frame is not registered
+  min_constraint: 0.003    # weakest eigenvalue of the normals' mean n n^T (one wall + floor < 0.002)
+  merge_gap: 5             # flagged frames this close make one span
+  max_speed_m_s: 2.0       # a faster step is a jump
+  max_turn_deg_s: 180.0
+  still_m: 0.01            # moved less over the whole log (and turned less): a still camera
+  still_deg: 1.0
 replan:
   step_deg: 2.0              # waypoints every 2 deg of a hinge ...
   step_m: 0.01               # ... or 1 cm of a drawer

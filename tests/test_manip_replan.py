@@ -164,3 +164,35 @@ def test_human_demo_moving_handle_found(sim_log, tmp_path, scenario):
     # ... and it moved (still handles spread over 2-3 cm; the door turns the handle out of view
     # before the end of the opening, so not all of the true path is seen)
     assert res.summary["extent_m"] > 0.1
+
+
+def test_a_log_without_tf_says_where_its_ego_motion_degenerated(sim_log, tmp_path):
+    """No TF: the trajectory is in the first camera frame, and trajectory_summary.json says how
+    many frames the ego-motion registered and its degenerate spans, each one a warning too."""
+    import json
+
+    from doorlog.geometry.detections import load_truth_boxes, table_source, truth_path
+    from doorlog.geometry.stage import run_stage, write_outputs
+    from doorlog.io import iter_rgbd_frames, open_log
+    from doorlog.manip.egomotion import FEW_POINTS, JUMP, ONE_FREE, ONE_PLANE, STILL
+    from doorlog.manip.stage import run_trajectories
+
+    log = sim_log("human-demo", 1, fps=5.0, width=320, height=240, tf=False)
+    write_outputs(
+        run_stage(log, table_source(load_truth_boxes(truth_path(log))), solve_ik=False), tmp_path
+    )
+    res = run_trajectories(log, tmp_path)
+    with open_log(log) as r:
+        n = sum(f.info is not None for f in iter_rgbd_frames(r))
+    saved = json.loads((tmp_path / "trajectory_summary.json").read_text())
+    em = saved["egomotion"]
+    assert saved["source"] in ("human_demo_icp", "none") and em["frames"] == n
+    assert 0 < em["registered"] <= n
+    reasons = {FEW_POINTS, JUMP, ONE_FREE, ONE_PLANE, STILL}
+    for d in em["degenerate"]:
+        assert d["reason"] in reasons and 0 <= d["first"] <= d["last"] < n
+        if d["reason"] != STILL:
+            assert any(f"frames {d['first']}-{d['last']}" in w or f"frame {d['first']}:" in w
+                       for w in res.warnings)  # fmt: skip
+    # a room with furniture, the head turning to follow the handle: nothing degenerate
+    assert em["trusted"] and em["degenerate"] == []

@@ -89,14 +89,27 @@ class HumanDemoConfig:
 
 @dataclass(frozen=True)
 class EgoMotionConfig:
-    """KISS-ICP on the depth clouds, for recordings without TF."""
+    """KISS-ICP on the depth clouds, for recordings without TF (doorlog.manip.egomotion)."""
 
-    stride: int = 2  # use every n-th pixel in x and y
-    min_range_m: float = 0.3
-    max_range_m: float = 6.0
-    voxel_m: float = 0.05
+    stride: int = bounded(2, ge=1)  # use every n-th pixel in x and y
+    min_range_m: float = bounded(0.3, ge=0.0)
+    max_range_m: float = bounded(6.0, gt=0.0)
+    voxel_m: float = bounded(0.05, gt=0.0)
     initial_threshold_m: float = 0.3
     min_motion_m: float = 0.01
+    # where ego-motion degenerates (doorlog.manip.egomotion): a frame with fewer
+    # valid points in range is not registered; a frame whose surface normals leave a direction
+    # of translation unconstrained (the weakest eigenvalue of their mean n n^T below
+    # ``min_constraint``: one wall, or a wall and the floor) is flagged; so is a step faster
+    # than ``max_speed_m_s`` / ``max_turn_deg_s``, and a camera that moved less than
+    # ``still_m`` / ``still_deg`` over the whole log
+    min_points: int = bounded(500, ge=10)
+    min_constraint: float = bounded(0.003, ge=0.0, le=1 / 3)
+    merge_gap: int = bounded(5, ge=1)  # flagged frames this close make one span
+    max_speed_m_s: float = bounded(2.0, gt=0.0)
+    max_turn_deg_s: float = bounded(180.0, gt=0.0)
+    still_m: float = bounded(0.01, ge=0.0)
+    still_deg: float = bounded(1.0, ge=0.0)
 
 
 @dataclass(frozen=True)

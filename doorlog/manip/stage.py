@@ -12,6 +12,7 @@ from doorlog.config import LogConfig
 from doorlog.errors import DoorlogError
 from doorlog.io import open_log
 from doorlog.manip.config import ManipConfig
+from doorlog.manip.egomotion import STILL, EgoMotion
 from doorlog.manip.human import grasp_positions, moving_handle
 from doorlog.manip.session import analyse_session
 from doorlog.outputs import HUMAN_DEMO_ICP, ArticulationResult, TrajectorySummary, write_output
@@ -117,21 +118,26 @@ def camera_observations(features: Path) -> pd.DataFrame:
 
 
 def in_first_camera_frame(
-    log: Path, obs: pd.DataFrame, cfg: ManipConfig, log_cfg: LogConfig | None = None
-) -> tuple[pd.DataFrame, int]:
-    """Camera-frame observations moved into the first camera frame with KISS-ICP ego-motion."""
+    log: Path,
+    obs: pd.DataFrame,
+    cfg: ManipConfig,
+    log_cfg: LogConfig | None = None,
+) -> tuple[pd.DataFrame, EgoMotion]:
+    """Camera-frame observations moved into the first camera frame with the camera's
+    ego-motion (which says where it degenerated: :attr:`EgoMotion.degenerate`)."""
     from doorlog.io import iter_rgbd_frames
     from doorlog.manip.egomotion import camera_motion
 
     log_cfg = log_cfg or LogConfig()
     with open_log(log) as reader:
-        em = camera_motion(iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames), cfg.egomotion)
+        frames = iter_rgbd_frames(reader, log_cfg.topics, log_cfg.frames)
+        em = camera_motion(frames, cfg.egomotion)
     if not len(em.t_ns):
         raise DoorlogError("no frames with intrinsics for the camera ego-motion")
     i = np.clip(np.searchsorted(em.t_ns, obs.stamp_ns.to_numpy()), 0, len(em.t_ns) - 1)
     p = np.column_stack([obs[["x", "y", "z"]].to_numpy(float), np.ones(len(obs))])
     world = np.einsum("nij,nj->ni", em.poses[i], p)[:, :3]
-    return obs.assign(x=world[:, 0], y=world[:, 1], z=world[:, 2]), len(em.t_ns)
+    return obs.assign(x=world[:, 0], y=world[:, 1], z=world[:, 2]), em
 
 
 def trajectory_from(
@@ -153,14 +159,25 @@ def trajectory_from(
     # nobody held the handle with the robot's hand: a human demonstration if a handle moved
     obs, source, frame = handle_observations(grasps), "human_demo", "odom"
     warnings: list[str] = []
+    egomotion: dict | None = None
     if not len(obs) and log is not None and features is not None:
         cam = camera_observations(features)
         if len(cam):
-            obs, n = in_first_camera_frame(log, cam, cfg, log_cfg)
+            obs, em = in_first_camera_frame(log, cam, cfg, log_cfg)
             source, frame = HUMAN_DEMO_ICP, "first camera frame (KISS-ICP)"
             warnings.append(
-                f"no TF: handle positions in the first camera frame by KISS-ICP on {n} depth frames"
+                f"no TF: handle positions in the first camera frame by KISS-ICP on "
+                f"{len(em.t_ns)} depth frames"
             )
+            warnings += [
+                f"ego-motion degenerated at {d}" for d in em.degenerate if d.reason != STILL
+            ]
+            egomotion = {
+                "frames": em.n_frames,
+                "registered": int(len(em.t_ns)),
+                "trusted": em.trusted,
+                "degenerate": [d.to_dict() for d in em.degenerate],
+            }
     use_leaf = source == "human_demo" and cfg.human.leaf and features is not None
     use_leaf = use_leaf and features.is_file() and grasps.is_file()
     tables = (read_table(grasps, GRASPS), read_table(features, FEATURES)) if use_leaf else None
@@ -171,6 +188,8 @@ def trajectory_from(
         fits = LeafFits(*tables)  # one fit per closed view and start, for both
         follows, turned = follows_leaf(*tables, fits), turned_leaf(*tables, fits)
     traj, summary = moving_handle(obs, cfg.human, follows, turned)
+    if egomotion is not None:
+        summary["egomotion"] = egomotion
     if not summary["moved"]:
         summary = {
             "source": "none",
