@@ -16,7 +16,7 @@ a wall's plane.
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -47,15 +47,6 @@ class Degeneracy:
             return f"frame {self.first}: {self.reason}"
         return f"frames {self.first}-{self.last}: {self.reason}"
 
-    def to_dict(self) -> dict:
-        return {
-            "first": self.first,
-            "last": self.last,
-            "t0_ns": self.t0_ns,
-            "t1_ns": self.t1_ns,
-            "reason": self.reason,
-        }
-
 
 @dataclass(frozen=True)
 class EgoMotion:
@@ -69,6 +60,15 @@ class EgoMotion:
     def trusted(self) -> bool:
         """No span other than a still camera (which is no error)."""
         return all(d.reason == STILL for d in self.degenerate)
+
+    def summary(self) -> dict:
+        """``trajectory_summary.json``'s ``egomotion``: frames, registered, trusted, spans."""
+        return {
+            "frames": self.n_frames,
+            "registered": int(len(self.t_ns)),
+            "trusted": self.trusted,
+            "degenerate": [asdict(d) for d in self.degenerate],
+        }
 
 
 def _kiss(cfg: EgoMotionConfig):
@@ -151,13 +151,17 @@ def camera_motion(
         index.append(i)
     p = np.array(poses) if poses else np.zeros((0, 4, 4))
     # a path that did not move is a still camera only where the depth could have seen it move
-    if len(p) > 1 and _still(p, cfg) and not any(f[2] in (ONE_PLANE, ONE_FREE) for f in flags):
+    still = len(p) > 1 and _still(p, cfg)
+    still = still and not any(f[2] in (ONE_PLANE, ONE_FREE) for f in flags)
+    if still:
         flags = [f for f in flags if f[2] == FEW_POINTS]
-        flags += [(index[0], stamps[0], STILL), (index[-1], stamps[-1], STILL)]
+    found = spans(flags, cfg.merge_gap)
+    if still:
+        found.append(Degeneracy(index[0], index[-1], stamps[0], stamps[-1], STILL))
+        found.sort(key=lambda d: (d.first, d.last))
     if t_odom_cam0 is not None and len(p):
         p = t_odom_cam0 @ p
-    found = tuple(spans(flags, cfg.merge_gap))
-    return EgoMotion(np.array(stamps, np.int64), p, np.array(weakest), found, i + 1)
+    return EgoMotion(np.array(stamps, np.int64), p, np.array(weakest), tuple(found), i + 1)
 
 
 def _still(poses: np.ndarray, cfg: EgoMotionConfig) -> bool:
@@ -168,14 +172,13 @@ def _still(poses: np.ndarray, cfg: EgoMotionConfig) -> bool:
 
 def spans(flags: list[tuple[int, int, str]], gap: int = 1) -> list[Degeneracy]:
     """Runs of flagged ``(frame index, stamp, reason)`` with one reason, in frame order; flags at
-    most ``gap`` frames apart join one run. A still camera is one span from its first to its last
-    flag."""
+    most ``gap`` frames apart join one run."""
     out: list[Degeneracy] = []
     for reason in dict.fromkeys(f[2] for f in flags):
         mine = sorted((f[0], f[1]) for f in flags if f[2] == reason)
         start = prev = mine[0]
         for cur in mine[1:]:
-            if cur[0] - prev[0] > gap and reason != STILL:
+            if cur[0] - prev[0] > gap:
                 out.append(Degeneracy(start[0], prev[0], start[1], prev[1], reason))
                 start = cur
             prev = cur

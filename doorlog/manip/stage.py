@@ -12,7 +12,7 @@ from doorlog.config import LogConfig
 from doorlog.errors import DoorlogError
 from doorlog.io import open_log
 from doorlog.manip.config import ManipConfig
-from doorlog.manip.egomotion import STILL, EgoMotion
+from doorlog.manip.egomotion import STILL, EgoMotion, camera_motion
 from doorlog.manip.human import grasp_positions, moving_handle
 from doorlog.manip.session import analyse_session
 from doorlog.outputs import HUMAN_DEMO_ICP, ArticulationResult, TrajectorySummary, write_output
@@ -126,7 +126,6 @@ def in_first_camera_frame(
     """Camera-frame observations moved into the first camera frame with the camera's
     ego-motion (which says where it degenerated: :attr:`EgoMotion.degenerate`)."""
     from doorlog.io import iter_rgbd_frames
-    from doorlog.manip.egomotion import camera_motion
 
     log_cfg = log_cfg or LogConfig()
     with open_log(log) as reader:
@@ -172,12 +171,7 @@ def trajectory_from(
             warnings += [
                 f"ego-motion degenerated at {d}" for d in em.degenerate if d.reason != STILL
             ]
-            egomotion = {
-                "frames": em.n_frames,
-                "registered": int(len(em.t_ns)),
-                "trusted": em.trusted,
-                "degenerate": [d.to_dict() for d in em.degenerate],
-            }
+            egomotion = em.summary()
     use_leaf = source == "human_demo" and cfg.human.leaf and features is not None
     use_leaf = use_leaf and features.is_file() and grasps.is_file()
     tables = (read_table(grasps, GRASPS), read_table(features, FEATURES)) if use_leaf else None
