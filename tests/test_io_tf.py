@@ -124,3 +124,32 @@ def test_a_long_edge_packed_in_chunks_gives_the_same_lookups(monkeypatch):
         bufs[0].lookup_many("odom", "base", at), bufs[1].lookup_many("odom", "base", at)
     )
     assert bufs[1]._dynamic["base"]._packed  # the second did pack
+
+
+def test_samples_added_after_a_lookup_join_the_sorted_ones_as_if_added_at_once(monkeypatch):
+    """A lookup sorts an edge's samples into the arrays that then replace its chunks; samples
+    added afterwards (out of order, some duplicating a stamp) give what one buffer of them all
+    gives, the first of a duplicated stamp kept."""
+    import doorlog.io.tf as tfmod
+
+    monkeypatch.setattr(tfmod, "CHUNK", 6)
+    rng = np.random.default_rng(4)
+    stamps = list(rng.permutation(np.arange(40) * 10_000_000)) + [50_000_000, 120_000_000] * 2
+    samples = [
+        Transform(Header(int(s), "odom"), "base", rng.normal(size=3), rng.normal(size=4))
+        for s in stamps
+    ]
+    at = np.arange(5, 390, 3) * 1_000_000
+    whole, step = tfmod.TFBuffer(), tfmod.TFBuffer()
+    for tr in samples:
+        whole.add(tr)
+    for i, tr in enumerate(samples):
+        step.add(tr)
+        if i % 9 == 8:
+            step._dynamic["base"].arrays()  # what a lookup builds: the chunks are replaced
+    assert len(step._dynamic["base"]._packed) <= 2  # held once, not chunk by chunk
+    for a, b in zip(whole._dynamic["base"].arrays(), step._dynamic["base"].arrays(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(
+        whole.lookup_many("odom", "base", at), step.lookup_many("odom", "base", at)
+    )

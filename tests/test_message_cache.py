@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from logfactory import mcap_in, rewrite_mcap, write_ros1_bag, write_ros1_mcap, write_ros2_bag
 
+from doorlog.io import message_cache as mc
 from doorlog.io import open_log
 from doorlog.io.mcap_source import McapReader
-from doorlog.io.message_cache import memo, message_cache
+from doorlog.io.message_cache import CachedTopics, memo, message_cache
 from doorlog.io.prefetch import prefetch
 
 RGB = "/hsrb/head_rgbd_sensor/rgb/image_rect_color"
@@ -75,6 +76,45 @@ def test_cached_reads_are_what_the_file_gives(tmp_path, monkeypatch):
         calls.clear()
         _passes(path)
         assert len(calls) == (2 * len(READS) if path.suffix == ".mcap" else 0)
+
+
+def test_cached_reads_across_many_compressed_blocks(tmp_path, monkeypatch):
+    monkeypatch.setattr(mc, "BLOCK_BYTES", 300)  # a block every few messages
+    for path in _logs(tmp_path)[:3]:
+        direct = _passes(path)
+        with message_cache():
+            cached = _passes(path)
+            (kept,) = [c for c in mc._active.values() if c is not None]
+            assert len(kept._blocks) > 3, path.name
+        assert cached == direct, path.name
+
+
+def test_cached_topics_give_back_what_they_were_given_in_less_memory(monkeypatch):
+    monkeypatch.setattr(mc, "BLOCK_BYTES", 4096)
+    rng = np.random.default_rng(3)
+    kinds = [
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/hsrb/joint_states", "sensor_msgs/msg/JointState"),
+    ]
+    frame = b"base_link\x00odom\x00" * 8  # what TF messages repeat: frame names, headers
+    noise = rng.integers(0, 4, (5010, 40), dtype=np.uint8)
+    items = [
+        (kinds[i % 2][0], 10**18 + 7 * i, kinds[i % 2][1], frame + noise[i].tobytes())
+        for i in range(5010)
+    ]
+    kept = CachedTopics(frozenset(k for k, _ in kinds))
+    for it in items:
+        kept.add(it)
+    assert len(kept) == len(items)
+    blocks, pending = len(kept._blocks), len(kept._pending)
+    assert pending  # the last messages wait for their block
+    assert list(kept) == items and list(kept) == items  # twice: iterating does not consume
+    assert (len(kept._blocks), len(kept._pending)) == (blocks, pending)  # nor change anything
+    kept.seal()
+    assert not kept._pending and list(kept) == items
+    assert all(type(x[3]) is bytes and type(x[1]) is int for x in kept)
+    assert kept.nbytes < 0.5 * sum(len(x[3]) for x in items)
+    assert list(CachedTopics(frozenset())) == []
 
 
 def test_a_pass_stopped_early_caches_nothing(tmp_path, monkeypatch):

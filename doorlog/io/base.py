@@ -254,7 +254,7 @@ class LogReader:
             self._prepare(want)
             for w in cached.warnings:
                 self.warn(w)
-            for item in cached.items:
+            for item in cached:
                 if item[0] in want:
                     yield item
             return
@@ -270,7 +270,7 @@ class LogReader:
                 if item[0] in small:
                     size += len(item[3])
                     if size <= mc.MAX_BYTES:
-                        kept.items.append(item)
+                        kept.add(item)
                 if item[0] in want:
                     yield item
         if size <= mc.MAX_BYTES:

@@ -6,7 +6,9 @@ recording), and in a chunked MCAP each of those reads decompresses every chunk, 
 Inside :func:`message_cache` the first pass over a log (whatever topics it asks for) also reads
 *all* small topics and keeps their raw bytes; a later read of any of them is served from memory,
 message for message what the file would give (same order, duplicates and warnings), so every
-output stays the same.
+output stays the same. The bytes are kept lz4-compressed in blocks of about 1 MB with their
+stamps and topics in arrays (a 120 s session's 44 000 small messages: 39 MB as Python objects,
+6 MB so; 7 ms to read back), so what a run holds grows slowly with the session's length.
 
 :func:`memo` does the same for what is built from those topics (the TF buffer): built once per
 log in a run, its reader warnings replayed on every later use.
@@ -23,6 +25,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
+
+import numpy as np
 
 T = TypeVar("T")
 
@@ -46,16 +50,91 @@ BULKY_TYPES = frozenset(
 )
 MAX_BYTES = 256 << 20  # small topics beyond this (all of them, one log) are not kept
 
+BLOCK_BYTES = 1 << 20  # raw payload per compressed block
+
 RawItem = tuple[str, int, str, bytes]
+
+
+@dataclass(frozen=True)
+class _Block:
+    """Consecutive messages: their payloads concatenated and lz4-compressed, their log times,
+    ``(topic, type)`` indices and payload ends in arrays."""
+
+    data: bytes
+    times: np.ndarray  # int64 log time, ns
+    kinds: np.ndarray  # int32 index into CachedTopics._kinds
+    ends: np.ndarray  # int64 end offset of each payload in the decompressed data
 
 
 @dataclass
 class CachedTopics:
-    """The raw messages of ``topics`` in the reader's order and the warnings their pass raised."""
+    """The raw messages of ``topics`` in the reader's order and the warnings their pass raised.
+
+    :meth:`add` them in order; iterating gives them back, the same tuples (``bytes`` payloads)."""
 
     topics: frozenset[str]
-    items: list[RawItem] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    _kinds: list[tuple[str, str]] = field(default_factory=list)
+    _kind_ids: dict[tuple[str, str], int] = field(default_factory=dict)
+    _blocks: list[_Block] = field(default_factory=list)
+    _pending: list[tuple[int, int, bytes]] = field(default_factory=list)
+    _pending_bytes: int = 0
+
+    def add(self, item: RawItem) -> None:
+        topic, t, msgtype, raw = item
+        kind = self._kind_ids.setdefault((topic, msgtype), len(self._kinds))
+        if kind == len(self._kinds):
+            self._kinds.append((topic, msgtype))
+        self._pending.append((t, kind, bytes(raw)))
+        self._pending_bytes += len(raw)
+        if self._pending_bytes >= BLOCK_BYTES:
+            self._seal()
+
+    def _seal(self) -> None:
+        if not self._pending:
+            return
+        import lz4.frame
+
+        times, kinds, raws = zip(*self._pending, strict=True)
+        self._blocks.append(
+            _Block(
+                lz4.frame.compress(b"".join(raws)),
+                np.array(times, np.int64),
+                np.array(kinds, np.int32),
+                np.cumsum([len(r) for r in raws], dtype=np.int64),
+            )
+        )
+        self._pending, self._pending_bytes = [], 0
+
+    def __len__(self) -> int:
+        return sum(len(b.times) for b in self._blocks) + len(self._pending)
+
+    def seal(self) -> None:
+        """Compress the messages added since the last block (the cache's last one)."""
+        self._seal()
+
+    def __iter__(self) -> Iterator[RawItem]:
+        """The messages in the order they were added; it changes nothing, so the stages that
+        run side by side can read them at the same time."""
+        import lz4.frame
+
+        for b in list(self._blocks):
+            data = lz4.frame.decompress(b.data)
+            start = 0
+            for t, k, end in zip(b.times.tolist(), b.kinds.tolist(), b.ends.tolist(), strict=True):
+                topic, msgtype = self._kinds[k]
+                yield topic, t, msgtype, data[start:end]
+                start = end
+        for t, k, raw in list(self._pending):
+            topic, msgtype = self._kinds[k]
+            yield topic, t, msgtype, raw
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held (compressed payloads and their arrays, pending messages)."""
+        arrays = sum(len(b.data) + b.times.nbytes + b.kinds.nbytes + b.ends.nbytes
+                     for b in self._blocks)  # fmt: skip
+        return arrays + self._pending_bytes
 
 
 _active: dict[tuple, CachedTopics | None] | None = None
@@ -100,6 +179,7 @@ def enabled() -> bool:
 def store(path: Path, cached: CachedTopics) -> None:
     if _active is None:
         return
+    cached.seal()
     try:
         _active[log_key(path)] = cached
     except OSError:

@@ -50,12 +50,15 @@ class _Edge:
             self.stamps, self.t, self.q = [], [], []
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(stamps, translations, quaternions)`` in stamp order, the first of duplicated stamps
+        kept. They replace the samples' chunks (held once, not twice): the samples added later
+        come after them, as they came after what the chunks held."""
         if self._arrays is None:
+            self._pack()
             if self._packed:
-                self._pack()
                 s, t, q = (np.concatenate(c) for c in zip(*self._packed, strict=True))
             else:
-                s, t, q = np.asarray(self.stamps, np.int64), np.asarray(self.t), np.asarray(self.q)
+                s, t, q = np.asarray([], np.int64), np.asarray([]), np.asarray([])
             order = np.argsort(s, kind="stable")
             s = s[order]
             t = t[order]
@@ -63,6 +66,8 @@ class _Edge:
             keep = np.ones(len(s), bool)
             keep[1:] = s[1:] != s[:-1]  # duplicated stamps: keep the first
             self._arrays = (s[keep], t[keep], q[keep])
+            if self._packed:
+                self._packed = [self._arrays]
         return self._arrays
 
 
