@@ -22,6 +22,7 @@ import numpy as np
 from doorlog.errors import DoorlogError
 from doorlog.geometry.config import IKConfig
 from doorlog.robot.description import RobotDescription
+from doorlog.util.geometry import rotation_deg
 
 ARM_JOINTS: tuple[str, ...] = (
     "arm_lift_joint",
@@ -167,8 +168,7 @@ class WholeBodyIK:
 
     def _errors(self, cur: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
         dp = float(np.linalg.norm(cur[:3, 3] - goal[:3, 3]))
-        cos = (np.trace(cur[:3, :3].T @ goal[:3, :3]) - 1.0) / 2.0
-        return dp, math.degrees(math.acos(max(-1.0, min(1.0, cos))))
+        return dp, rotation_deg(cur[:3, :3].T @ goal[:3, :3])
 
     def _solve_from(self, goal_se3, x: np.ndarray) -> tuple[np.ndarray, int]:
         pin, cfg = self.pin, self.cfg

@@ -88,9 +88,10 @@ class CachedTopics:
         self._pending.append((t, kind, bytes(raw)))
         self._pending_bytes += len(raw)
         if self._pending_bytes >= BLOCK_BYTES:
-            self._seal()
+            self.seal()
 
-    def _seal(self) -> None:
+    def seal(self) -> None:
+        """Compress the messages added since the last block (the cache's last one)."""
         if not self._pending:
             return
         import lz4.frame
@@ -108,10 +109,6 @@ class CachedTopics:
 
     def __len__(self) -> int:
         return sum(len(b.times) for b in self._blocks) + len(self._pending)
-
-    def seal(self) -> None:
-        """Compress the messages added since the last block (the cache's last one)."""
-        self._seal()
 
     def __iter__(self) -> Iterator[RawItem]:
         """The messages in the order they were added; it changes nothing, so the stages that

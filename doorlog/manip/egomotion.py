@@ -23,6 +23,7 @@ import numpy as np
 from doorlog.geometry.cloud import organized_cloud
 from doorlog.io.frames import RGBDFrame
 from doorlog.manip.config import EgoMotionConfig
+from doorlog.util.geometry import rotation_deg
 
 FEW_POINTS = "too few valid depth points in range: not registered"
 ONE_PLANE = "one plane fills the view: motion along it is unobservable"
@@ -102,10 +103,6 @@ def constraint(points: np.ndarray, radius: float) -> np.ndarray:
     return np.clip(np.linalg.eigvalsh(n.T @ n / len(n)), 0.0, 1.0)
 
 
-def _rot_deg(r: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0))))
-
-
 def camera_motion(
     frames: Iterable[RGBDFrame],
     cfg: EgoMotionConfig | None = None,
@@ -142,7 +139,7 @@ def camera_motion(
             step = np.linalg.inv(poses[-1]) @ pose
             if (
                 np.linalg.norm(step[:3, 3]) / dt > cfg.max_speed_m_s
-                or _rot_deg(step[:3, :3]) / dt > cfg.max_turn_deg_s
+                or rotation_deg(step[:3, :3]) / dt > cfg.max_turn_deg_s
             ):
                 flags.append((i, fr.stamp_ns, JUMP))
         stamps.append(fr.stamp_ns)
@@ -166,7 +163,7 @@ def camera_motion(
 
 def _still(poses: np.ndarray, cfg: EgoMotionConfig) -> bool:
     moved = np.linalg.norm(poses[:, :3, 3] - poses[0, :3, 3], axis=1).max()
-    turned = max(_rot_deg(poses[0, :3, :3].T @ q[:3, :3]) for q in poses)
+    turned = max(rotation_deg(poses[0, :3, :3].T @ q[:3, :3]) for q in poses)
     return bool(moved < cfg.still_m and turned < cfg.still_deg)
 
 

@@ -22,6 +22,7 @@ from doorlog.manip.clearance import CollisionChecker
 from doorlog.manip.config import ReplanConfig
 from doorlog.tsr import DoorTSR, drawer_tsr, hinge_tsr
 from doorlog.tsr.tsr import inv
+from doorlog.util.geometry import rotation_deg
 
 
 def handle_frame_from_palm(palm: np.ndarray, grasp_offset: float) -> np.ndarray:
@@ -166,14 +167,13 @@ def _ompl_path(door: DoorTSR, ik: WholeBodyIK, states: np.ndarray, cfg: ReplanCo
         pose = ik.fk(x[:8])
         goal = door.pose_at(float(x[8]))
         dp, dr = tsr_excess(door, pose)
-        cos = (np.trace(pose[:3, :3].T @ goal[:3, :3]) - 1.0) / 2.0
         rows.append(
             {
                 "waypoint": i,
                 "fraction": float(x[8]),
                 **dict(zip(VARIABLES, x[:8].tolist(), strict=True)),
                 "ik_position_error_m": float(np.linalg.norm(pose[:3, 3] - goal[:3, 3])),
-                "ik_orientation_error_deg": math.degrees(math.acos(max(-1.0, min(1.0, cos)))),
+                "ik_orientation_error_deg": rotation_deg(pose[:3, :3].T @ goal[:3, :3]),
                 "tsr_position_m": dp,
                 "tsr_rotation_deg": dr,
                 "limit_margin": _limit_margin(ik, x[:8]),

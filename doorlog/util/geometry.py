@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -52,3 +54,9 @@ def slerp(q0: np.ndarray, q1: np.ndarray, a: np.ndarray) -> np.ndarray:
     w1 = np.where(small, a, np.sin(a * theta) / np.where(small, 1, sin))
     out = w0 * q0 + w1 * q1
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def rotation_deg(r: np.ndarray) -> float:
+    """Angle of the rotation matrix ``r`` (3x3), degrees in [0, 180]."""
+    cos = (np.trace(r) - 1.0) / 2.0
+    return math.degrees(math.acos(max(-1.0, min(1.0, cos))))
